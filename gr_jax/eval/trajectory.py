@@ -1,0 +1,72 @@
+"""Trajectory metrics: ATE RMSE after SE3 / Sim3 / no alignment, RPE over a frame delta."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gr_jax.geometry.align import umeyama
+
+
+def _check_traj(est: np.ndarray, gt: np.ndarray) -> None:
+    if est.shape != gt.shape or est.ndim != 3 or est.shape[1:] != (4, 4):
+        raise ValueError(f"est {est.shape} and gt {gt.shape} must both be [N, 4, 4]")
+    if len(est) < 2:
+        raise ValueError(f"need at least 2 poses, got {len(est)}")
+
+
+def align_trajectory(est, gt, align: str = "sim3") -> tuple[float, np.ndarray, np.ndarray]:
+    """(s, R, t) taking est positions onto gt positions; align in {sim3, se3, none}."""
+    est = np.asarray(est, np.float64)
+    gt = np.asarray(gt, np.float64)
+    _check_traj(est, gt)
+    if align == "none":
+        return 1.0, np.eye(3), np.zeros(3)
+    if align not in ("sim3", "se3"):
+        raise ValueError(f"align: expected sim3, se3 or none, got {align!r}")
+    with jax.enable_x64(True):  # evaluation runs in float64 on the host
+        s, R, t = umeyama(jnp.asarray(est[:, :3, 3]), jnp.asarray(gt[:, :3, 3]),
+                          with_scale=align == "sim3")
+    return float(s), np.asarray(R, np.float64), np.asarray(t, np.float64)
+
+
+def ate(est, gt, align: str = "sim3") -> dict[str, float]:
+    """Absolute trajectory error of positions after alignment: rmse, mean, median, max, scale."""
+    est = np.asarray(est, np.float64)
+    gt = np.asarray(gt, np.float64)
+    s, R, t = align_trajectory(est, gt, align)
+    p = s * est[:, :3, 3] @ R.T + t
+    e = np.linalg.norm(p - gt[:, :3, 3], axis=1)
+    return {"rmse": float(np.sqrt(np.mean(e**2))), "mean": float(e.mean()),
+            "median": float(np.median(e)), "max": float(e.max()), "scale": s, "align": align}
+
+
+def _inv(T: np.ndarray) -> np.ndarray:
+    R, t = T[..., :3, :3], T[..., :3, 3]
+    out = np.zeros_like(T)
+    out[..., :3, :3] = np.swapaxes(R, -1, -2)
+    out[..., :3, 3] = -np.einsum("...ji,...j->...i", R, t)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def rpe(est, gt, delta: int = 1, scale: float = 1.0) -> dict[str, float]:
+    """Relative pose error over `delta` frames: translation RMSE (m) and rotation RMSE (deg).
+
+    `scale` multiplies estimated translations first (use the Sim3 scale for monocular runs).
+    """
+    est = np.asarray(est, np.float64).copy()
+    gt = np.asarray(gt, np.float64)
+    _check_traj(est, gt)
+    if not 1 <= delta < len(est):
+        raise ValueError(f"delta: expected 1 <= delta < {len(est)}, got {delta}")
+    est[:, :3, 3] *= scale
+    rel_e = _inv(est[:-delta]) @ est[delta:]
+    rel_g = _inv(gt[:-delta]) @ gt[delta:]
+    err = _inv(rel_g) @ rel_e
+    trans = np.linalg.norm(err[:, :3, 3], axis=1)
+    cos = np.clip((np.trace(err[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    rot = np.degrees(np.arccos(cos))
+    return {"trans_rmse": float(np.sqrt(np.mean(trans**2))),
+            "rot_rmse_deg": float(np.sqrt(np.mean(rot**2))), "delta": delta}
