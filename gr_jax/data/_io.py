@@ -1,0 +1,317 @@
+"""Shared host-side helpers of the TUM / EuRoC / ScanNet readers and writers.
+
+Text tables, TUM `associate.py` matching, pose interpolation, quaternion conversion (done here,
+at the I/O boundary only, in float64), YAML with OpenCV headers, PNG I/O, undistortion maps and
+`open_sequence` (format autodetection). Every failure raises one ValueError or
+FileNotFoundError that names the format and the file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+from scipy.spatial.transform import Rotation
+
+from gr_jax.data.sequence import Sequence
+
+INVALID_POSE = np.full((4, 4), np.nan)
+
+
+def require_file(root: Path, rel: str, fmt: str) -> Path:
+    """root/rel, or FileNotFoundError naming it."""
+    path = Path(root) / rel
+    if not path.is_file():
+        raise FileNotFoundError(f"{fmt}: {rel} not found in {root}")
+    return path
+
+
+def read_lines(path: Path, fmt: str) -> list[tuple[int, str]]:
+    """(line number, stripped text) of the non-empty, non-`#` lines of a text file."""
+    try:
+        text = Path(path).read_text(encoding="utf-8", errors="strict")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{fmt}: cannot read {path}: {e}") from None
+    out = []
+    for n, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if s and not s.startswith("#"):
+            out.append((n, s))
+    return out
+
+
+def read_stamped_table(path: Path, fmt: str, ncols: int, what: str
+                       ) -> tuple[np.ndarray, list[list[str]]]:
+    """TUM-style `timestamp field...` file -> (stamps [N] sorted, fields per stamp).
+
+    Fields split on spaces, tabs or commas as `associate.py` reads them; a repeated timestamp
+    keeps its last line (a dict, as there). `ncols` counts the timestamp.
+    """
+    rows: dict[float, list[str]] = {}
+    for n, s in read_lines(path, fmt):
+        parts = s.replace(",", " ").replace("\t", " ").split()
+        try:
+            if len(parts) < ncols:
+                raise ValueError
+            rows[float(parts[0])] = parts[1:ncols]
+        except ValueError:
+            raise ValueError(f"{fmt}: {Path(path).name} line {n}: expected '{what}', "
+                             f"got {s[:80]!r}") from None
+    stamps = np.array(sorted(rows), np.float64)
+    return stamps, [rows[t] for t in stamps]
+
+
+def parse_floats(fields: list[list[str]], path: Path, fmt: str) -> np.ndarray:
+    """[N][K] strings -> [N, K] float64, or ValueError naming the file."""
+    try:
+        return np.array(fields, np.float64).reshape(len(fields), -1)
+    except ValueError:
+        raise ValueError(f"{fmt}: {Path(path).name} has a non-numeric entry ({path})") from None
+
+
+def read_ns_csv(path: Path, fmt: str, ncols: int) -> tuple[np.ndarray, list[list[str]]]:
+    """EuRoC csv (`#` header, `ns,field...`) -> (int64 ns [N] as written, fields [N][ncols-1])."""
+    ns, fields = [], []
+    for n, s in read_lines(path, fmt):
+        parts = [p.strip() for p in s.split(",")]
+        try:
+            if len(parts) < ncols:
+                raise ValueError
+            ns.append(int(parts[0]))
+        except ValueError:
+            raise ValueError(f"{fmt}: {Path(path).name} line {n}: expected {ncols} comma-separated "
+                             f"fields starting with an integer ns timestamp, got {s[:80]!r}"
+                             ) from None
+        fields.append(parts[1:ncols])
+    return np.array(ns, np.int64), fields
+
+
+def associate(first: np.ndarray, second: np.ndarray, max_difference: float,
+              offset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """TUM `associate.py`: greedy unique matching -> index pairs (i, j) sorted by first[i].
+
+    Candidates are pairs with |a - (b + offset)| < max_difference, taken in order of (|dt|, a, b),
+    each stamp at most once. first [N], second [M] unique float64 stamps.
+    """
+    a = np.asarray(first, np.float64)
+    b_raw = np.asarray(second, np.float64)
+    b = b_raw + offset
+    order = np.argsort(b, kind="stable")
+    bs = b[order]
+    slack = 1e-9 * max(1.0, float(np.max(np.abs(a), initial=0.0)))
+    lo = np.searchsorted(bs, a - max_difference - slack, "left")
+    hi = np.searchsorted(bs, a + max_difference + slack, "right")
+    counts = hi - lo
+    ii = np.repeat(np.arange(len(a)), counts)
+    starts = np.repeat(lo - (np.cumsum(counts) - counts), counts)
+    jj = order[np.arange(int(counts.sum())) + starts]
+    diff = np.abs(a[ii] - b[jj])
+    keep = diff < max_difference
+    ii, jj, diff = ii[keep], jj[keep], diff[keep]
+    used_a = np.zeros(len(a), bool)
+    used_b = np.zeros(len(b), bool)
+    pairs = []
+    for k in np.lexsort((b_raw[jj], a[ii], diff)):
+        i, j = ii[k], jj[k]
+        if not (used_a[i] or used_b[j]):
+            used_a[i] = used_b[j] = True
+            pairs.append((i, j))
+    pairs.sort(key=lambda p: a[p[0]])
+    idx = np.array(pairs, np.int64).reshape(-1, 2)
+    return idx[:, 0], idx[:, 1]
+
+
+def pose_from_quat(t: np.ndarray, q: np.ndarray, order: str) -> np.ndarray:
+    """Translations [N, 3] + quaternions [N, 4] ('xyzw' TUM or 'wxyz' EuRoC) -> [N, 4, 4]."""
+    q = np.asarray(q, np.float64)
+    xyzw = q if order == "xyzw" else q[:, [1, 2, 3, 0]]
+    T = np.tile(np.eye(4), (len(q), 1, 1))
+    T[:, :3, :3] = Rotation.from_quat(xyzw).as_matrix()
+    T[:, :3, 3] = t
+    return T
+
+
+def quat_from_pose(T: np.ndarray, order: str) -> tuple[np.ndarray, np.ndarray]:
+    """[N, 4, 4] -> (translations [N, 3], quaternions [N, 4] in `order`, w >= 0)."""
+    T = np.asarray(T, np.float64)
+    xyzw = Rotation.from_matrix(T[:, :3, :3]).as_quat()
+    xyzw = np.where(xyzw[:, 3:] < 0, -xyzw, xyzw)
+    q = xyzw if order == "xyzw" else xyzw[:, [3, 0, 1, 2]]
+    return T[:, :3, 3].copy(), q
+
+
+def invert_poses(T: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of rigid transforms [..., 4, 4] in float64 numpy."""
+    T = np.asarray(T, np.float64)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out = np.zeros_like(T)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def interpolate_poses(t_query: np.ndarray, t_ref: np.ndarray, T_ref: np.ndarray,
+                      max_gap: float) -> np.ndarray:
+    """Poses at t_query [N]: linear translation + SLERP between the bracketing samples.
+
+    t_ref [K] strictly increasing, T_ref [K, 4, 4]. NaN where t_query lies outside t_ref or its
+    bracketing samples are more than max_gap apart.
+    """
+    t_query = np.asarray(t_query, np.float64)
+    out = np.full((len(t_query), 4, 4), np.nan)
+    if len(t_ref) == 0:
+        return out
+    if len(t_ref) == 1:
+        out[t_query == t_ref[0]] = T_ref[0]
+        return out
+    k = np.clip(np.searchsorted(t_ref, t_query, "right") - 1, 0, len(t_ref) - 2)
+    t0, t1 = t_ref[k], t_ref[k + 1]
+    ok = (t_query >= t_ref[0]) & (t_query <= t_ref[-1]) & (t1 - t0 <= max_gap)
+    if not ok.any():
+        return out
+    k, t0, t1 = k[ok], t0[ok], t1[ok]
+    alpha = (t_query[ok] - t0) / (t1 - t0)
+    R0 = Rotation.from_matrix(T_ref[k, :3, :3])
+    R1 = Rotation.from_matrix(T_ref[k + 1, :3, :3])
+    R = R0 * Rotation.from_rotvec(alpha[:, None] * (R0.inv() * R1).as_rotvec())
+    T = np.tile(np.eye(4), (len(k), 1, 1))
+    T[:, :3, :3] = R.as_matrix()
+    T[:, :3, 3] = (1 - alpha)[:, None] * T_ref[k, :3, 3] + alpha[:, None] * T_ref[k + 1, :3, 3]
+    T[alpha == 0.0] = T_ref[k[alpha == 0.0]]
+    T[alpha == 1.0] = T_ref[k[alpha == 1.0] + 1]
+    out[ok] = T
+    return out
+
+
+class _YamlLoader(yaml.SafeLoader):
+    """SafeLoader that also reads OpenCV's `!!opencv-matrix` mappings."""
+
+
+_YamlLoader.add_constructor(
+    "tag:yaml.org,2002:opencv-matrix", lambda loader, node: loader.construct_mapping(node))
+
+
+def load_yaml(path: Path, fmt: str) -> dict:
+    """YAML dict; drops OpenCV's `%YAML:1.0` directive line, which PyYAML rejects."""
+    lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    text = "\n".join(line for line in lines if not line.lstrip().startswith("%YAML"))
+    try:
+        data = yaml.load(text, Loader=_YamlLoader)
+    except yaml.YAMLError as e:
+        raise ValueError(f"{fmt}: {path} is not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{fmt}: {path} does not hold a YAML mapping")
+    return data
+
+
+def yaml_array(data: dict, key: str, shape: tuple[int, ...], path: Path, fmt: str) -> np.ndarray:
+    """data[key] (a list, nested lists, or a {rows, cols, data} mapping) as float64 `shape`."""
+    if key not in data:
+        raise ValueError(f"{fmt}: {path} has no '{key}'")
+    v = data[key]
+    if isinstance(v, dict):
+        v = v.get("data")
+    try:
+        arr = np.array(v, np.float64).reshape(shape)
+    except (TypeError, ValueError):
+        raise ValueError(f"{fmt}: {path}: '{key}' is not {int(np.prod(shape))} numbers"
+                         ) from None
+    return arr
+
+
+def read_image(path: Path, fmt: str) -> np.ndarray:
+    """Image file -> float32 [H, W, 3] RGB in [0, 1] (grayscale replicated, alpha dropped)."""
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ValueError(f"{fmt}: cannot read image {path} (missing or corrupt)")
+    scale = 65535.0 if img.dtype == np.uint16 else 255.0 if img.dtype == np.uint8 else 1.0
+    if img.ndim == 2 or img.shape[2] == 1:
+        img = np.repeat(img.reshape(img.shape[0], img.shape[1], 1), 3, axis=2)
+    elif img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    else:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    return img.astype(np.float32) / np.float32(scale)
+
+
+def read_depth(path: Path, fmt: str, scale: float) -> np.ndarray:
+    """16-bit depth PNG -> float32 [H, W] metres (value / scale; 0 stays 0 = invalid)."""
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ValueError(f"{fmt}: cannot read depth image {path} (missing or corrupt)")
+    if img.ndim != 2 or img.dtype != np.uint16:
+        raise ValueError(f"{fmt}: depth image {path} must be single-channel 16-bit, got "
+                         f"{img.dtype} {img.shape}")
+    return img.astype(np.float32) / np.float32(scale)
+
+
+def _imwrite(path: Path, img: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), img):
+        raise ValueError(f"cannot write image {path}")
+
+
+def write_image(path: Path, rgb: np.ndarray, gray: bool = False) -> None:
+    """Float RGB [H, W, 3] in [0, 1] -> 8-bit PNG (colour, or BT.601 grayscale when gray)."""
+    u8 = np.clip(np.round(np.nan_to_num(np.asarray(rgb, np.float32)) * 255.0), 0, 255)
+    u8 = u8.astype(np.uint8)
+    if u8.ndim == 2:
+        out = u8
+    elif gray:
+        out = cv2.cvtColor(u8, cv2.COLOR_RGB2GRAY)
+    else:
+        out = cv2.cvtColor(u8, cv2.COLOR_RGB2BGR)
+    _imwrite(path, out)
+
+
+def write_depth(path: Path, depth: np.ndarray, scale: float) -> None:
+    """Metric depth [H, W] -> 16-bit PNG of round(depth * scale); invalid and out-of-range -> 0."""
+    d = np.asarray(depth, np.float64)
+    q = np.round(np.where(np.isfinite(d) & (d > 0), d, 0.0) * scale)
+    q[q > 65535] = 0
+    _imwrite(path, q.astype(np.uint16))
+
+
+def undistort_maps(K: np.ndarray, dist: np.ndarray | None, size: tuple[int, int]
+                   ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None:
+    """(new K, remap maps) undistorting radtan `dist` at size (W, H), or None if no distortion.
+
+    The new K comes from `cv2.getOptimalNewCameraMatrix` with alpha=0 at the same size: every
+    output pixel sees the scene (no black border), at the cost of a slight crop.
+    """
+    if dist is None or not np.any(dist):
+        return None
+    K = np.asarray(K, np.float64)
+    dist = np.asarray(dist, np.float64)
+    new_K, _ = cv2.getOptimalNewCameraMatrix(K, dist, size, 0.0, size)
+    maps = cv2.initUndistortRectifyMap(K, dist, None, new_K, size, cv2.CV_32FC1)
+    return new_K, maps
+
+
+def remap(img: np.ndarray, maps: tuple[np.ndarray, np.ndarray], nearest: bool = False
+          ) -> np.ndarray:
+    """Apply undistortion maps (bilinear for images, nearest for depth)."""
+    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+    return cv2.remap(img, maps[0], maps[1], interp, borderMode=cv2.BORDER_CONSTANT)
+
+
+def open_sequence(path, **kwargs) -> Sequence:
+    """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
+    (color/ + pose/). kwargs go to the reader."""
+    from gr_jax.data.euroc import read_euroc
+    from gr_jax.data.scannet import read_scannet
+    from gr_jax.data.tum import read_tum
+
+    p = Path(path)
+    if not p.is_dir():
+        raise FileNotFoundError(f"open_sequence: {p} is not a directory")
+    if (p / "rgb.txt").is_file():
+        return read_tum(p, **kwargs)
+    if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
+        return read_euroc(p, **kwargs)
+    if (p / "color").is_dir() and (p / "pose").is_dir():
+        return read_scannet(p, **kwargs)
+    raise ValueError(f"open_sequence: {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
+                     "(color/ and pose/) folder")
