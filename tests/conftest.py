@@ -1,4 +1,4 @@
-"""Analytic two-view scenes for geometry tests."""
+"""Shared fixtures: analytic views of a textured plane with exact depth and pose."""
 
 import numpy as np
 import pytest
@@ -20,14 +20,15 @@ def look_pose(position, yaw=0.0, pitch=0.0) -> np.ndarray:
 
 def texture(X, Y):
     """Smooth analytic albedo on the plane (band-limited so bilinear sampling is accurate)."""
-    r = 0.5 + 0.25 * np.sin(2.1 * X) * np.cos(1.7 * Y) + 0.2 * np.sin(0.9 * X + 1.3 * Y)
-    g = 0.5 + 0.3 * np.cos(1.1 * X - 0.7 * Y)
+    r = 0.5 + 0.2 * np.sin(2.1 * X) * np.cos(1.7 * Y) + 0.25 * np.sin(9.0 * X + 4.0 * Y)
+    g = 0.5 + 0.3 * np.cos(6.1 * X - 7.7 * Y)
     b = 0.5 + 0.3 * np.sin(1.5 * Y)
     return np.stack([r, g, b], -1)
 
 
-def render_plane(T_wc, intr: Intrinsics, n=np.array([0.0, 0.0, -1.0]), d=4.0):
+def render_plane(T_wc, intr: Intrinsics, n=(0.0, 0.0, -1.0), d=4.0):
     """RGB and z-depth of the world plane n.X + d = 0 (default z = 4) seen from T_wc."""
+    n = np.asarray(n, np.float64)
     H, W = intr.height, intr.width
     v, u = np.mgrid[0:H, 0:W].astype(np.float64)
     K = np.asarray(intr.K, np.float64)
@@ -57,3 +58,17 @@ def plane_pair(intr):
     rgb_s, d_s = render_plane(T_w_src, intr, n)
     T_src_tgt = np.linalg.inv(T_w_src) @ T_w_tgt
     return dict(rgb_t=rgb_t, d_t=d_t, rgb_s=rgb_s, d_s=d_s, T_src_tgt=T_src_tgt.astype(np.float32))
+
+
+@pytest.fixture
+def plane_snippet(intr):
+    """A target view and two source views (left/right) of the tilted plane."""
+    n = np.array([0.2, -0.1, -1.0])
+    n /= np.linalg.norm(n)
+    T_w_tgt = look_pose([0.0, 0.0, 0.0])
+    poses = [look_pose([0.2, -0.05, 0.1], yaw=0.05), look_pose([-0.2, 0.05, -0.1], yaw=-0.05)]
+    rgb_t, d_t = render_plane(T_w_tgt, intr, n)
+    views = [render_plane(T, intr, n) for T in poses]
+    T_src_tgt = np.stack([np.linalg.inv(T) @ T_w_tgt for T in poses]).astype(np.float32)
+    return dict(rgb_t=rgb_t, d_t=d_t, rgb_s=np.stack([v[0] for v in views]),
+                d_s=np.stack([v[1] for v in views]), T_src_tgt=T_src_tgt)
