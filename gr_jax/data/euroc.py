@@ -20,7 +20,10 @@ between ground-truth samples at most GT_MAX_GAP_S apart; NaN outside, `Frame.T_w
 are undistorted with OpenCV (`initUndistortRectifyMap`, no stereo rotation) into the K of
 `getOptimalNewCameraMatrix(alpha=0)` at the same size, and `intrinsics` / `distortion = None`
 describe the rectified images. Ground-truth depth (`gt_depth`) is the point cloud projected
-into the delivered camera with a z-buffer (nearest point per pixel, 0 where no point lands).
+into the delivered camera with a z-buffer (nearest point per pixel, 0 where no point lands);
+with `occlusion_filter` (default) a pixel more than 10 % farther than the nearest point within
+its 5x5 window is dropped too, since in a sparse cloud it is background seen through the gaps
+between foreground points (true depth edges lose a 2-pixel band of background).
 """
 
 from __future__ import annotations
@@ -53,6 +56,8 @@ from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy
 FMT = "EuRoC"
 GT_MAX_GAP_S = 0.2
 NEAR_M = 1e-3
+OCCLUSION_WINDOW_PX = 5
+OCCLUSION_REL_TOL = 0.1
 # Nominal ADIS16448 noise of EuRoC's imu0/sensor.yaml, written when nothing better is known.
 EUROC_IMU_NOISE = {
     "gyroscope_noise_density": 1.6968e-04,
@@ -83,31 +88,47 @@ def distort_radtan(x: np.ndarray, y: np.ndarray, dist: np.ndarray
 
 
 def project_depth(points_w: np.ndarray, T_wc: np.ndarray, K: np.ndarray, size: tuple[int, int],
-                  dist: np.ndarray | None = None, max_r2: float = np.inf) -> np.ndarray:
+                  dist: np.ndarray | None = None, max_r2: float = np.inf,
+                  occlusion_window: int = 0) -> np.ndarray:
     """Z-buffer depth [H, W] float32 of world points [P, 3] seen by camera T_wc (0 = no point).
 
     Each point lands on its nearest pixel (centres at integer coordinates); with `dist` the
     radtan model is applied first, to points with normalised r^2 <= max_r2 (beyond the image,
-    where the polynomial folds back).
+    where the polynomial folds back). With occlusion_window > 0, a pixel whose depth exceeds
+    the minimum of its window by more than OCCLUSION_REL_TOL is dropped: in a sparse cloud it
+    is a background point seen through a gap between the foreground points.
     """
     W, H = size
     T_cw = invert_poses(T_wc).astype(np.float32)
-    p = points_w @ T_cw[:3, :3].T + T_cw[:3, 3]
-    p = p[p[:, 2] > NEAR_M]
-    z = p[:, 2]
-    x, y = p[:, 0] / z, p[:, 1] / z
+    # Coordinate-major [3, P] elementwise arithmetic: several times faster than strided [P, 3]
+    # columns or a BLAS call; a Fortran-ordered points_w (as `gt_points`) is used without copy.
+    px, py, pz = np.ascontiguousarray(np.asarray(points_w, np.float32).T)
+    R, t = T_cw[:3, :3], T_cw[:3, 3]
+    z = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz + t[2]
+    front = np.flatnonzero(z > NEAR_M)
+    px, py, pz, z = px[front], py[front], pz[front], z[front]
+    x = (R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz + t[0]) / z
+    y = (R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz + t[1]) / z
+    in_model = None
     if dist is not None:
-        keep = x * x + y * y <= max_r2
-        x, y, z = x[keep], y[keep], z[keep]
+        in_model = x * x + y * y <= max_r2
         x, y = distort_radtan(x, y, dist)
     u = np.rint(K[0, 0] * x + K[0, 2])
     v = np.rint(K[1, 1] * y + K[1, 2])
-    inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
-    idx = (v[inside] * W + u[inside]).astype(np.int64)
+    ok = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    if in_model is not None:
+        ok &= in_model
+    sel = np.flatnonzero(ok)
+    idx = (v[sel] * W + u[sel]).astype(np.intp)
     buf = np.full(H * W, np.inf, np.float32)
-    np.minimum.at(buf, idx, z[inside].astype(np.float32))
+    np.minimum.at(buf, idx, z[sel])
+    buf = buf.reshape(H, W)
+    if occlusion_window > 0:
+        local_min = cv2.erode(buf, np.ones((occlusion_window, occlusion_window), np.uint8),
+                              borderType=cv2.BORDER_REPLICATE)
+        buf[buf > local_min * (1.0 + OCCLUSION_REL_TOL)] = np.inf
     buf[~np.isfinite(buf)] = 0.0
-    return buf.reshape(H, W)
+    return buf
 
 
 def _read_camera(cam_dir: Path) -> dict:
@@ -136,7 +157,8 @@ def _read_camera(cam_dir: Path) -> dict:
 class EuRoCSequence(Sequence):
     """A EuRoC ASL folder; images (and the point cloud, for depth) load lazily."""
 
-    def __init__(self, root, *, cam: str = "cam0", rectify: bool = True, gt_depth: bool = True):
+    def __init__(self, root, *, cam: str = "cam0", rectify: bool = True, gt_depth: bool = True,
+                 occlusion_filter: bool = True):
         root = Path(root)
         if not root.is_dir():
             raise FileNotFoundError(f"{FMT}: folder {root} not found")
@@ -214,6 +236,7 @@ class EuRoCSequence(Sequence):
 
         self._cloud_path = mav / "pointcloud0" / "data.ply"
         self._gt_depth = bool(gt_depth) and self._cloud_path.is_file()
+        self._window = OCCLUSION_WINDOW_PX if occlusion_filter else 0
         self._points = None
 
     def __len__(self) -> int:
@@ -256,7 +279,7 @@ class EuRoCSequence(Sequence):
             if yaml_path.is_file() and "T_WR" in (y := load_yaml(yaml_path, FMT)):
                 T_WR = yaml_array(y, "T_WR", (4, 4), yaml_path, FMT)
                 pts = pts @ T_WR[:3, :3].T + T_WR[:3, 3]
-            self._points = pts.astype(np.float32)
+            self._points = np.ascontiguousarray(pts.T, np.float32).T
         return self._points
 
     def load_frame(self, i: int) -> Frame:
@@ -273,16 +296,17 @@ class EuRoCSequence(Sequence):
         depth = None
         if self._gt_depth and T is not None:
             depth = project_depth(self.gt_points, T, self._K, (W, H), self.distortion,
-                                  self._max_r2)
+                                  self._max_r2, self._window)
         t0 = self._t[i - 1] if i > 0 else -np.inf
         return Frame(timestamp=float(self._t[i]), rgb=rgb, depth=depth, T_wc=T,
                      imu=self.imu_between(t0, self._t[i]))
 
 
-def read_euroc(root, *, cam: str = "cam0", rectify: bool = True,
-               gt_depth: bool = True) -> EuRoCSequence:
+def read_euroc(root, *, cam: str = "cam0", rectify: bool = True, gt_depth: bool = True,
+               occlusion_filter: bool = True) -> EuRoCSequence:
     """Open a EuRoC ASL folder (see the module docstring)."""
-    return EuRoCSequence(root, cam=cam, rectify=rectify, gt_depth=gt_depth)
+    return EuRoCSequence(root, cam=cam, rectify=rectify, gt_depth=gt_depth,
+                         occlusion_filter=occlusion_filter)
 
 
 def _matrix_yaml(T: np.ndarray) -> str:
@@ -294,7 +318,7 @@ def _rate(t: np.ndarray) -> float:
     return float(np.round(1.0 / np.median(np.diff(t)))) if len(t) > 1 else 0.0
 
 
-def write_euroc(seq: Sequence, out_dir, *, color: bool = False, n_points: int = 1_000_000,
+def write_euroc(seq: Sequence, out_dir, *, color: bool = False, n_points: int = 2_000_000,
                 imu_noise: dict | None = None, seed: int = 0, progress: bool = False) -> Path:
     """Write `seq` as a EuRoC ASL folder (`out_dir/mav0`); returns out_dir.
 

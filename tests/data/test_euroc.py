@@ -202,6 +202,21 @@ def test_projected_depth_of_known_planes():
                          K, (32, 24)).max() == 0  # all points behind the camera
 
 
+def test_occlusion_filter_drops_background_seen_through_sparse_foreground():
+    K = np.array([[30.0, 0, 15.5], [0, 30.0, 11.5], [0, 0, 1]])
+    front = plane_points(2.0, 1.2, 0.12)  # ~1.8 px apart: gaps between the points
+    front = front[front[:, 0] < 0.0]
+    pts = np.concatenate([plane_points(4.0, 3.0, 0.01), front]).astype(np.float32)
+    u = np.arange(32)
+    left, right = u < 15 - 2, u > 16 + 2
+    plain = project_depth(pts, np.eye(4), K, (32, 24))
+    assert np.any(np.isclose(plain[:, left], 4.0))
+    filtered = project_depth(pts, np.eye(4), K, (32, 24), occlusion_window=5)
+    assert np.all(np.isin(np.round(filtered[:, left], 5), [0.0, 2.0]))
+    assert np.mean(np.isclose(filtered[:, left], 2.0)) > 0.2
+    np.testing.assert_allclose(filtered[:, right], 4.0, atol=1e-6)
+
+
 def test_gt_depth_through_reader_rectified_and_raw(tmp_path):
     W, H = 40, 30
     K = (35.0, 35.0, 19.5, 14.5)

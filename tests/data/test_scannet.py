@@ -61,7 +61,7 @@ def test_colour_registered_to_depth_grid(tmp_path):
     np.testing.assert_allclose(np.asarray(seq.intrinsics.K), K_DEPTH, rtol=1e-6)
     f = seq[0]
     assert f.rgb.shape == (60, 80, 3) and f.depth.shape == (60, 80)
-    assert f.depth[0, 0] == 0 and np.all(f.depth.ravel()[1:] == pytest.approx(2.0))
+    assert f.depth[0, 0] == 0 and np.allclose(f.depth.ravel()[1:], 2.0)
     err = np.abs(f.rgb - view(K_DEPTH, DEPTH_SIZE))[2:-2, 2:-2]
     assert np.median(err) < 0.01 and err.max() < 0.05
     resized = cv2.resize(cv2.imread(str(root / "color/0.jpg"))[..., ::-1].astype(np.float32)
