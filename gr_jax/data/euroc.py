@@ -161,7 +161,7 @@ class EuRoCSequence(Sequence):
                  occlusion_filter: bool = True):
         root = Path(root)
         if not root.is_dir():
-            raise FileNotFoundError(f"{FMT}: folder {root} not found")
+            raise FileNotFoundError(f"{FMT}: {root} is not a folder")
         mav = _mav_dir(root)
         self.name = (root.parent.name if root.name == "mav0" else root.name) or "euroc"
         cam_dir = mav / cam

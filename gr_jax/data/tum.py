@@ -130,7 +130,7 @@ class TUMSequence(Sequence):
                  distortion=None, undistort: bool = True):
         root = Path(root)
         if not root.is_dir():
-            raise FileNotFoundError(f"{FMT}: folder {root} not found")
+            raise FileNotFoundError(f"{FMT}: {root} is not a folder")
         self.root, self.name, self.depth_scale = root, root.name, float(depth_scale)
         t, rows = read_stamped_table(require_file(root, "rgb.txt", FMT), FMT, 2,
                                      "timestamp filename")

@@ -7,6 +7,7 @@ import pytest
 from gr_jax.data import open_sequence
 from gr_jax.data._io import associate, quat_from_pose
 from gr_jax.data.tum import FREIBURG, read_tum, write_tum
+from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses import matrix_from_tum
 
 
@@ -240,3 +241,21 @@ def test_empty_and_unmatched_sequences_raise(tmp_path):
     (root / "rgb.txt").write_text("# only comments\n")
     with pytest.raises(ValueError, match="lists no images"):
         read_tum(root)
+
+
+def test_explicit_intrinsics_override_calibration(tmp_path):
+    root = tum_folder(tmp_path / "s", [1.0], [1.0])
+    intr = Intrinsics.create(9.0, 9.5, 3.25, 2.75, 8, 6)
+    seq = read_tum(root, intrinsics=intr)
+    np.testing.assert_array_equal(np.asarray(seq.intrinsics.K), np.asarray(intr.K))
+    with pytest.raises(ValueError, match="intrinsics are for"):
+        read_tum(root, intrinsics=Intrinsics.create(9.0, 9.5, 3.25, 2.75, 16, 12))
+
+
+def test_open_sequence_rejects_unknown_folders(tmp_path):
+    with pytest.raises(FileNotFoundError, match="is not a directory"):
+        open_sequence(tmp_path / "nope")
+    with pytest.raises(ValueError, match="not a TUM .* EuRoC .* or ScanNet"):
+        open_sequence(tmp_path)
+    with pytest.raises(FileNotFoundError, match="TUM: .* is not a folder"):
+        read_tum(tmp_path / "nope")
