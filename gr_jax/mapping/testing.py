@@ -1,0 +1,91 @@
+"""An analytic box-room scene (ray-cast in closed form) for TSDF tests and benchmarks.
+
+The room is an axis-aligned box seen from inside; the objects are axis-aligned boxes seen from
+outside. Depth is exact z-depth; colour is a smooth function of the hit point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import trimesh
+
+Box = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+@dataclasses.dataclass(frozen=True)
+class BoxRoom:
+    """room: (min, max) of the enclosing box; objects: boxes inside it."""
+
+    room: Box = ((0.0, 0.0, 0.0), (4.0, 3.0, 2.5))
+    objects: tuple[Box, ...] = (((1.2, 0.9, 0.0), (2.0, 1.7, 0.8)),
+                                ((2.6, 1.8, 0.0), (3.2, 2.4, 1.4)))
+
+    def mesh(self) -> trimesh.Trimesh:
+        """Ground-truth surface: the room's walls plus every object box."""
+        boxes = [trimesh.creation.box(bounds=np.asarray(b, np.float64))
+                 for b in (self.room,) + self.objects]
+        return trimesh.util.concatenate(boxes)
+
+
+def _slabs(o, d, box):
+    lo, hi = (np.asarray(b, np.float64) for b in box)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t1, t2 = (lo - o) * inv, (hi - o) * inv
+    t1 = np.nan_to_num(t1, nan=-np.inf)
+    t2 = np.nan_to_num(t2, nan=np.inf)
+    return np.minimum(t1, t2).max(-1), np.maximum(t1, t2).min(-1)
+
+
+def render(scene: BoxRoom, K, T_wc, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """(depth [H, W] float32 z-depth, rgb [H, W, 3] float32) from camera T_wc inside the room."""
+    K, T_wc = np.asarray(K, np.float64), np.asarray(T_wc, np.float64)
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    ray_c = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    d = ray_c @ T_wc[:3, :3].T
+    o = T_wc[:3, 3]
+    _, t = _slabs(o, d, scene.room)
+    for box in scene.objects:
+        t_in, t_out = _slabs(o, d, box)
+        hit = (t_in <= t_out) & (t_in > 0)
+        t = np.where(hit, np.minimum(t, t_in), t)
+    p = o + d * t[..., None]
+    rgb = 0.5 + 0.4 * np.sin(np.stack([3.0 * p[..., 0] + 1.0, 2.0 * p[..., 1] + 2.0,
+                                       4.0 * p[..., 2] + 0.5], -1))
+    return t.astype(np.float32), rgb.astype(np.float32)
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """T_wc [4, 4] of an OpenCV camera at eye looking at target (y down, toward -up)."""
+    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, z], -1)
+    T[:3, 3] = eye
+    return T
+
+
+def orbit(scene: BoxRoom, num_frames: int, radius: float = 1.0, height: float = 1.4,
+          turns: float = 1.0) -> np.ndarray:
+    """[N, 4, 4] T_wc circling the room centre, looking outward at the walls and objects."""
+    lo, hi = (np.asarray(b, np.float64) for b in scene.room)
+    c = 0.5 * (lo + hi)
+    poses = []
+    for a in np.linspace(0.0, 2 * np.pi * turns, num_frames, endpoint=False):
+        eye = np.array([c[0] + 0.3 * np.cos(a), c[1] + 0.3 * np.sin(a), height])
+        target = np.array([c[0] + radius * 2 * np.cos(a + 0.4), c[1] + radius * 2 * np.sin(a + 0.4),
+                           0.6 + 0.3 * np.sin(3 * a)])
+        poses.append(look_at(eye, target))
+    return np.stack(poses)
+
+
+def intrinsics(width: int, height: int, fov_x_deg: float = 70.0) -> np.ndarray:
+    """[3, 3] pinhole K with square pixels and the principal point at the image centre."""
+    f = 0.5 * width / np.tan(np.deg2rad(fov_x_deg) / 2)
+    return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], np.float64)

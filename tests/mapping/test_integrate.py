@@ -1,0 +1,249 @@
+"""TSDF integration: projective update values, repeat frames, invalid / out-of-volume depth,
+block-sparse vs the dense reference."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import plane_frame
+
+from gr_jax.mapping import (
+    DenseTSDF,
+    TSDFFusion,
+    bounds_from_frames,
+    create_dense,
+    create_volume,
+    extract_mesh,
+    integrate,
+)
+from gr_jax.mapping.blocks import BlockMap, bucket, pack
+from gr_jax.mapping.volume import grow
+
+VS = 0.05
+ORIGIN = (-0.4, -0.4, -0.4)
+
+
+def plane_grid(z0: float = 0.2, **kwargs) -> DenseTSDF:
+    """Dense grid of one fixed shape (compiled once) in front of the plane camera, z from z0."""
+    return create_dense(((-1.0, -1.0, z0), (1.0, 1.0, z0 + 2.8)), VS, **kwargs)
+
+
+def dense_axis_voxels(vol: DenseTSDF):
+    """Indices and camera z of the dense voxels on the optical axis (x = y = 0)."""
+    o = np.asarray(vol.origin)
+    i, j = [int(round(-o[a] / VS)) for a in (0, 1)]
+    z = o[2] + np.arange(vol.tsdf.shape[2]) * VS
+    return i, j, z
+
+
+def test_projective_tsdf_values_on_a_wall():
+    depth, rgb, T, K = plane_frame(z=2.01)  # off the voxel lattice: no sdf exactly at -trunc
+    vol = integrate(plane_grid(), depth, rgb, T, K)
+    i, j, z = dense_axis_voxels(vol)
+    t, w = np.asarray(vol.tsdf[i, j]), np.asarray(vol.weight[i, j])
+    sdf = 2.01 - z
+    seen = sdf >= -3 * VS
+    np.testing.assert_allclose(t[seen], np.minimum(sdf[seen] / (3 * VS), 1.0), atol=1e-5)
+    assert np.all(w[seen] == 1) and np.all(w[~seen] == 0)
+    np.testing.assert_allclose(np.asarray(vol.colour[i, j])[seen], 0.25, atol=1e-6)
+
+
+def test_weight_saturates_and_average_runs():
+    depth, rgb, T, K = plane_frame(z=2.0)
+    vol = plane_grid(max_weight=2.0)
+    for _ in range(4):
+        vol = integrate(vol, depth, rgb, T, K)
+    vol = integrate(vol, depth + 0.05, rgb, T, K)
+    i, j, z = dense_axis_voxels(vol)
+    k = int(np.argmin(np.abs(z - 2.0)))
+    assert float(vol.weight[i, j, k]) == 2.0
+    # capped weight 2: new value = (2 * old + obs) / 3
+    np.testing.assert_allclose(float(vol.tsdf[i, j, k]), (2 * 0.0 + 0.05 / 0.15) / 3, atol=1e-5)
+
+
+@pytest.mark.parametrize("layout", ["dense", "sparse"])
+def test_same_frame_twice_changes_weight_not_surface(box_clip, layout):
+    d, c, T, K = box_clip["depths"][0], box_clip["rgbs"][0], box_clip["poses"][0], box_clip["K"]
+    if layout == "dense":
+        vol = create_dense((ORIGIN, (4.4, 3.4, 2.9)), VS)
+    else:
+        vol = create_volume(VS, origin=ORIGIN, capacity=1024)
+    once = integrate(vol, d, c, T, K)
+    twice = integrate(once, d, c, T, K)
+    w1, w2 = np.asarray(once.weight), np.asarray(twice.weight)
+    assert w1.max() == 1 and np.all(w2 == 2 * w1)
+    np.testing.assert_allclose(np.asarray(twice.tsdf), np.asarray(once.tsdf), atol=1e-6)
+    m1, m2 = extract_mesh(once), extract_mesh(twice)
+    assert len(m1.faces) > 100 and len(m1.faces) == len(m2.faces)
+    np.testing.assert_allclose(m2.vertices, m1.vertices, atol=1e-5)
+
+
+@pytest.mark.parametrize("bad", [0.0, np.nan, np.inf, -1.0, 50.0])
+def test_invalid_depth_is_ignored(bad):
+    depth, rgb, T, K = plane_frame(z=2.0)
+    vol = plane_grid()
+    ref = integrate(vol, depth, rgb, T, K)
+    bad_depth = depth.copy()
+    bad_depth[:, : depth.shape[1] // 2] = bad  # left half of the image
+    out = integrate(vol, bad_depth, rgb, T, K)
+    assert np.all(np.isfinite(np.asarray(out.tsdf)))
+    x = np.asarray(out.origin)[0] + np.arange(out.tsdf.shape[0]) * VS
+    left, right = x < -0.1, x > 0.1  # voxels seen only by the left / right half
+    assert np.all(np.asarray(out.weight)[left] == 0)
+    np.testing.assert_array_equal(np.asarray(out.weight)[right], np.asarray(ref.weight)[right])
+    all_bad = np.full_like(depth, bad)
+    untouched = integrate(vol, all_bad, rgb, T, K)
+    assert float(untouched.weight.max()) == 0.0
+    assert len(extract_mesh(untouched).faces) == 0
+
+
+def test_out_of_volume_depth_is_ignored():
+    depth, rgb, T, K = plane_frame(z=2.0)
+    dense = integrate(plane_grid(z0=3.0), depth, rgb, T, K)
+    assert float(dense.weight.max()) == 0.0  # the whole grid is behind the wall
+    assert len(extract_mesh(dense).faces) == 0
+    sparse = create_volume(VS, bounds=((-1, -1, 3.0), (1, 1, 4.0)), capacity=1024)
+    sparse = integrate(sparse, depth, rgb, T, K)
+    assert int(sparse.num_blocks) == 0
+    assert len(extract_mesh(sparse).faces) == 0
+    inside = integrate(create_volume(VS, bounds=((-1, -1, 1.0), (1, 1, 3.0)), capacity=1024),
+                       depth, rgb, T, K)
+    assert int(inside.num_blocks) > 0
+
+
+def _sparse_as_dense(sparse, dims):
+    """(global voxel indices [M, 3], tsdf [M], weight [M], colour [M, 3]) of allocated voxels."""
+    n = int(sparse.num_blocks)
+    B = sparse.block_size
+    r = np.arange(B)
+    local = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    g = (np.asarray(sparse.block_coords[:n])[:, None] * B + local).reshape(-1, 3)
+    ok = np.all((g >= 0) & (g < dims), axis=1)
+    take = lambda a, k: np.asarray(a[:n]).reshape((-1,) + k)[ok]
+    return g[ok], take(sparse.tsdf, ()), take(sparse.weight, ()), take(sparse.colour, (3,))
+
+
+def test_block_sparse_equals_dense_on_one_frame(box_clip):
+    d, c, T, K = box_clip["depths"][0], box_clip["rgbs"][0], box_clip["poses"][0], box_clip["K"]
+    dense = integrate(create_dense((ORIGIN, (4.4, 3.4, 2.9)), VS), d, c, T, K)
+    sparse = integrate(create_volume(VS, origin=ORIGIN, capacity=1024), d, c, T, K)
+    dims = np.array(dense.tsdf.shape)
+    g, t, w, col = _sparse_as_dense(sparse, dims)
+    idx = tuple(g.T)
+    np.testing.assert_allclose(t, np.asarray(dense.tsdf)[idx], atol=1e-4)
+    np.testing.assert_array_equal(w, np.asarray(dense.weight)[idx])
+    np.testing.assert_allclose(col, np.asarray(dense.colour)[idx], atol=1e-5)
+    # Near-surface voxels of the dense reference lie in allocated blocks (ray sampling may miss
+    # the odd block corner, as Open3D's does).
+    allocated = np.zeros(dims, bool)
+    allocated[idx] = True
+    band = (np.asarray(dense.weight) > 0) & (np.abs(np.asarray(dense.tsdf)) < 1)
+    assert band.sum() > 1000 and (band & ~allocated).sum() <= 0.002 * band.sum()
+
+
+def test_block_sparse_matches_dense_on_a_clip(box_clip):
+    K = box_clip["K"]
+    dense = create_dense((ORIGIN, (4.4, 3.4, 2.9)), VS)
+    fusion = TSDFFusion(VS, origin=ORIGIN, capacity=1024)
+    for d, c, T in zip(box_clip["depths"], box_clip["rgbs"], box_clip["poses"], strict=True):
+        dense = integrate(dense, d, c, T, K)
+        fusion.integrate(d, c, T, K)
+    g, t, w, _ = _sparse_as_dense(fusion.volume, np.array(dense.tsdf.shape))
+    idx = tuple(g.T)
+    near = (np.abs(t) < 1) & (w > 0)
+    # A block only sees frames that touch it, so free-space (+1) observations from earlier
+    # frames can be missing; near the surface the two agree.
+    close = np.abs(t[near] - np.asarray(dense.tsdf)[idx][near]) < 1e-4
+    assert near.sum() > 10000 and close.mean() > 0.995
+    ms, md = fusion.extract_mesh(), extract_mesh(dense)
+    assert abs(len(ms.faces) - len(md.faces)) <= 0.01 * len(md.faces)
+
+
+def test_functional_integrate_leaves_input_intact(box_clip):
+    d, c, T, K = box_clip["depths"][0], box_clip["rgbs"][0], box_clip["poses"][0], box_clip["K"]
+    vol = create_volume(VS, origin=ORIGIN, capacity=1024)
+    out = integrate(vol, d, c, T, K)
+    assert int(vol.num_blocks) == 0 and float(vol.weight.max()) == 0
+    assert int(out.num_blocks) > 0
+
+
+def test_pool_grows_and_keeps_content(box_clip):
+    d, c, T, K = box_clip["depths"][0], box_clip["rgbs"][0], box_clip["poses"][0], box_clip["K"]
+    big = integrate(create_volume(VS, origin=ORIGIN, capacity=1024), d, c, T, K)
+    small = integrate(create_volume(VS, origin=ORIGIN, capacity=8), d, c, T, K)
+    n = int(big.num_blocks)
+    assert small.capacity >= n > 8 and int(small.num_blocks) == n
+    for a in ("tsdf", "weight", "colour", "block_coords"):
+        np.testing.assert_array_equal(np.asarray(getattr(small, a))[:n],
+                                      np.asarray(getattr(big, a))[:n])
+    grown = grow(big, 2048)
+    assert grown.capacity == 2048 and float(grown.weight[1024:].max()) == 0
+
+
+def test_fusion_driver_matches_functional(box_clip):
+    K = box_clip["K"]
+    vol = create_volume(VS, origin=ORIGIN, capacity=1024)
+    fusion = TSDFFusion(VS, origin=ORIGIN, capacity=1024)
+    for d, c, T in zip(box_clip["depths"][:3], box_clip["rgbs"][:3], box_clip["poses"][:3],
+                       strict=True):
+        vol = integrate(vol, d, c, T, K)
+        fusion.integrate(d, c, T, K)
+    assert fusion.num_blocks == int(vol.num_blocks) == int(fusion.volume.num_blocks)
+    snap = jax.tree.map(jnp.copy, fusion.volume)
+    for a in ("tsdf", "weight", "colour", "block_coords"):
+        np.testing.assert_array_equal(np.asarray(getattr(snap, a)), np.asarray(getattr(vol, a)))
+
+
+def test_uint8_rgb_is_scaled():
+    depth, rgb, T, K = plane_frame(z=2.0)
+    vol = plane_grid()
+    a = integrate(vol, depth, rgb, T, K)
+    b = integrate(vol, depth, np.full(rgb.shape, 64, np.uint8), T, K)
+    np.testing.assert_allclose(np.asarray(b.colour), np.asarray(a.colour) * (64 / 255) / 0.25,
+                               atol=1e-6)
+
+
+BAD_FRAMES = {
+    "depth_rank": (lambda f: dict(f, depth=f["depth"][None]), "depth"),
+    "rgb_shape": (lambda f: dict(f, rgb=f["rgb"][:-1]), "rgb"),
+    "pose_shape": (lambda f: dict(f, T_wc=f["T_wc"][:3]), "T_wc"),
+    "pose_nan": (lambda f: dict(f, T_wc=np.full((4, 4), np.nan)), "T_wc"),
+    "K_shape": (lambda f: dict(f, K=f["K"][:2]), "K"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FRAMES))
+def test_bad_input_raises(case):
+    depth, rgb, T, K = plane_frame()
+    edit, name = BAD_FRAMES[case]
+    frame = edit(dict(depth=depth, rgb=rgb, T_wc=T, K=K))
+    for vol in (create_volume(VS, capacity=8), plane_grid()):
+        with pytest.raises(ValueError, match=name):
+            integrate(vol, **frame)
+    with pytest.raises(ValueError, match=name):
+        TSDFFusion(VS, capacity=8).integrate(**frame)
+
+
+@pytest.mark.parametrize("kwargs", [dict(voxel_size=0.0), dict(truncation=-1.0),
+                                    dict(depth_min=2.0, depth_max=1.0), dict(capacity=0)])
+def test_bad_volume_parameters_raise(kwargs):
+    with pytest.raises(ValueError):
+        create_volume(**{"voxel_size": 0.05, **kwargs})
+
+
+def test_block_map_and_buckets():
+    bm = BlockMap()
+    c = np.array([[0, 0, 0], [-1, 2, 3], [0, 0, 0]])
+    assert list(bm.assign(c)) == [0, 1, 0] and len(bm) == 2
+    assert list(bm.assign(np.array([[5, -5, 5], [-1, 2, 3]]))) == [2, 1]
+    assert len(set(pack(np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0]])))) == 4
+    sizes = [bucket(n) for n in range(1, 5000, 7)]
+    assert all(s >= n for s, n in zip(sizes, range(1, 5000, 7), strict=True))
+    assert len(set(sizes)) < 20 and all(s % 16 == 0 for s in sizes)
+
+
+def test_bounds_from_frames(box_clip):
+    lo, hi = bounds_from_frames(box_clip["depths"], box_clip["poses"], box_clip["K"], margin=0.0)
+    room_lo, room_hi = (np.array(b) for b in box_clip["scene"].room)
+    assert np.all(np.array(lo) >= room_lo - 1e-3) and np.all(np.array(hi) <= room_hi + 1e-3)
+    assert np.all(np.array(hi) - np.array(lo) > 1.5)
