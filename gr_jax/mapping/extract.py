@@ -71,6 +71,10 @@ def _to_mesh(parts, origin: np.ndarray, voxel_size: float) -> trimesh.Trimesh:
     key = np.round(verts * _MERGE_SCALE).astype(np.int64)
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     faces = inverse.reshape(-1)[faces]
+    # A vertex exactly on a voxel (TSDF == 0) is shared by several edges; merging makes the
+    # triangles around it degenerate, as skimage itself drops them within one chunk.
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+                  & (faces[:, 0] != faces[:, 2])]
     verts, cols = verts[first], cols[first]
     rgba = np.concatenate([np.clip(cols * 255.0 + 0.5, 0, 255), np.full((len(cols), 1), 255)], 1)
     world = np.asarray(origin, np.float64) + verts * voxel_size
@@ -110,13 +114,13 @@ def _chunks_sparse(volume: TSDFVolume, chunk_blocks: int):
 
 def extract_mesh(volume: TSDFVolume | DenseTSDF, *, chunk_blocks: int = 16) -> trimesh.Trimesh:
     """Zero-level mesh of the volume with vertex colours; an empty volume gives an empty mesh."""
+    if not isinstance(volume, TSDFVolume | DenseTSDF):
+        raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
     origin = np.asarray(volume.origin, np.float64)
     if isinstance(volume, DenseTSDF):
         part = _march(np.asarray(volume.tsdf), np.asarray(volume.weight),
                       np.asarray(volume.colour), np.zeros(3))
         return _to_mesh([part], origin, volume.voxel_size)
-    if not isinstance(volume, TSDFVolume):
-        raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
     if chunk_blocks < 1:
         raise ValueError(f"chunk_blocks: must be >= 1, got {chunk_blocks}")
     return _to_mesh(_chunks_sparse(volume, chunk_blocks), origin, volume.voxel_size)

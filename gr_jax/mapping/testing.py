@@ -51,10 +51,14 @@ def render(scene: BoxRoom, K, T_wc, width: int, height: int) -> tuple[np.ndarray
         t_in, t_out = _slabs(o, d, box)
         hit = (t_in <= t_out) & (t_in > 0)
         t = np.where(hit, np.minimum(t, t_in), t)
-    p = o + d * t[..., None]
-    rgb = 0.5 + 0.4 * np.sin(np.stack([3.0 * p[..., 0] + 1.0, 2.0 * p[..., 1] + 2.0,
-                                       4.0 * p[..., 2] + 0.5], -1))
+    rgb = colour_at(o + d * t[..., None])
     return t.astype(np.float32), rgb.astype(np.float32)
+
+
+def colour_at(p: np.ndarray) -> np.ndarray:
+    """Scene colour [..., 3] in [0, 1] at world points p [..., 3]."""
+    return 0.5 + 0.4 * np.sin(np.stack([3.0 * p[..., 0] + 1.0, 2.0 * p[..., 1] + 2.0,
+                                        4.0 * p[..., 2] + 0.5], -1))
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
