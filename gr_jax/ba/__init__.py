@@ -1,0 +1,13 @@
+"""Bundle adjustment: problem pytree, robust reprojection residuals, sparse LM with a Schur
+complement (full and points-only) and motion-only BA for tracking."""
+
+from gr_jax.ba.config import BAConfig
+from gr_jax.ba.lm import REASONS, SolveInfo
+from gr_jax.ba.motion_only import motion_chi2, motion_only, pad_observations
+from gr_jax.ba.problem import BAProblem, bucket_size, make_problem, problem_sizes
+from gr_jax.ba.solver import solve, solve_points
+
+__all__ = [
+    "REASONS", "BAConfig", "BAProblem", "SolveInfo", "bucket_size", "make_problem",
+    "motion_chi2", "motion_only", "pad_observations", "problem_sizes", "solve", "solve_points",
+]

@@ -1,0 +1,110 @@
+"""Motion-only BA: one camera pose against fixed world points (tracking, every frame)."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from gr_jax._checks import check_trailing
+from gr_jax.ba import residuals as res
+from gr_jax.ba.config import DEFAULT_CONFIG, BAConfig
+from gr_jax.ba.lm import SolveInfo, levenberg_marquardt
+from gr_jax.ba.problem import bucket_size
+from gr_jax.ba.robust import robust_cost
+from gr_jax.ba.schur import damp
+from gr_jax.ba.solver import rmse_px
+
+
+def _terms(T_wc, points, uv, K, depth, bf, config):
+    R_cw, t_cw = res.camera_from_world(T_wc)
+    use_depth = depth is not None and config.depth_weight > 0
+    return (R_cw, t_cw, points, uv, K, depth if use_depth else None, bf if use_depth else None,
+            config.min_depth)
+
+
+def _information(T_wc, points, weight, mask, depth, config):
+    R_cw, t_cw = res.camera_from_world(T_wc)
+    z = points @ R_cw[2] + t_cw[2]
+    valid = mask & (weight > 0) & (z > config.min_depth)
+    w = jnp.where(valid, weight, 0.0)
+    rows = [w, w]
+    if depth is not None and config.depth_weight > 0:
+        rows.append(w * (depth > 0) * config.depth_weight)
+    return valid, jnp.stack(rows, -1)
+
+
+def motion_chi2(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
+                weight: jax.Array | None = None, depth: jax.Array | None = None,
+                bf: jax.Array | None = None, config: BAConfig = DEFAULT_CONFIG) -> jax.Array:
+    """[O] whitened squared error info * |r|^2 of each observation (for inlier tests)."""
+    w = jnp.ones(uv.shape[:1], uv.dtype) if weight is None else weight
+    d = None if depth is None else jnp.where(depth > 0, depth, 0.0)
+    r = res.residuals(*_terms(T_wc, points, uv, K, d, bf, config))
+    info = jnp.stack([w, w] + ([w * (d > 0) * config.depth_weight] if r.shape[-1] == 3
+                               else []), -1)
+    return jnp.sum(info * r * r, -1)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
+                weight: jax.Array | None = None, mask: jax.Array | None = None,
+                depth: jax.Array | None = None, bf: jax.Array | None = None,
+                config: BAConfig = DEFAULT_CONFIG) -> tuple[jax.Array, SolveInfo]:
+    """Refine T_wc [4, 4] from world points [O, 3] seen at uv [O, 2] with K [3, 3].
+
+    weight: [O] information; mask: [O] bool (padding); depth: [O] z-depth prior (virtual
+    right point, with bf). Observations behind the camera at the start are masked.
+    """
+    check_trailing("T_wc", T_wc, (4, 4))
+    check_trailing("points", points, (3,))
+    check_trailing("uv", uv, (2,))
+    check_trailing("K", K, (3, 3))
+    O = uv.shape[0]
+    for name, a in (("points", points), ("weight", weight), ("mask", mask), ("depth", depth)):
+        if a is not None and a.shape[0] != O:
+            raise ValueError(f"{name}: expected {O} observations, got shape {a.shape}")
+    weight = jnp.ones(O, uv.dtype) if weight is None else weight
+    mask = jnp.ones(O, bool) if mask is None else mask
+    if depth is not None:
+        depth = jnp.where(jnp.isfinite(depth) & (depth > 0), depth, 0.0)
+    valid, info = _information(T_wc, points, weight, mask, depth, config)
+    live = info > 0
+    jac = res.analytic_jacobians if config.jacobian == "analytic" else res.autodiff_jacobians
+
+    def cost_fn(T):
+        r = res.residuals(*_terms(T, points, uv, K, depth, bf, config))
+        return robust_cost(jnp.where(live, r, 0.0), info, config)[0]
+
+    def linearize(T):
+        r, J, _ = jac(*_terms(T, points, uv, K, depth, bf, config))
+        r = jnp.where(live, r, 0.0)
+        w = robust_cost(r, info, config)[1]
+        wJ = J * w[..., None]
+        H = jnp.einsum("ori,orj->ij", wJ, J)
+        g = jnp.einsum("ori,or->i", wJ, r)
+        return (H, g), jnp.max(jnp.abs(g))
+
+    def solve_damped(system, lam):
+        H, g = system
+        active = jnp.trace(H) > 0
+        Hd, D = damp(H[None], lam, active[None], config)
+        step = jnp.where(active, jnp.linalg.solve(Hd[0], -g), 0.0)
+        return step, 0.5 * (-jnp.sum(g * step) + lam * jnp.sum(D[0] * step * step))
+
+    T, trace, it, cost0, cost, reason = levenberg_marquardt(
+        T_wc, linearize, solve_damped, res.retract, cost_fn, config)
+    r = res.residuals(*_terms(T, points, uv, K, depth, bf, config))
+    return T, SolveInfo(trace, it, cost0, cost, rmse_px(r, valid), reason, jnp.sum(valid))
+
+
+def pad_observations(points, uv, weight=None, depth=None, minimum: int = 64):
+    """Pad [O] observation arrays to bucket_size(O) -> (points, uv, weight, mask, depth)."""
+    O = uv.shape[0]
+    n = bucket_size(O, minimum)
+    pad = lambda a, fill=0.0: jnp.concatenate(
+        [jnp.asarray(a), jnp.full((n - O,) + jnp.shape(a)[1:], fill, jnp.asarray(a).dtype)])
+    w = jnp.ones(O, jnp.asarray(uv).dtype) if weight is None else weight
+    mask = pad(jnp.ones(O, bool), False)
+    return (pad(points), pad(uv), pad(w), mask, None if depth is None else pad(depth))
