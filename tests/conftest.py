@@ -72,3 +72,9 @@ def plane_snippet(intr):
     T_src_tgt = np.stack([np.linalg.inv(T) @ T_w_tgt for T in poses]).astype(np.float32)
     return dict(rgb_t=rgb_t, d_t=d_t, rgb_s=np.stack([v[0] for v in views]),
                 d_s=np.stack([v[1] for v in views]), T_src_tgt=T_src_tgt)
+
+
+@pytest.fixture(scope="session")
+def plane_tools():
+    """The analytic plane helpers, for tests that build their own views."""
+    return look_pose, render_plane

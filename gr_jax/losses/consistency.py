@@ -18,9 +18,15 @@ def consistency_errors(depth, source_depths, T_src_tgt, K):
     return jax.vmap(one, in_axes=(1, 1), out_axes=1)(source_depths, T_src_tgt)
 
 
-def depth_consistency_loss(depth, source_depths, T_src_tgt, K, reduce: str = "min") -> jax.Array:
-    """reduce='min' is the paper's per-pixel minimum (Eq. 6); 'mean' averages the sources."""
+def depth_consistency_loss(depth, source_depths, T_src_tgt, K, reduce: str = "min",
+                           source_mask: jax.Array | None = None) -> jax.Array:
+    """reduce='min' is the paper's per-pixel minimum (Eq. 6); 'mean' averages the sources.
+
+    source_mask [B, S]: False marks padding sources.
+    """
     err, valid = consistency_errors(depth, source_depths, T_src_tgt, K)
+    if source_mask is not None:
+        valid = valid & source_mask[:, :, None, None]
     if reduce == "min":
         return masked_mean(jnp.min(jnp.where(valid, err, BIG), axis=1), jnp.any(valid, axis=1))
     if reduce == "mean":

@@ -36,16 +36,21 @@ def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def photometric_loss(target, sources, depth, T_src_tgt, K, alpha: float = 0.85,
-                     automask: bool = False) -> jax.Array:
+                     automask: bool = False, source_mask: jax.Array | None = None) -> jax.Array:
     """Mean over pixels of min_j pe(I_i, I_{j->i}); pixels with no valid source are left out.
 
     automask (Monodepth2): pixels where an unwarped source already matches better than every
     warped one (static scene, object moving with the camera) are left out too.
+    source_mask [B, S]: False marks padding sources (a snippet with fewer real sources).
     """
     pe, valid = warped_errors(target, sources, depth, T_src_tgt, K, alpha)
+    if source_mask is not None:
+        valid = valid & source_mask[:, :, None, None]
     best = jnp.min(jnp.where(valid, pe, BIG), axis=1)
     keep = jnp.any(valid, axis=1)
     if automask:
         identity = jax.vmap(lambda s: photometric_error(s, target, alpha), 1, 1)(sources)
+        if source_mask is not None:
+            identity = jnp.where(source_mask[:, :, None, None], identity, BIG)
         keep = keep & (best < jnp.min(identity, axis=1))
     return masked_mean(best, keep)

@@ -28,7 +28,8 @@ class LossInputs:
 
     target [B, H, W, 3]; sources [B, S, H, W, 3]; depth [B, H, W] (of the target);
     source_depths [B, S, H, W]; T_src_tgt [B, S, 4, 4]; K [3, 3];
-    mp_uv [B, N, 2]; mp_depth [B, N]; mp_mask [B, N] (padding False).
+    mp_uv [B, N, 2]; mp_depth [B, N]; mp_mask [B, N] (padding False);
+    source_mask [B, S] or None (False marks padding sources).
     """
 
     target: jax.Array
@@ -40,6 +41,7 @@ class LossInputs:
     mp_uv: jax.Array
     mp_depth: jax.Array
     mp_mask: jax.Array
+    source_mask: jax.Array | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +80,7 @@ def register_loss(name: str) -> Callable[[LossFn], LossFn]:
 @register_loss("photometric")
 def _photometric(x: LossInputs, cfg: LossConfig) -> jax.Array:
     return photometric_loss(x.target, x.sources, x.depth, x.T_src_tgt, x.K, cfg.alpha,
-                            cfg.automask)
+                            cfg.automask, x.source_mask)
 
 
 @register_loss("smoothness")
@@ -94,7 +96,7 @@ def _map_point(x: LossInputs, cfg: LossConfig) -> jax.Array:
 @register_loss("consistency")
 def _consistency(x: LossInputs, cfg: LossConfig) -> jax.Array:
     return depth_consistency_loss(x.depth, x.source_depths, x.T_src_tgt, x.K,
-                                  cfg.consistency_reduce)
+                                  cfg.consistency_reduce, x.source_mask)
 
 
 def total_loss(inputs: LossInputs, cfg: LossConfig) -> tuple[jax.Array, dict[str, jax.Array]]:

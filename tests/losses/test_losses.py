@@ -116,3 +116,21 @@ def test_map_point_loss_hand_computed():
     d = jnp.array([[1.5, 3.0, 100.0]])
     m = jnp.array([[True, True, False]])
     np.testing.assert_allclose(map_point_loss(depth, uv, d, m), 0.75)
+
+
+def test_padding_sources_are_ignored(intr, plane_snippet):
+    x = _inputs(intr, plane_snippet, depth_scale=1.2)
+    one = dataclasses.replace(x, sources=x.sources[:, :1], source_depths=x.source_depths[:, :1],
+                              T_src_tgt=x.T_src_tgt[:, :1])
+    # second source replaced by the target itself (identity pose) but masked as padding
+    padded = dataclasses.replace(
+        one,
+        sources=jnp.concatenate([one.sources, x.target[:, None]], 1),
+        source_depths=jnp.concatenate([one.source_depths, x.depth[:, None]], 1),
+        T_src_tgt=jnp.concatenate([one.T_src_tgt, jnp.eye(4)[None, None]], 1),
+        source_mask=jnp.array([[True, False]]),
+    )
+    cfg = LossConfig(automask=True)
+    a, ta = total_loss(one, cfg)
+    b, tb = total_loss(padded, cfg)
+    np.testing.assert_allclose(float(a), float(b), rtol=1e-6)
