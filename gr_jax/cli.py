@@ -7,7 +7,9 @@ import importlib
 import sys
 
 # Modules with `register(subparsers)`; a subcommand exists only once its module works.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = (
+    "gr_jax.refine.commands",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -299,11 +299,17 @@ def remap(img: np.ndarray, maps: tuple[np.ndarray, np.ndarray], nearest: bool = 
 
 def open_sequence(path, **kwargs) -> Sequence:
     """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
-    (color/ + pose/). kwargs go to the reader."""
+    (color/ + pose/); or `synthetic:<split>/<name>` for the built-in benchmark. kwargs go to
+    the reader (`load_sequence` for synthetic: width, height, num_frames)."""
     from gr_jax.data.euroc import read_euroc
     from gr_jax.data.scannet import read_scannet
     from gr_jax.data.tum import read_tum
 
+    if str(path).startswith("synthetic:"):
+        from gr_jax.data.synthetic import load_sequence
+
+        split, _, name = str(path)[len("synthetic:"):].partition("/")
+        return load_sequence(split, name, **kwargs)
     p = Path(path)
     if not p.is_dir():
         raise FileNotFoundError(f"open_sequence: {p} is not a directory")

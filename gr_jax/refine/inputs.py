@@ -13,11 +13,13 @@ import dataclasses
 from collections.abc import Iterator
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 
 from gr_jax.config import OracleConfig
 from gr_jax.data.sequence import Sequence
 from gr_jax.geometry.camera import Intrinsics, rescale
+from gr_jax.geometry.image import resize
 
 
 @dataclasses.dataclass
@@ -54,13 +56,11 @@ def _scale_uv(uv: np.ndarray, src: Intrinsics, dst: Intrinsics) -> np.ndarray:
 
 
 def network_image(rgb: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
-    """Resize one RGB frame to the network's (h, w) with area averaging (host, OpenCV)."""
-    import cv2
-
+    """Resize one RGB frame to the network's (h, w), as `DepthModel.predict` does."""
     h, w = size_hw
     if rgb.shape[:2] == (h, w):
         return np.asarray(rgb, np.float32)
-    return cv2.resize(np.asarray(rgb, np.float32), (w, h), interpolation=cv2.INTER_AREA)
+    return np.asarray(resize(jnp.asarray(rgb, jnp.float32)[None], (w, h))[0][0])
 
 
 def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | None = None,

@@ -80,6 +80,6 @@ class OnlineRefiner:
                 self._steps(snippet, self.cfg.frame_steps, "frame")
         return self.infer(frame.image[None])[0]
 
-    def infer(self, images: np.ndarray) -> np.ndarray:
-        """Depth [B, h, w] of images [B, h, w, 3] at network resolution, current parameters."""
-        return np.asarray(self._infer(self.state.params, images))
+    def infer(self, images: np.ndarray, params=None) -> np.ndarray:
+        """Depth [B, h, w] of images [B, h, w, 3] at network resolution (current params)."""
+        return np.asarray(self._infer(self.state.params if params is None else params, images))
