@@ -7,7 +7,7 @@ The two verbs: `integrate(volume, depth, rgb, T_wc, K) -> volume` and `extract_m
 from gr_jax.mapping.blocks import BlockMap, allocate, touched_blocks
 from gr_jax.mapping.extract import extract_mesh, save_mesh
 from gr_jax.mapping.fusion import TSDFFusion
-from gr_jax.mapping.integrate import integrate, integrate_blocks
+from gr_jax.mapping.integration import integrate, integrate_blocks
 from gr_jax.mapping.volume import (
     DenseTSDF,
     TSDFVolume,

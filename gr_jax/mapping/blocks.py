@@ -28,15 +28,13 @@ def _ray_samples(truncation: float, block_extent: float) -> int:
     return max(3, math.ceil(2 * truncation / (0.5 * block_extent)) + 1)
 
 
-@functools.partial(jax.jit, static_argnames=("voxel_size", "block_size", "truncation",
-                                             "depth_min", "depth_max", "stride"))
-def _touch_kernel(depth, T_wc, K, origin, cam_block, *, voxel_size, block_size, truncation,
+@functools.partial(jax.jit, static_argnames=("origin", "voxel_size", "block_size",
+                                             "truncation", "depth_min", "depth_max", "stride"))
+def _touch_kernel(depth, T_wc, K, cam_block, *, origin, voxel_size, block_size, truncation,
                   depth_min, depth_max, stride):
-    """[H', W', n] int32 block keys of the ray samples (-1 = none or a repeat of a neighbour).
+    """[H', W', n] int32 block keys of the ray samples (-1 = none).
 
-    Keys pack the block coordinate relative to cam_block in 10 bits per axis. A key equal to
-    the one left of it, above it, or one sample nearer is dropped, which removes most repeats
-    with elementwise work only.
+    Keys pack the block coordinate relative to cam_block in 10 bits per axis.
     """
     depth = depth[::stride, ::stride]
     H, W = depth.shape
@@ -51,7 +49,7 @@ def _touch_kernel(depth, T_wc, K, origin, cam_block, *, voxel_size, block_size, 
     # Block b holds voxel centres b*B .. b*B+B-1, i.e. world [(b*B - 0.5), (b*B + B - 0.5)) * vs.
     extent = voxel_size * block_size
     R = T_wc[:3, :3] / extent
-    t = (T_wc[:3, 3] - origin) / extent + 0.5 / block_size
+    t = (T_wc[:3, 3] - jnp.asarray(origin, jnp.float32)) / extent + 0.5 / block_size
     valid = ok[..., None] & (z > 0)
     key = jnp.zeros(z.shape, jnp.int32)
     for i in range(3):
@@ -59,7 +57,15 @@ def _touch_kernel(depth, T_wc, K, origin, cam_block, *, voxel_size, block_size, 
         rel = b - cam_block[i] + _HALF
         valid &= (rel >= 0) & (rel < (1 << _BITS))
         key = key | (rel << ((2 - i) * _BITS))
-    key = jnp.where(valid, key, -1)
+    return jnp.where(valid, key, -1)
+
+
+@jax.jit
+def _drop_repeats(key):
+    """Keys [H, W, n] with those equal to the key left, above or one sample nearer set to -1.
+
+    A separate jit so XLA materialises the keys instead of recomputing them per neighbour.
+    """
     left = jnp.pad(key, ((0, 0), (1, 0), (0, 0)), constant_values=-2)[:, :-1]
     up = jnp.pad(key, ((1, 0), (0, 0), (0, 0)), constant_values=-2)[:-1]
     near = jnp.pad(key, ((0, 0), (0, 0), (1, 0)), constant_values=-2)[..., :-1]
@@ -75,12 +81,12 @@ def camera_block(T_wc, origin, voxel_size: float, block_size: int) -> np.ndarray
 def touched_blocks(volume: TSDFVolume, depth, T_wc, K, stride: int = 1) -> np.ndarray:
     """Unique block coordinates [M, 3] int64 touched by depth [H, W] (every stride-th pixel)."""
     cam = camera_block(T_wc, volume.origin, volume.voxel_size, volume.block_size)
-    keys = np.asarray(_touch_kernel(
+    keys = np.asarray(_drop_repeats(_touch_kernel(
         jnp.asarray(depth, jnp.float32), jnp.asarray(T_wc, jnp.float32),
-        jnp.asarray(K, jnp.float32), volume.origin, jnp.asarray(cam, jnp.int32),
+        jnp.asarray(K, jnp.float32), jnp.asarray(cam, jnp.int32), origin=volume.origin,
         voxel_size=volume.voxel_size, block_size=volume.block_size,
         truncation=volume.truncation, depth_min=volume.depth_min, depth_max=volume.depth_max,
-        stride=stride))
+        stride=stride)))
     keys = np.unique(keys[keys >= 0]).astype(np.int64)
     mask = (1 << _BITS) - 1
     rel = np.stack([keys >> (2 * _BITS), (keys >> _BITS) & mask, keys & mask], -1)

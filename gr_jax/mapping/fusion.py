@@ -6,7 +6,7 @@ import trimesh
 
 from gr_jax.mapping.blocks import BlockMap, allocate
 from gr_jax.mapping.extract import extract_mesh
-from gr_jax.mapping.integrate import as_frame, integrate_blocks_donated
+from gr_jax.mapping.integration import as_frame, integrate_blocks
 from gr_jax.mapping.volume import TSDFVolume, create_volume
 
 
@@ -32,8 +32,8 @@ class TSDFFusion:
         depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
         self.volume, slots, coords, count = allocate(self.volume, self.block_map, depth, T_wc, K,
                                                      self.touch_stride)
-        self.volume = integrate_blocks_donated(self.volume, depth, rgb, T_wc, K, slots, coords,
-                                               count)
+        self.volume = integrate_blocks(self.volume, depth, rgb, T_wc, K, slots, coords, count,
+                                       donate=True)
         self.frames += 1
 
     def extract_mesh(self, **kwargs) -> trimesh.Trimesh:

@@ -9,6 +9,7 @@ into a running average; the weight saturates at max_weight. Everything else is l
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -17,6 +18,7 @@ import numpy as np
 from gr_jax._checks import check_same, check_trailing
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses import invert
+from gr_jax.mapping.blocks import BlockMap, allocate
 from gr_jax.mapping.volume import DenseTSDF, TSDFVolume
 
 EPS_Z = 1e-6
@@ -30,18 +32,26 @@ def _frame_table(depth, rgb, depth_min: float, depth_max: float) -> jax.Array:
     return jnp.concatenate([rows, jnp.zeros((1, 4), rows.dtype)])
 
 
-def _update_voxels(p_cam, tsdf, weight, colour, table, shape, K, truncation, max_weight):
-    """Update voxels at camera points p_cam [..., 3] from the frame table of image shape (H, W)."""
+def _project(g, origin, voxel_size: float, T_wc, K, shape):
+    """(pix [...] int32 nearest pixel or H*W when unseen, z [...]) of voxel indices g [..., 3]."""
     H, W = shape
-    z = p_cam[..., 2]
+    T_cw = invert(T_wc)
+    R, t = T_cw[:3, :3], T_cw[:3, 3]
+    A = R * voxel_size
+    c = R @ jnp.asarray(origin, jnp.float32) + t
+    p = g[..., 0:1] * A[:, 0] + g[..., 1:2] * A[:, 1] + g[..., 2:3] * A[:, 2] + c
+    z = p[..., 2]
     in_front = z > EPS_Z
     z_safe = jnp.where(in_front, z, 1.0)
-    u = jnp.floor(K[0, 0] * p_cam[..., 0] / z_safe + K[0, 2] + 0.5)
-    v = jnp.floor(K[1, 1] * p_cam[..., 1] / z_safe + K[1, 2] + 0.5)
+    u = jnp.floor(K[0, 0] * p[..., 0] / z_safe + K[0, 2] + 0.5)
+    v = jnp.floor(K[1, 1] * p[..., 1] / z_safe + K[1, 2] + 0.5)
     inside = in_front & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
     pix = jnp.where(inside, v.astype(jnp.int32) * W + u.astype(jnp.int32), H * W)
-    # Materialise (z, pix) once: otherwise XLA re-derives the projection in every consumer.
-    z, pix = jax.lax.optimization_barrier((z, pix))
+    return pix, z
+
+
+def _update(tsdf, weight, colour, table, pix, z, truncation: float, max_weight: float):
+    """Running-average update of voxels (tsdf, weight [...], colour [..., 3]) from their pixels."""
     # pix is in range by construction; skipping the bounds handling makes the gather ~3x cheaper.
     obs = table.at[pix].get(mode="promise_in_bounds")
     d = obs[..., 0]
@@ -55,24 +65,20 @@ def _update_voxels(p_cam, tsdf, weight, colour, table, shape, K, truncation, max
     return new_tsdf, new_weight, new_colour
 
 
-def _voxels_to_camera(g, origin, voxel_size, T_wc):
-    """Camera coordinates [..., 3] of the voxel centres with global indices g [..., 3] (float)."""
-    T_cw = invert(T_wc)
-    R, t = T_cw[:3, :3], T_cw[:3, 3]
-    A = R * voxel_size
-    c = R @ origin + t
-    return g[..., 0:1] * A[:, 0] + g[..., 1:2] * A[:, 1] + g[..., 2:3] * A[:, 2] + c
+# Projection and update are separate jits on purpose: fused, XLA re-derives the projection
+# for every gathered channel and consumer, which made one frame ~4x slower on CPU.
+@functools.partial(jax.jit, static_argnames=("origin", "voxel_size", "depth_min", "depth_max"))
+def _project_dense(depth, rgb, T_wc, K, dims_like, *, origin, voxel_size, depth_min, depth_max):
+    axes = [jnp.arange(n, dtype=jnp.float32) for n in dims_like.shape]
+    g = jnp.stack(jnp.meshgrid(*axes, indexing="ij"), -1)
+    pix, z = _project(g, origin, voxel_size, T_wc, K, depth.shape)
+    return _frame_table(depth, rgb, depth_min, depth_max), pix, z
 
 
 @jax.jit
-def _integrate_dense(volume: DenseTSDF, depth, rgb, T_wc, K) -> DenseTSDF:
-    table = _frame_table(depth, rgb, volume.depth_min, volume.depth_max)
-    axes = [jnp.arange(n, dtype=jnp.float32) for n in volume.tsdf.shape]
-    g = jnp.stack(jnp.meshgrid(*axes, indexing="ij"), -1)
-    p_cam = _voxels_to_camera(g, volume.origin, volume.voxel_size, T_wc)
-    tsdf, weight, colour = _update_voxels(p_cam, volume.tsdf, volume.weight, volume.colour,
-                                          table, depth.shape, K, volume.truncation,
-                                          volume.max_weight)
+def _fuse_dense(volume: DenseTSDF, table, pix, z) -> DenseTSDF:
+    tsdf, weight, colour = _update(volume.tsdf, volume.weight, volume.colour, table, pix, z,
+                                   volume.truncation, volume.max_weight)
     return dataclasses.replace(volume, tsdf=tsdf, weight=weight, colour=colour)
 
 
@@ -83,16 +89,19 @@ def _local_offsets(block_size: int) -> np.ndarray:
     return g.reshape(-1, 3)
 
 
-def _integrate_blocks_impl(volume: TSDFVolume, depth, rgb, T_wc, K, slots, coords,
-                           count) -> TSDFVolume:
-    table = _frame_table(depth, rgb, volume.depth_min, volume.depth_max)
-    local = jnp.asarray(_local_offsets(volume.block_size))
-    g = coords.astype(jnp.float32)[:, None, :] * volume.block_size + local
-    p_cam = _voxels_to_camera(g, volume.origin, volume.voxel_size, T_wc)
+@functools.partial(jax.jit, static_argnames=("origin", "voxel_size", "block_size", "depth_min",
+                                             "depth_max"))
+def _project_blocks(depth, rgb, T_wc, K, coords, *, origin, voxel_size, block_size, depth_min,
+                    depth_max):
+    g = coords.astype(jnp.float32)[:, None, :] * block_size + _local_offsets(block_size)
+    pix, z = _project(g, origin, voxel_size, T_wc, K, depth.shape)
+    return _frame_table(depth, rgb, depth_min, depth_max), pix, z
+
+
+def _fuse_blocks_impl(volume: TSDFVolume, table, pix, z, slots, coords, count) -> TSDFVolume:
     take = lambda a: a.at[slots].get(mode="fill", fill_value=0)
-    tsdf, weight, colour = _update_voxels(p_cam, take(volume.tsdf), take(volume.weight),
-                                          take(volume.colour), table, depth.shape, K,
-                                          volume.truncation, volume.max_weight)
+    tsdf, weight, colour = _update(take(volume.tsdf), take(volume.weight), take(volume.colour),
+                                   table, pix, z, volume.truncation, volume.max_weight)
     put = lambda a, x: a.at[slots].set(x, mode="drop")
     return dataclasses.replace(
         volume, tsdf=put(volume.tsdf, tsdf), weight=put(volume.weight, weight),
@@ -100,11 +109,22 @@ def _integrate_blocks_impl(volume: TSDFVolume, depth, rgb, T_wc, K, slots, coord
         num_blocks=jnp.maximum(volume.num_blocks, count))
 
 
-integrate_blocks = jax.jit(_integrate_blocks_impl)
-"""Jitted block update: slots [P] int32 (pad = capacity, dropped), coords [P, 3], count []."""
+_fuse_blocks = jax.jit(_fuse_blocks_impl)
+_fuse_blocks_donated = jax.jit(_fuse_blocks_impl, donate_argnums=0)
 
-integrate_blocks_donated = jax.jit(_integrate_blocks_impl, donate_argnums=0)
-"""`integrate_blocks` updating the pool in place (the input volume is consumed)."""
+
+def integrate_blocks(volume: TSDFVolume, depth, rgb, T_wc, K, slots, coords, count, *,
+                     donate: bool = False) -> TSDFVolume:
+    """Update the blocks slots [P] (pad = capacity, dropped) at coords [P, 3] from one frame.
+
+    count: blocks in use after allocation. Two jitted kernels; with donate=True the pool is
+    updated in place and the input volume is consumed.
+    """
+    table, pix, z = _project_blocks(depth, rgb, T_wc, K, coords, origin=volume.origin,
+                                    voxel_size=volume.voxel_size, block_size=volume.block_size,
+                                    depth_min=volume.depth_min, depth_max=volume.depth_max)
+    fuse = _fuse_blocks_donated if donate else _fuse_blocks
+    return fuse(volume, table, pix, z, slots, coords, count)
 
 
 def check_frame(depth, rgb, T_wc, K) -> tuple[int, int]:
@@ -147,11 +167,12 @@ def integrate(volume: TSDFVolume | DenseTSDF, depth, rgb, T_wc, K) -> TSDFVolume
     """
     depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
     if isinstance(volume, DenseTSDF):
-        return _integrate_dense(volume, depth, rgb, T_wc, K)
+        table, pix, z = _project_dense(depth, rgb, T_wc, K, volume.weight, origin=volume.origin,
+                                       voxel_size=volume.voxel_size, depth_min=volume.depth_min,
+                                       depth_max=volume.depth_max)
+        return _fuse_dense(volume, table, pix, z)
     if not isinstance(volume, TSDFVolume):
         raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
-    from gr_jax.mapping.blocks import BlockMap, allocate
-
     block_map = BlockMap.from_volume(volume)
     volume, slots, coords, count = allocate(volume, block_map, depth, T_wc, K)
     return integrate_blocks(volume, depth, rgb, T_wc, K, slots, coords, count)

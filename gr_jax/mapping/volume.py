@@ -28,8 +28,9 @@ class TSDFVolume:
     """Block-sparse TSDF: a pool of blocks, each `block_size^3` voxels flattened x-major.
 
     tsdf, weight: [C, B^3]; colour: [C, B^3, 3] in [0, 1]; block_coords: [C, 3] int32;
-    num_blocks: [] int32; origin: [3]. Static: voxel_size, truncation (metres), max_weight,
-    depth_min/depth_max (metres), block_size, bounds (None = unbounded, else world min/max).
+    num_blocks: [] int32. Static: origin (x, y, z), voxel_size, truncation (metres),
+    max_weight, depth_min/depth_max (metres), block_size, bounds (None = unbounded, else world
+    (min, max)). Static origin keeps the host-side allocation free of device round trips.
     """
 
     tsdf: jax.Array
@@ -37,7 +38,7 @@ class TSDFVolume:
     colour: jax.Array
     block_coords: jax.Array
     num_blocks: jax.Array
-    origin: jax.Array
+    origin: tuple[float, float, float] = dataclasses.field(metadata=_static)
     voxel_size: float = dataclasses.field(metadata=_static)
     truncation: float = dataclasses.field(metadata=_static)
     max_weight: float = dataclasses.field(metadata=_static)
@@ -55,12 +56,12 @@ class TSDFVolume:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class DenseTSDF:
-    """Dense reference TSDF over a box: tsdf, weight [X, Y, Z]; colour [X, Y, Z, 3]; origin [3]."""
+    """Dense reference TSDF over a box: tsdf, weight [X, Y, Z]; colour [X, Y, Z, 3]."""
 
     tsdf: jax.Array
     weight: jax.Array
     colour: jax.Array
-    origin: jax.Array
+    origin: tuple[float, float, float] = dataclasses.field(metadata=_static)
     voxel_size: float = dataclasses.field(metadata=_static)
     truncation: float = dataclasses.field(metadata=_static)
     max_weight: float = dataclasses.field(metadata=_static)
@@ -80,6 +81,13 @@ def _check_params(voxel_size: float, truncation: float | None, max_weight: float
     if not 0 <= depth_min < depth_max:
         raise ValueError(f"depth_min/depth_max: need 0 <= min < max, got {depth_min}, {depth_max}")
     return trunc
+
+
+def _as_origin(origin) -> tuple[float, float, float]:
+    o = np.asarray(origin, np.float64)
+    if o.shape != (3,) or not np.all(np.isfinite(o)):
+        raise ValueError(f"origin: expected 3 finite numbers, got {origin}")
+    return tuple(float(x) for x in o)
 
 
 def _check_bounds(bounds) -> Bounds:
@@ -104,7 +112,7 @@ def create_volume(voxel_size: float = 0.02, truncation: float | None = None, *,
         colour=jnp.zeros((capacity, nv, 3), jnp.float32),
         block_coords=jnp.zeros((capacity, 3), jnp.int32),
         num_blocks=jnp.zeros((), jnp.int32),
-        origin=jnp.asarray(origin, jnp.float32).reshape(3),
+        origin=_as_origin(origin),
         voxel_size=float(voxel_size), truncation=trunc, max_weight=float(max_weight),
         depth_min=float(depth_min), depth_max=float(depth_max), block_size=int(block_size),
         bounds=None if bounds is None else _check_bounds(bounds),
@@ -131,7 +139,7 @@ def create_dense(bounds, voxel_size: float = 0.02, truncation: float | None = No
     dims = tuple(int(np.floor((h - l) / voxel_size)) + 1 for l, h in zip(lo, hi, strict=True))
     return DenseTSDF(
         tsdf=jnp.ones(dims, jnp.float32), weight=jnp.zeros(dims, jnp.float32),
-        colour=jnp.zeros(dims + (3,), jnp.float32), origin=jnp.asarray(lo, jnp.float32),
+        colour=jnp.zeros(dims + (3,), jnp.float32), origin=_as_origin(lo),
         voxel_size=float(voxel_size), truncation=trunc, max_weight=float(max_weight),
         depth_min=float(depth_min), depth_max=float(depth_max))
 
