@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,8 +35,40 @@ def main() -> None:
                               repeats=5 if args.quick else 30)
     case = f"{B}x{H}x{W}"
     emit("geometry", case, "compile_s", round(compile_s, 4), "s")
-    emit("geometry", case, "step_s", round(step_s, 5), "s", baseline="kornia-0.9-torch-cpu",
-         baseline_value=0.067, baseline_note="peer figure from DESIGN.md, not rerun here")
+    base, note = kornia_step_s(np.asarray(depth), np.asarray(src), np.asarray(tgt), T,
+                               np.asarray(K), repeats=5 if args.quick else 30)
+    extra = {"baseline_note": note} if note else {}
+    emit("geometry", case, "step_s", round(step_s, 5), "s", baseline="kornia",
+         baseline_value=base, **extra)
+
+
+def kornia_step_s(depth, src, tgt, T, K, repeats):
+    """Same step in kornia on PyTorch CPU (extra `bench`); (seconds, note)."""
+    try:
+        import kornia
+        import torch
+    except ImportError as e:
+        return None, f"kornia/torch not installed ({e.name}); pip install -e '.[bench]'"
+    torch.set_num_threads(2)
+    d = torch.tensor(depth)[:, None].requires_grad_(True)
+    s = torch.tensor(src).permute(0, 3, 1, 2)
+    t = torch.tensor(tgt).permute(0, 3, 1, 2)
+    Tt = torch.tensor(T)
+    Kt = torch.tensor(K)[None].expand(len(depth), 3, 3)
+
+    def step():
+        d.grad = None
+        warped = kornia.geometry.depth.warp_frame_depth(s, d, Tt, Kt)
+        ssim = kornia.metrics.ssim(warped, t, 3, padding="valid").mean(1)
+        pe = 0.85 * torch.clamp((1 - ssim) / 2, 0, 1).mean() + 0.15 * (warped - t).abs().mean()
+        pe.backward()
+        return pe
+
+    step()
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        step()
+    return round((time.perf_counter() - t0) / repeats, 5), f"kornia {kornia.__version__}"
 
 
 if __name__ == "__main__":

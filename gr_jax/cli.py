@@ -8,6 +8,7 @@ import sys
 
 # Modules with `register(subparsers)`; a subcommand exists only once its module works.
 COMMAND_MODULES: tuple[str, ...] = (
+    "gr_jax.commands",
     "gr_jax.refine.commands",
 )
 

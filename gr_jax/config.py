@@ -48,10 +48,22 @@ class OracleConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class TSDFConfig:
+    """Global mapping of the refined depth (paper Alg. 1, last step)."""
+
+    voxel_size: float = 0.02
+    truncation_voxels: float = 3.0
+    frame_stride: int = 1  # fuse every n-th frame
+    depth_max: float = 6.0
+    tau: float = 0.05  # F-score threshold (m)
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     refine: RefineConfig = RefineConfig()
     losses: LossConfig = LossConfig()
     oracle: OracleConfig = OracleConfig()
+    tsdf: TSDFConfig = TSDFConfig()
     model: str = "gr_jax_small"
 
 

@@ -30,7 +30,8 @@ def upsample_depth(depth: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
 
 def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFrame] | None = None,
                     progress: bool = True) -> dict:
-    """Alg. 1 over seq; returns per-frame refined/pretrained depth (full res), stats, timing.
+    """Alg. 1 over seq; returns per-frame refined/pretrained depth (full res), the poses used
+    (NaN where tracking failed), stats, timing.
 
     frames: the refinement inputs (default: oracle poses and points from ground truth).
     """
@@ -40,14 +41,15 @@ def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFr
     if frames is None:
         frames = oracle_frames(seq, (h, w), cfg.oracle, cfg.refine.max_map_points)
     refiner = OnlineRefiner(model.network, model.params, K_net, cfg.refine, cfg.losses)
-    refined, pretrained, index = [], [], []
+    refined, pretrained, index, poses = [], [], [], []
     t0 = time.perf_counter()
     for f in tqdm(frames, total=len(seq), desc=f"refine {seq.name}", disable=not progress):
         refined.append(upsample_depth(refiner.process(f), (H, W)))
         pretrained.append(upsample_depth(refiner.infer(f.image[None], model.params)[0], (H, W)))
         index.append(f.index)
+        poses.append(f.T_wc if f.tracking_ok else np.full((4, 4), np.nan, np.float32))
     wall = time.perf_counter() - t0
-    return {"index": np.array(index), "refined": np.stack(refined),
+    return {"index": np.array(index), "poses": np.stack(poses), "refined": np.stack(refined),
             "pretrained": np.stack(pretrained), "stats": dict(refiner.stats),
             "history": refiner.history, "wall_s": wall, "params": refiner.params}
 
@@ -64,14 +66,19 @@ def score(seq: Sequence, result: dict, min_depth: float = 0.1, max_depth: float 
         for k in ("pretrained", "refined")}
 
 
-def write_outputs(out: Path, seq: Sequence, result: dict, metrics: dict, cfg: Config) -> None:
-    """depth/<timestamp>.png (TUM 16-bit x 5000) per frame, metrics.json (completed last)."""
+def write_depth_pngs(out: Path, seq: Sequence, result: dict) -> None:
+    """depth/<timestamp>.png: refined depth per frame, 16-bit PNG, metres x 5000 (TUM)."""
     from gr_jax.data._io import write_depth
 
-    out = Path(out)
-    (out / "depth").mkdir(parents=True, exist_ok=True)
+    (Path(out) / "depth").mkdir(parents=True, exist_ok=True)
     for i, d in zip(result["index"], result["refined"], strict=True):
-        write_depth(out / "depth" / f"{seq.timestamps[int(i)]:.6f}.png", d, 5000.0)
+        write_depth(Path(out) / "depth" / f"{seq.timestamps[int(i)]:.6f}.png", d, 5000.0)
+
+
+def write_outputs(out: Path, seq: Sequence, result: dict, metrics: dict, cfg: Config) -> None:
+    """Depth PNGs and metrics.json (written last, so a complete file means a complete run)."""
+    out = Path(out)
+    write_depth_pngs(out, seq, result)
     summary = {"sequence": seq.name, "frames": int(len(result["index"])),
                "depth": metrics, "refine_stats": result["stats"],
                "runtime": {"wall_s": result["wall_s"],
