@@ -1,0 +1,77 @@
+"""Motion-only BA: one pose against fixed points (tracking)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gr_jax.ba import BAConfig, motion_chi2, motion_only, pad_observations
+from gr_jax.ba.synthetic import K_DEFAULT, look_at, project_np
+
+CFG = BAConfig(function_tolerance=1e-10, max_iterations=40)
+
+
+@pytest.fixture(scope="module")
+def frame():
+    rng = np.random.default_rng(0)
+    T = look_at(np.array([0.3, -5.0, 0.4]), np.zeros(3))
+    X = rng.normal(0, 1.0, (400, 3))
+    uv, z = project_np(T, X, K_DEFAULT)
+    T0 = T.copy()
+    T0[:3, :3] = T[:3, :3] @ Rotation.from_rotvec([0.02, -0.03, 0.01]).as_matrix()
+    T0[:3, 3] += [0.1, -0.05, 0.08]
+    return T, T0, X, uv, z, rng
+
+
+def _run(T0, X, uv, config=CFG, **kw):
+    args = [jnp.asarray(a, jnp.float32) for a in (T0, X, uv, K_DEFAULT)]
+    return motion_only(*args, config=config, **kw)
+
+
+def test_recovers_pose_noiseless(frame):
+    T, T0, X, uv, _, _ = frame
+    out, info = _run(T0, X, uv)
+    assert info.summary()["reason"] in {"function_tolerance", "parameter_tolerance",
+                                        "gradient_tolerance"}
+    np.testing.assert_allclose(np.asarray(out), T, atol=2e-5)
+
+
+def test_outliers_and_padding(frame):
+    T, T0, X, uv, _, rng = frame
+    noisy = uv + rng.normal(0, 1.0, uv.shape)
+    bad = rng.random(len(uv)) < 0.1
+    noisy[bad] += rng.uniform(20, 60, (bad.sum(), 2))
+    Xp, uvp, w, mask, _ = pad_observations(jnp.asarray(X, jnp.float32),
+                                           jnp.asarray(noisy, jnp.float32))
+    assert uvp.shape[0] == 512 and int(mask.sum()) == 400
+    out, info = _run(T0, Xp, uvp, weight=w, mask=mask)
+    ref, _ = _run(T0, X, noisy)
+    np.testing.assert_allclose(np.asarray(out), np.asarray(ref), atol=1e-5)
+    assert np.abs(np.asarray(out)[:3, 3] - T[:3, 3]).max() < 0.02
+    chi2 = np.asarray(motion_chi2(out, jnp.asarray(X, jnp.float32),
+                                  jnp.asarray(noisy, jnp.float32), jnp.asarray(K_DEFAULT)))
+    inlier = chi2 < 5.991
+    assert np.mean(inlier[~bad]) > 0.9 and not np.any(inlier[bad])
+
+
+def test_depth_prior(frame):
+    T, T0, X, uv, z, _ = frame
+    out, info = _run(T0, X, uv, depth=jnp.asarray(z, jnp.float32), bf=jnp.float32(40.0))
+    np.testing.assert_allclose(np.asarray(out), T, atol=2e-5)
+
+
+def test_degenerate_no_valid_observation(frame):
+    _, T0, X, uv, _, _ = frame
+    behind = 2 * T0[:3, 3] - X  # mirrored through the camera: all behind it
+    out, info = _run(T0, behind, uv)
+    assert np.all(np.isfinite(np.asarray(out)))
+    assert int(info.num_valid) < 400 and np.isfinite(float(info.final_cost))
+    out, info = _run(T0, X, uv, mask=jnp.zeros(400, bool))
+    np.testing.assert_array_equal(np.asarray(out), np.asarray(T0, np.float32))
+    assert int(info.num_valid) == 0 and float(info.final_rmse_px) == 0.0
+
+
+def test_bad_shapes_raise(frame):
+    _, T0, X, uv, _, _ = frame
+    with pytest.raises(ValueError, match="points"):
+        _run(T0, X[:10], uv)
