@@ -1,0 +1,268 @@
+"""Supervised pretraining of the depth network on the synthetic `train` split (resumable).
+
+Frames are rendered at the network resolution once and held in memory (uint8 RGB, float32
+depth). Each step: augment (photometric + flips) -> DepthNet -> SILog + L1-log + gradient
+matching -> AdamW with warmup + cosine LR. Validation AbsRel on `val` every epoch; training
+state checkpointed every `checkpoint_every` steps to OUT/state.msgpack; the final model goes
+to OUT/<name>.msgpack + OUT/<name>.json with its metrics on `val` and every `test` sequence.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from tqdm import tqdm
+
+from gr_jax.models import checkpoint
+from gr_jax.models.augment import AugmentConfig, augment
+from gr_jax.models.checkpoint import TrainState
+from gr_jax.models.depth_model import DEFAULT_MODEL, DepthModel, FlaxDepthNetwork
+from gr_jax.models.evaluate import evaluate_sequence, metrics_pair, predict_frames
+from gr_jax.models.network import DepthNetConfig
+from gr_jax.models.supervised_loss import pretrain_loss
+
+
+@dataclasses.dataclass(frozen=True)
+class PretrainConfig:
+    """Data, loss and optimiser settings of one pretraining run."""
+
+    net: DepthNetConfig = DepthNetConfig()
+    augment: AugmentConfig = AugmentConfig()
+    steps: int = 6000
+    batch_size: int = 8
+    lr: float = 1e-3
+    end_lr_ratio: float = 0.02
+    warmup_steps: int = 200
+    weight_decay: float = 1e-4
+    grad_clip: float = 1.0
+    silog_weight: float = 1.0
+    l1_log_weight: float = 1.0
+    grad_weight: float = 0.5
+    silog_lambda: float = 0.85
+    grad_scales: int = 4
+    train_sequences: int = 0  # 0: every sequence of list_sequences("train")
+    train_frames: int = 60  # frames rendered per train sequence
+    val_stride: int = 5
+    test_stride: int = 5
+    seed: int = 0
+    checkpoint_every: int = 500
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PretrainConfig:
+        d = dict(d)
+        net = DepthNetConfig.from_dict(d.pop("net", {}))
+        aug = AugmentConfig(**d.pop("augment", {}))
+        names = {f.name for f in dataclasses.fields(cls)}
+        if set(d) - names:
+            raise ValueError(f"PretrainConfig: unknown keys {sorted(set(d) - names)}")
+        return cls(net=net, augment=aug, **d)
+
+
+def make_optimizer(cfg: PretrainConfig) -> optax.GradientTransformation:
+    """Global-norm clipping + AdamW on a warmup-then-cosine learning rate."""
+    schedule = optax.warmup_cosine_decay_schedule(
+        0.0, cfg.lr, min(cfg.warmup_steps, cfg.steps - 1), max(cfg.steps, 2),
+        end_value=cfg.lr * cfg.end_lr_ratio)
+    return optax.chain(optax.clip_by_global_norm(cfg.grad_clip),
+                       optax.adamw(schedule, weight_decay=cfg.weight_decay))
+
+
+def init_state(cfg: PretrainConfig, network: FlaxDepthNetwork,
+               optimizer: optax.GradientTransformation) -> TrainState:
+    """Fresh parameters and optimiser state from cfg.seed."""
+    k_init, k_train = jax.random.split(jax.random.PRNGKey(cfg.seed))
+    params = network.init(k_init)
+    return TrainState(params, optimizer.init(params), jnp.asarray(0, jnp.int32), k_train)
+
+
+def make_train_step(cfg: PretrainConfig, network: FlaxDepthNetwork,
+                    optimizer: optax.GradientTransformation):
+    """Jitted (state, rgb uint8 [B, H, W, 3], depth [B, H, W]) -> (state, {loss terms})."""
+    loss_kw = dict(max_depth=cfg.net.max_depth, silog_weight=cfg.silog_weight,
+                   l1_log_weight=cfg.l1_log_weight, grad_weight=cfg.grad_weight,
+                   silog_lambda=cfg.silog_lambda, grad_scales=cfg.grad_scales)
+
+    def loss_fn(params, images, depth):
+        return pretrain_loss(network.apply(params, images), depth, **loss_kw)
+
+    @jax.jit
+    def step(state: TrainState, rgb: jax.Array, depth: jax.Array):
+        rng, key = jax.random.split(state.rng)
+        images, depth = augment(key, rgb.astype(jnp.float32) / 255.0, depth, cfg.augment)
+        (loss, parts), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+            state.params, images, depth)
+        updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        return TrainState(params, opt_state, state.step + 1, rng), {"loss": loss, **parts}
+
+    return step
+
+
+def batch_indices(num_frames: int, batch_size: int, step: int, seed: int) -> np.ndarray:
+    """Frame indices of a step: epoch e = a permutation from (seed, e), cut into batches."""
+    per_epoch = num_frames // batch_size
+    epoch, j = divmod(step, per_epoch)
+    perm = np.random.default_rng([seed, epoch]).permutation(num_frames)
+    return perm[j * batch_size:(j + 1) * batch_size]
+
+
+def load_frames(source, split: str, names: list[str], height: int, width: int,
+                num_frames: int | None, stride: int = 1, desc: str = "") -> tuple:
+    """Render/load every stride-th frame of the named sequences at (height, width):
+    (rgb uint8 [N, H, W, 3], depth float32 [N, H, W])."""
+    rgb, depth = [], []
+    kw = {} if num_frames is None else {"num_frames": num_frames}
+    for name in tqdm(names, desc=desc or f"loading {split}", disable=len(names) < 2):
+        seq = source.load_sequence(split, name, width=width, height=height, **kw)
+        for i in range(0, len(seq), stride):
+            f = seq[i]
+            if f.depth is None:
+                raise ValueError(f"{split}/{name}: frame {i} has no ground-truth depth")
+            rgb.append(np.clip(np.rint(np.asarray(f.rgb) * 255.0), 0, 255).astype(np.uint8))
+            depth.append(np.asarray(f.depth, np.float32))
+    if not rgb:
+        raise ValueError(f"split {split!r}: no frames in {names}")
+    return np.stack(rgb), np.stack(depth)
+
+
+def validate(apply, params, rgb: np.ndarray, depth: np.ndarray, net: DepthNetConfig) -> dict:
+    """Metrics (raw and median-scaled) of apply(params, images) on frames at network size."""
+    pred = predict_frames(lambda x: apply(params, x), rgb)
+    return metrics_pair(pred, depth, net.min_depth, net.max_depth)
+
+
+def final_metrics(model: DepthModel, source, cfg: PretrainConfig, evaluate_test: bool) -> dict:
+    """Per-sequence metrics on `val` (and `test`) at each sequence's native resolution."""
+    c = cfg.net
+    metrics: dict = {"resolution": "native (sequence default)", "val": {}, "test": {}}
+    for split in ("val", "test") if evaluate_test else ("val",):
+        stride = cfg.val_stride if split == "val" else cfg.test_stride
+        for seq_name in source.list_sequences(split):
+            seq = source.load_sequence(split, seq_name)
+            metrics[split][seq_name] = evaluate_sequence(model, seq, stride, c.min_depth,
+                                                         c.max_depth)
+    return metrics
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"],
+                             cwd=Path(__file__).parent, capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def _default_source():
+    from gr_jax.data import synthetic
+    return synthetic
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    tmp.replace(path)
+
+
+def pretrain(cfg: PretrainConfig, out_dir: str | Path, *, resume: bool = False, source=None,
+             name: str = DEFAULT_MODEL, evaluate_test: bool = True,
+             progress: bool = True) -> DepthModel:
+    """Train (or resume) into out_dir; returns the trained model, also saved as OUT/<name>.*."""
+    out = Path(out_dir)
+    source = source or _default_source()
+    state_path, progress_path = out / "state.msgpack", out / "progress.json"
+    if resume:
+        if not progress_path.is_file():
+            raise FileNotFoundError(f"--resume: {progress_path} not found")
+        saved = json.loads(progress_path.read_text())
+        cfg = dataclasses.replace(PretrainConfig.from_dict(saved["config"]), steps=cfg.steps)
+        wall_before = float(saved["wall_s"])
+    else:
+        if state_path.exists():
+            raise ValueError(f"--out {out}: holds a run already; pass --resume or pick a new dir")
+        wall_before = 0.0
+    out.mkdir(parents=True, exist_ok=True)
+    network = FlaxDepthNetwork(cfg.net)
+    optimizer = make_optimizer(cfg)
+    state = init_state(cfg, network, optimizer)
+    if resume:
+        state = checkpoint.load(state_path, state)
+
+    train_names = list(source.list_sequences("train"))
+    if cfg.train_sequences:
+        train_names = train_names[:cfg.train_sequences]
+    val_names = list(source.list_sequences("val"))
+    if not train_names or not val_names:
+        raise ValueError("pretrain: the data source has no 'train' or no 'val' sequences")
+    h, w = network.input_size
+    rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
+    val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
+    if len(rgb) < cfg.batch_size:
+        raise ValueError(f"pretrain: {len(rgb)} train frames < batch size {cfg.batch_size}")
+    per_epoch = len(rgb) // cfg.batch_size
+
+    train_step = make_train_step(cfg, network, optimizer)
+    apply = jax.jit(network.apply)
+    history = (out / "history.jsonl").open("a")
+
+    def save_progress(state: TrainState, wall: float) -> None:
+        checkpoint.save(state_path, state)
+        _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
+                                    "config": cfg.to_dict(), "train_frames": len(rgb)})
+
+    t0 = time.perf_counter()
+    start = int(state.step)
+    bar = tqdm(total=cfg.steps, initial=start, desc="pretrain", disable=not progress,
+               mininterval=1.0 if sys.stderr.isatty() else 30.0)
+    ema = None
+    for s in range(start, cfg.steps):
+        idx = batch_indices(len(rgb), cfg.batch_size, s, cfg.seed)
+        state, parts = train_step(state, rgb[idx], depth[idx])
+        loss = float(parts["loss"])
+        if not np.isfinite(loss):
+            raise ValueError(f"pretrain: loss became {loss} at step {s}")
+        ema = loss if ema is None else 0.98 * ema + 0.02 * loss
+        bar.update(1)
+        bar.set_postfix(loss=f"{ema:.4f}")
+        done = s + 1
+        if done % per_epoch == 0 or done == cfg.steps:
+            m = validate(apply, state.params, val_rgb, val_depth, cfg.net)
+            row = {"step": done, "epoch": done / per_epoch, "loss_ema": ema,
+                   "val_abs_rel": m["raw"]["abs_rel"],
+                   "val_abs_rel_median": m["median_scaled"]["abs_rel"],
+                   "wall_s": wall_before + time.perf_counter() - t0}
+            history.write(json.dumps(row) + "\n")
+            history.flush()
+            bar.write(f"step {done} epoch {row['epoch']:.1f} loss {ema:.4f} val AbsRel "
+                      f"{row['val_abs_rel']:.4f} (median-scaled {row['val_abs_rel_median']:.4f})")
+        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+            save_progress(state, wall_before + time.perf_counter() - t0)
+    bar.close()
+    history.close()
+    wall = wall_before + time.perf_counter() - t0
+    if start < cfg.steps:
+        save_progress(state, wall)
+    else:
+        wall = wall_before
+
+    model = DepthModel(network, state.params)
+    metrics = final_metrics(model, source, cfg, evaluate_test)
+    model.save(out / name, name=name, training={
+        "data": {"split": "train", "sequences": train_names, "frames": len(rgb),
+                 "frames_per_sequence": cfg.train_frames, "seed": cfg.seed},
+        "pretrain_config": cfg.to_dict(), "steps": int(state.step), "wall_s": round(wall, 1),
+        "git_commit": _git_commit()}, metrics=metrics)
+    return model
