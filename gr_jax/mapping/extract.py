@@ -29,38 +29,68 @@ def _cube_mask(observed: np.ndarray) -> np.ndarray:
     return m
 
 
-def _march(tsdf: np.ndarray, weight: np.ndarray, colour: np.ndarray, start: np.ndarray):
-    """(vertices [V, 3] in global voxel units, faces [F, 3], colours [V, 3]) or None."""
+def _march(tsdf: np.ndarray, observed: np.ndarray, colour_at, start: np.ndarray):
+    """(vertices [V, 3] in global voxel units, faces [F, 3], colours [V, 3]) or None.
+
+    colour_at(idx [V, 3] int) -> [V, 3] reads voxel colours by index into this array.
+    """
     if min(tsdf.shape) < 2:
         return None
-    mask = _cube_mask(weight > 0)
-    vol = np.where(weight > 0, tsdf, 1.0).astype(np.float32)
+    mask = _cube_mask(observed)
+    vol = np.where(observed, tsdf, 1.0).astype(np.float32)
     if not mask.any() or vol.min() > 0.0 or vol.max() < 0.0:
         return None
     try:
         verts, faces, _, _ = marching_cubes(vol, 0.0, mask=mask, allow_degenerate=False)
     except RuntimeError:  # no crossing inside the mask
         return None
-    return verts.astype(np.float64) + start, faces, _vertex_colours(colour, verts)
+    pos, cols = _on_edges(verts, vol, colour_at)
+    return pos + start, faces, cols
 
 
-def _vertex_colours(colour: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Trilinear colour at vertex positions (index units) from colour [X, Y, Z, 3]."""
-    i0 = np.floor(verts).astype(np.int64)
-    hi = np.array(colour.shape[:3]) - 1
-    i0 = np.minimum(i0, hi)
-    f = verts - i0
-    out = np.zeros((len(verts), 3), np.float64)
-    for corner in np.ndindex(2, 2, 2):
-        c = np.array(corner)
-        idx = np.minimum(i0 + c, hi)
-        w = np.prod(np.where(c, f, 1.0 - f), axis=1)
-        out += w[:, None] * colour[idx[:, 0], idx[:, 1], idx[:, 2]]
-    return out
+def _on_edges(verts: np.ndarray, vol: np.ndarray, colour_at):
+    """(positions [V, 3] float64, colours [V, 3]) recomputed on each vertex's lattice edge.
+
+    skimage's float32 positions depend on the chunk offset in their last bits; recomputed from
+    the two edge voxels they are bitwise equal in both chunks of a seam, so seams merge exactly.
+    """
+    rows = np.arange(len(verts))
+    r = np.round(verts)
+    axis = np.argmax(np.abs(verts - r), axis=1)
+    i0 = r.astype(np.int64)
+    i0[rows, axis] = np.floor(verts[rows, axis])
+    i1 = i0.copy()
+    i1[rows, axis] += 1
+    i1 = np.minimum(i1, np.array(vol.shape) - 1)
+    f0 = vol[i0[:, 0], i0[:, 1], i0[:, 2]].astype(np.float64)
+    f1 = vol[i1[:, 0], i1[:, 1], i1[:, 2]].astype(np.float64)
+    den = f0 - f1
+    t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
+    pos = i0.astype(np.float64)
+    pos[rows, axis] += t
+    return pos, (1.0 - t)[:, None] * colour_at(i0) + t[:, None] * colour_at(i1)
 
 
-def _to_mesh(parts, origin: np.ndarray, voxel_size: float) -> trimesh.Trimesh:
-    """Concatenate chunk meshes, merge coincident vertices, convert to world units."""
+def _merge_seams(verts: np.ndarray, faces: np.ndarray, seam: int | None):
+    """Merge the duplicate vertices chunks emit on their shared faces (planes x = k * seam).
+
+    Positions agree bitwise except next to lattice points, where rounding to 1/4096 voxel
+    (lattice points lie on that grid) still merges them.
+    """
+    if seam is None:
+        return np.arange(len(verts)), faces
+    on_seam = np.flatnonzero(np.any(np.mod(verts, seam) == 0, axis=1))
+    key = np.round(verts[on_seam] * _MERGE_SCALE).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    rep = np.arange(len(verts))
+    rep[on_seam] = on_seam[first[inverse.reshape(-1)]]
+    keep = rep == np.arange(len(verts))
+    new_index = np.cumsum(keep) - 1
+    return np.flatnonzero(keep), new_index[rep[faces]]
+
+
+def _to_mesh(parts, origin, voxel_size: float, seam: int | None) -> trimesh.Trimesh:
+    """Concatenate chunk meshes, merge seam vertices, drop degenerate faces, to world units."""
     parts = [p for p in parts if p is not None]
     if not parts:
         return trimesh.Trimesh()
@@ -68,17 +98,24 @@ def _to_mesh(parts, origin: np.ndarray, voxel_size: float) -> trimesh.Trimesh:
     cols = np.concatenate([p[2] for p in parts])
     offsets = np.cumsum([0] + [len(p[0]) for p in parts[:-1]])
     faces = np.concatenate([p[1] + o for p, o in zip(parts, offsets, strict=True)])
-    key = np.round(verts * _MERGE_SCALE).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    faces = inverse.reshape(-1)[faces]
+    kept, faces = _merge_seams(verts, faces, seam)
     # A vertex exactly on a voxel (TSDF == 0) is shared by several edges; merging makes the
     # triangles around it degenerate, as skimage itself drops them within one chunk.
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
                   & (faces[:, 0] != faces[:, 2])]
-    verts, cols = verts[first], cols[first]
+    verts, cols = verts[kept], cols[kept]
     rgba = np.concatenate([np.clip(cols * 255.0 + 0.5, 0, 255), np.full((len(cols), 1), 255)], 1)
     world = np.asarray(origin, np.float64) + verts * voxel_size
     return trimesh.Trimesh(world, faces, vertex_colors=rgba.astype(np.uint8), process=False)
+
+
+def _assemble(blocks: np.ndarray, local: np.ndarray, n: int, B: int, fill: float) -> np.ndarray:
+    """Dense [n*B, n*B, n*B, ...] array from blocks [M, B^3, ...] at local block coords [M, 3]."""
+    tail = blocks.shape[2:]
+    grid = np.full((n, n, n, B, B, B) + tail, fill, blocks.dtype)
+    grid[local[:, 0], local[:, 1], local[:, 2]] = blocks.reshape((-1, B, B, B) + tail)
+    axes = (0, 3, 1, 4, 2, 5) + tuple(range(6, 6 + len(tail)))
+    return grid.transpose(axes).reshape((n * B,) * 3 + tail)
 
 
 def _chunks_sparse(volume: TSDFVolume, chunk_blocks: int):
@@ -88,28 +125,29 @@ def _chunks_sparse(volume: TSDFVolume, chunk_blocks: int):
     B = volume.block_size
     coords = np.asarray(volume.block_coords[:n], np.int64)
     tsdf = np.asarray(volume.tsdf[:n])
-    weight = np.asarray(volume.weight[:n])
+    observed = np.asarray(volume.weight[:n]) > 0
     colour = np.asarray(volume.colour[:n])
-    r = np.arange(B)
-    local = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
-    chunk_of = np.floor_divide(coords, chunk_blocks)
-    for c in np.unique(chunk_of, axis=0):
+    for c in np.unique(np.floor_divide(coords, chunk_blocks), axis=0):
+        # The chunk's own blocks plus the first voxel layer of the blocks just above it.
         lo = c * chunk_blocks
         sel = np.flatnonzero(np.all((coords >= lo) & (coords <= lo + chunk_blocks), axis=1))
-        cb = coords[sel]
-        start = cb.min(0) * B
-        stop = np.minimum(cb.max(0) * B + B, (lo + chunk_blocks) * B + 1)
-        shape = tuple(stop - start)
-        g = (cb[:, None, :] * B + local[None]).reshape(-1, 3) - start
-        keep = np.all(g < stop - start, axis=1)
-        flat = np.ravel_multi_index(tuple(g[keep].T), shape)
-        t = np.ones(shape, np.float32)
-        w = np.zeros(shape, np.float32)
-        col = np.zeros(shape + (3,), np.float32)
-        t.reshape(-1)[flat] = tsdf[sel].reshape(-1)[keep]
-        w.reshape(-1)[flat] = weight[sel].reshape(-1)[keep]
-        col.reshape(-1, 3)[flat] = colour[sel].reshape(-1, 3)[keep]
-        yield _march(t, w, col, start)
+        local = coords[sel] - lo
+        b0, b1 = local.min(0), local.max(0) + 1
+        local = local - b0
+        m = int((b1 - b0).max())
+        crop = tuple(slice(0, min(int(e) * B, (chunk_blocks - int(s)) * B + 1))
+                     for s, e in zip(b0, b1 - b0, strict=True))
+        t = _assemble(tsdf[sel], local, m, B, 1.0)[crop]
+        seen = _assemble(observed[sel], local, m, B, False)[crop]
+        slot = np.zeros((m, m, m), np.int64)
+        slot[local[:, 0], local[:, 1], local[:, 2]] = sel
+
+        def colour_at(idx, slot=slot):
+            b = slot[idx[:, 0] // B, idx[:, 1] // B, idx[:, 2] // B]
+            v = idx % B
+            return colour[b, (v[:, 0] * B + v[:, 1]) * B + v[:, 2]]
+
+        yield _march(t, seen, colour_at, (lo + b0) * B)
 
 
 def extract_mesh(volume: TSDFVolume | DenseTSDF, *, chunk_blocks: int = 16) -> trimesh.Trimesh:
@@ -118,12 +156,14 @@ def extract_mesh(volume: TSDFVolume | DenseTSDF, *, chunk_blocks: int = 16) -> t
         raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
     origin = np.asarray(volume.origin, np.float64)
     if isinstance(volume, DenseTSDF):
-        part = _march(np.asarray(volume.tsdf), np.asarray(volume.weight),
-                      np.asarray(volume.colour), np.zeros(3))
-        return _to_mesh([part], origin, volume.voxel_size)
+        colour = np.asarray(volume.colour)
+        part = _march(np.asarray(volume.tsdf), np.asarray(volume.weight) > 0,
+                      lambda i: colour[i[:, 0], i[:, 1], i[:, 2]], np.zeros(3))
+        return _to_mesh([part], origin, volume.voxel_size, None)
     if chunk_blocks < 1:
         raise ValueError(f"chunk_blocks: must be >= 1, got {chunk_blocks}")
-    return _to_mesh(_chunks_sparse(volume, chunk_blocks), origin, volume.voxel_size)
+    return _to_mesh(_chunks_sparse(volume, chunk_blocks), origin, volume.voxel_size,
+                    chunk_blocks * volume.block_size)
 
 
 def save_mesh(mesh: trimesh.Trimesh, path) -> Path:
