@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-METRIC_NAMES = ("accuracy", "completeness", "precision", "recall", "fscore", "chamfer", "tau")
+MESH_METRIC_NAMES = ("accuracy", "completeness", "precision", "recall", "fscore", "chamfer", "tau")
 
 
 def sample_points(mesh: trimesh.Trimesh, num_points: int, seed: int = 0) -> np.ndarray:
@@ -87,7 +87,7 @@ def mesh_metrics(pred: trimesh.Trimesh, gt: trimesh.Trimesh, *, tau: float = 0.0
                  visibility_tol: float | None = None) -> dict:
     """Metrics dict of pred vs gt meshes; views = (depths [N, H, W], T_wcs, K) crops the gt.
 
-    visibility_tol defaults to tau. Returns the keys in METRIC_NAMES.
+    visibility_tol defaults to tau. Returns the keys in MESH_METRIC_NAMES.
     """
     if num_points < 1:
         raise ValueError(f"num_points: must be >= 1, got {num_points}")

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from gr_jax.eval.mesh_metrics import (
-    METRIC_NAMES,
+    MESH_METRIC_NAMES,
     mesh_metrics,
     point_metrics,
     sample_points,
@@ -21,7 +21,7 @@ def square(z=0.0, size=1.0) -> trimesh.Trimesh:
 
 def test_identical_meshes_score_perfectly():
     m = mesh_metrics(square(), square(), num_points=20_000)
-    assert set(m) == set(METRIC_NAMES)
+    assert set(m) == set(MESH_METRIC_NAMES)
     assert m["fscore"] == 1.0 and m["precision"] == 1.0 and m["recall"] == 1.0
     assert m["accuracy"] < 0.01 and m["completeness"] < 0.01 and m["tau"] == 0.05
 
