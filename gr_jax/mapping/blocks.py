@@ -80,6 +80,10 @@ def camera_block(T_wc, origin, voxel_size: float, block_size: int) -> np.ndarray
 
 def touched_blocks(volume: TSDFVolume, depth, T_wc, K, stride: int = 1) -> np.ndarray:
     """Unique block coordinates [M, 3] int64 touched by depth [H, W] (every stride-th pixel)."""
+    reach = (_HALF - 1) * volume.voxel_size * volume.block_size
+    if volume.depth_max + volume.truncation > reach:
+        raise ValueError(f"depth_max: {volume.depth_max} m is beyond the {reach:.1f} m that block "
+                         "keys reach from the camera at this voxel and block size")
     cam = camera_block(T_wc, volume.origin, volume.voxel_size, volume.block_size)
     keys = np.asarray(_drop_repeats(_touch_kernel(
         jnp.asarray(depth, jnp.float32), jnp.asarray(T_wc, jnp.float32),

@@ -15,6 +15,7 @@ from gr_jax.mapping import (
     create_volume,
     extract_mesh,
     integrate,
+    touched_blocks,
 )
 from gr_jax.mapping.blocks import BlockMap, bucket, pack
 from gr_jax.mapping.volume import grow
@@ -229,6 +230,16 @@ def test_bad_input_raises(case):
 def test_bad_volume_parameters_raise(kwargs):
     with pytest.raises(ValueError):
         create_volume(**{"voxel_size": 0.05, **kwargs})
+
+
+def test_touch_stride_allocates_a_subset(box_clip):
+    d, T, K = box_clip["depths"][0], box_clip["poses"][0], box_clip["K"]
+    vol = create_volume(VS, origin=ORIGIN, capacity=8)
+    full = {tuple(c) for c in touched_blocks(vol, d, T, K)}
+    half = {tuple(c) for c in touched_blocks(vol, d, T, K, stride=2)}
+    assert half <= full and len(half) >= 0.9 * len(full) > 50
+    with pytest.raises(ValueError, match="depth_max"):
+        touched_blocks(create_volume(0.001, block_size=4, depth_max=10.0), d, T, K)
 
 
 def test_block_map_and_buckets():
