@@ -1,10 +1,10 @@
 """Block allocation for the block-sparse TSDF: which blocks a frame touches, and where they live.
 
-Touched blocks are found as Open3D's VoxelBlockGrid does: every valid pixel's ray is sampled
-inside the truncation band [d - truncation, d + truncation] and the block under each sample is
-touched. A jitted kernel computes the samples' block keys (packed relative to the camera's
-block) and drops most repeats; the host finishes the dedupe and assigns pool slots through
-`BlockMap`, a dict from block coordinate to slot.
+Touched blocks are found as in voxel hashing (Niessner et al. 2013): every valid pixel's ray is
+sampled inside the truncation band [d - truncation, d + truncation] (samples at most half a
+block apart) and the block under each sample is touched. A jitted kernel computes the samples'
+block keys (packed relative to the camera's block) and drops most repeats; the host finishes the
+dedupe and assigns pool slots through `BlockMap`, a dict from block coordinate to slot.
 """
 
 from __future__ import annotations
