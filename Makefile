@@ -20,7 +20,8 @@ demo: $(STAMP)
 	$(BIN)/gr-jax demo --out out/demo
 
 bench: $(STAMP)
-	for b in benchmarks/bench_*.py; do $(BIN)/python $$b --quick || exit 1; done
+	$(BIN)/pip install -q -e ".[dev,bench]"
+	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 lint: $(STAMP)
 	$(BIN)/ruff check gr_jax tests benchmarks experiments
