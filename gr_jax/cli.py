@@ -10,6 +10,7 @@ import sys
 COMMAND_MODULES: tuple[str, ...] = (
     "gr_jax.commands",
     "gr_jax.refine.commands",
+    "gr_jax.models.commands",
 )
 
 

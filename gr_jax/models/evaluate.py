@@ -11,13 +11,18 @@ from gr_jax.eval.depth_metrics import depth_metrics
 
 
 def predict_frames(predict: Callable, rgb: np.ndarray, batch_size: int = 8) -> np.ndarray:
-    """Run `predict(images [b, H, W, 3] float32) -> depth [b, H, W]` over rgb [N, H, W, 3]."""
+    """Run `predict(images [b, H, W, 3] float32) -> depth [b, H, W]` over rgb [N, H, W, 3]
+    (uint8 or float); the last chunk is padded so one compiled batch size serves all."""
     out = []
+    batch_size = min(batch_size, len(rgb))
     for i in range(0, len(rgb), batch_size):
         chunk = np.asarray(rgb[i:i + batch_size])
+        n = len(chunk)
+        if n < batch_size:
+            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], batch_size - n, axis=0)])
         if chunk.dtype == np.uint8:
             chunk = chunk.astype(np.float32) / 255.0
-        out.append(np.asarray(predict(chunk)))
+        out.append(np.asarray(predict(chunk))[:n])
     return np.concatenate(out)
 
 

@@ -10,6 +10,7 @@ to OUT/<name>.msgpack + OUT/<name>.json with its metrics on `val` and every `tes
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import subprocess
 import sys
@@ -110,6 +111,15 @@ def make_train_step(cfg: PretrainConfig, network: FlaxDepthNetwork,
     return step
 
 
+@functools.lru_cache(maxsize=4)
+def training_functions(cfg: PretrainConfig):
+    """(network, optimizer, jitted train step, jitted apply) for cfg, built once per process so
+    a resumed or repeated run in the same process reuses the compiled step."""
+    network = FlaxDepthNetwork(cfg.net)
+    optimizer = make_optimizer(cfg)
+    return network, optimizer, make_train_step(cfg, network, optimizer), jax.jit(network.apply)
+
+
 def batch_indices(num_frames: int, batch_size: int, step: int, seed: int) -> np.ndarray:
     """Frame indices of a step: epoch e = a permutation from (seed, e), cut into batches."""
     per_epoch = num_frames // batch_size
@@ -177,45 +187,53 @@ def _write_json(path: Path, obj) -> None:
     tmp.replace(path)
 
 
-def pretrain(cfg: PretrainConfig, out_dir: str | Path, *, resume: bool = False, source=None,
+def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: bool = False,
+             steps: int | None = None, stop_at: int | None = None, source=None,
              name: str = DEFAULT_MODEL, evaluate_test: bool = True,
-             progress: bool = True) -> DepthModel:
-    """Train (or resume) into out_dir; returns the trained model, also saved as OUT/<name>.*."""
+             progress: bool = True) -> DepthModel | None:
+    """Train into out_dir; returns the trained model, also saved as OUT/<name>.{msgpack,json}.
+
+    resume: continue from OUT/state.msgpack with the run's saved config (cfg must be None).
+    steps: override cfg.steps (the cosine schedule spans it). stop_at: checkpoint and return
+    None after that step. source: has list_sequences(split), load_sequence(split, name, ...)
+    (default gr_jax.data.synthetic).
+    """
     out = Path(out_dir)
     source = source or _default_source()
     state_path, progress_path = out / "state.msgpack", out / "progress.json"
     if resume:
+        if cfg is not None:
+            raise ValueError("pretrain: resume uses the run's saved config; pass cfg=None")
         if not progress_path.is_file():
             raise FileNotFoundError(f"--resume: {progress_path} not found")
         saved = json.loads(progress_path.read_text())
-        cfg = dataclasses.replace(PretrainConfig.from_dict(saved["config"]), steps=cfg.steps)
+        cfg = PretrainConfig.from_dict(saved["config"])
         wall_before = float(saved["wall_s"])
     else:
         if state_path.exists():
             raise ValueError(f"--out {out}: holds a run already; pass --resume or pick a new dir")
+        cfg = cfg or PretrainConfig()
         wall_before = 0.0
-    out.mkdir(parents=True, exist_ok=True)
-    network = FlaxDepthNetwork(cfg.net)
-    optimizer = make_optimizer(cfg)
-    state = init_state(cfg, network, optimizer)
-    if resume:
-        state = checkpoint.load(state_path, state)
-
+    if steps is not None:
+        cfg = dataclasses.replace(cfg, steps=int(steps))
     train_names = list(source.list_sequences("train"))
     if cfg.train_sequences:
         train_names = train_names[:cfg.train_sequences]
     val_names = list(source.list_sequences("val"))
     if not train_names or not val_names:
         raise ValueError("pretrain: the data source has no 'train' or no 'val' sequences")
-    h, w = network.input_size
+    h, w = cfg.net.height, cfg.net.width
     rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
     val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
     if len(rgb) < cfg.batch_size:
         raise ValueError(f"pretrain: {len(rgb)} train frames < batch size {cfg.batch_size}")
     per_epoch = len(rgb) // cfg.batch_size
+    out.mkdir(parents=True, exist_ok=True)
+    network, optimizer, train_step, apply = training_functions(cfg)
+    state = init_state(cfg, network, optimizer)
+    if resume:
+        state = checkpoint.load(state_path, state)
 
-    train_step = make_train_step(cfg, network, optimizer)
-    apply = jax.jit(network.apply)
     history = (out / "history.jsonl").open("a")
 
     def save_progress(state: TrainState, wall: float) -> None:
@@ -228,7 +246,8 @@ def pretrain(cfg: PretrainConfig, out_dir: str | Path, *, resume: bool = False, 
     bar = tqdm(total=cfg.steps, initial=start, desc="pretrain", disable=not progress,
                mininterval=1.0 if sys.stderr.isatty() else 30.0)
     ema = None
-    for s in range(start, cfg.steps):
+    end = cfg.steps if stop_at is None else min(stop_at, cfg.steps)
+    for s in range(start, end):
         idx = batch_indices(len(rgb), cfg.batch_size, s, cfg.seed)
         state, parts = train_step(state, rgb[idx], depth[idx])
         loss = float(parts["loss"])
@@ -248,15 +267,13 @@ def pretrain(cfg: PretrainConfig, out_dir: str | Path, *, resume: bool = False, 
             history.flush()
             bar.write(f"step {done} epoch {row['epoch']:.1f} loss {ema:.4f} val AbsRel "
                       f"{row['val_abs_rel']:.4f} (median-scaled {row['val_abs_rel_median']:.4f})")
-        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+        if done % cfg.checkpoint_every == 0 or done == end:
             save_progress(state, wall_before + time.perf_counter() - t0)
     bar.close()
     history.close()
-    wall = wall_before + time.perf_counter() - t0
-    if start < cfg.steps:
-        save_progress(state, wall)
-    else:
-        wall = wall_before
+    wall = wall_before + time.perf_counter() - t0 if start < end else wall_before
+    if end < cfg.steps:
+        return None
 
     model = DepthModel(network, state.params)
     metrics = final_metrics(model, source, cfg, evaluate_test)

@@ -39,8 +39,8 @@ class FakeSource:
         for _ in range(num_frames):
             a, b, c = rng.uniform(1.0, 4.0), rng.uniform(-0.5, 2.0), rng.uniform(-0.5, 0.5)
             d = np.maximum(a + b * v + c * u, 0.3).astype(np.float32)
-            d[0, :3] = 0.0  # invalid ground truth
             shade = 1.0 / d
+            d[0, :3] = 0.0  # invalid ground truth
             tex = rng.uniform(0.0, 0.2, (height, width))
             rgb.append(np.clip(np.stack([shade, 0.5 * shade + tex, tex], -1), 0, 1))
             depth.append(d)

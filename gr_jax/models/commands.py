@@ -1,0 +1,60 @@
+"""`gr-jax pretrain`: supervised pretraining of the depth network on the synthetic train split."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pretrain", help="pretrain the depth network on the synthetic train split",
+                       description=__doc__)
+    p.add_argument("--out", required=True, help="run folder (state, history, final model)")
+    p.add_argument("--steps", type=int, help="total training steps (default: the config's)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--config", help="YAML/JSON file of PretrainConfig fields (nested 'net', "
+                   "'augment'), e.g. experiments/pretrain/gr_jax_small.yaml; not with --resume")
+    p.add_argument("--stop-at", type=int, help="checkpoint and stop after this step")
+    p.add_argument("--name", default=None, help="model name of the exported files "
+                   "(OUT/NAME.msgpack + OUT/NAME.json; default gr_jax_small)")
+    p.add_argument("--no-test", action="store_true",
+                   help="skip the final evaluation on the test split")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import yaml
+
+    from gr_jax.eval.report import format_table
+    from gr_jax.models.depth_model import DEFAULT_MODEL
+    from gr_jax.models.pretrain import PretrainConfig, pretrain
+
+    cfg = None
+    if args.config:
+        if args.resume:
+            raise ValueError("--config: a resumed run keeps its saved config")
+        path = Path(args.config)
+        if not path.is_file():
+            raise FileNotFoundError(f"--config {path} does not exist")
+        try:
+            cfg = PretrainConfig.from_dict(yaml.safe_load(path.read_text()) or {})
+        except (yaml.YAMLError, TypeError, AttributeError) as e:
+            raise ValueError(f"--config {path}: {e}") from e
+    name = args.name or DEFAULT_MODEL
+    model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps, stop_at=args.stop_at,
+                     name=name, evaluate_test=not args.no_test, progress=not args.no_progress)
+    if model is None:
+        print(json.dumps({"out": args.out, "stopped_at": args.stop_at}))
+        return 0
+    rows = [{"split": split, "sequence": seq, **{k: m["raw"][k] for k in
+                                                 ("abs_rel", "rmse", "delta1")},
+             "abs_rel_median_scaled": m["median_scaled"]["abs_rel"], "frames": m["frames"]}
+            for split in ("val", "test") for seq, m in model.manifest["metrics"][split].items()]
+    print(format_table(rows, ["split", "sequence", "abs_rel", "rmse", "delta1",
+                              "abs_rel_median_scaled", "frames"]))
+    print(json.dumps({"out": args.out, "model": str(Path(args.out) / name),
+                      "steps": model.manifest["training"]["steps"],
+                      "wall_s": model.manifest["training"]["wall_s"]}))
+    return 0
