@@ -1,0 +1,39 @@
+"""Depth network at its default input resolution: forward (batch 1) and forward + backward
+w.r.t. all parameters for a 5-frame snippet (the refinement's per-step network cost)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _common import emit, parser, timed
+
+from gr_jax.models.depth_model import FlaxDepthNetwork
+
+
+def main() -> None:
+    args = parser(__doc__).parse_args()
+    repeats = 3 if args.quick else 20
+    net = FlaxDepthNetwork()
+    H, W = net.input_size
+    params = net.init(jax.random.PRNGKey(0))
+    rng = np.random.default_rng(0)
+    snippet = jnp.asarray(rng.random((5, H, W, 3), np.float32))
+    target = jnp.asarray(rng.uniform(0.5, 5.0, (5, H, W)).astype(np.float32))
+
+    def loss(p, images):
+        return jnp.mean(jnp.abs(jnp.log(net.apply(p, images)) - jnp.log(target)))
+
+    fwd = jax.jit(net.apply)
+    fwd_bwd = jax.jit(jax.value_and_grad(loss))
+    case = f"{H}x{W}"
+    n_params = sum(int(np.prod(a.shape)) for a in jax.tree.leaves(params))
+    _, fwd_s = timed(fwd, params, snippet[:1], repeats=repeats)
+    emit("depth_model", case, "fwd_s", round(fwd_s, 5), "s", params=n_params)
+    compile_s, step_s = timed(fwd_bwd, params, snippet, repeats=repeats)
+    emit("depth_model", f"{case}x5", "compile_s", round(compile_s, 3), "s")
+    emit("depth_model", f"{case}x5", "fwd_bwd_snippet_s", round(step_s, 5), "s")
+
+
+if __name__ == "__main__":
+    main()
