@@ -37,7 +37,7 @@ class BAProblem:
     obs_mask: jax.Array  # [O] bool, False for padding / removed observations
     fixed_cam: jax.Array  # [C] bool
     fixed_point: jax.Array  # [P] bool
-    pair_a: jax.Array  # [Q] int32 observation index; cam_idx[pair_a] <= cam_idx[pair_b]
+    pair_a: jax.Array  # [Q] int32 observation; a != b, cam_idx[pair_a] <= cam_idx[pair_b]
     pair_b: jax.Array  # [Q] int32 observation of the same point
     pair_mask: jax.Array  # [Q] bool
     depth: jax.Array | None = None  # [O] measured z-depth (virtual right point)
@@ -63,9 +63,10 @@ def bucket_size(n: int, minimum: int = 8) -> int:
 
 def observation_pairs(cam_idx: np.ndarray, pt_idx: np.ndarray, obs_mask: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """All ordered pairs (a, b) of valid observations of one point with cam[a] <= cam[b].
+    """Ordered pairs (a, b), a != b, of valid observations of one point with cam[a] <= cam[b].
 
-    Sorted by (cam[a], cam[b]) so the Schur scatter-add writes each camera block contiguously.
+    Sorted by (cam[a], cam[b]) so the Schur scatter-add writes each camera block contiguously;
+    the a == b terms are accumulated per observation instead.
     """
     valid = np.flatnonzero(obs_mask)
     if valid.size == 0:
@@ -79,7 +80,7 @@ def observation_pairs(cam_idx: np.ndarray, pt_idx: np.ndarray, obs_mask: np.ndar
     first = np.repeat(np.cumsum(n) - n, n)
     b_pos = starts[pts][a_pos] + (np.arange(a_pos.size) - first)
     a, b = order[a_pos], order[b_pos]
-    keep = cam_idx[a] <= cam_idx[b]
+    keep = (cam_idx[a] <= cam_idx[b]) & (a != b)
     a, b = a[keep], b[keep]
     key = cam_idx[a].astype(np.int64) * (int(cam_idx.max()) + 1) + cam_idx[b]
     srt = np.argsort(key, kind="stable")

@@ -40,9 +40,9 @@ def _project(p, K, cam, min_depth):
                      Ko[:, 1, 1] * p[:, 1] / z + Ko[:, 1, 2]], -1)
 
 
-def reference_cost(problem: BAProblem, T_wc: np.ndarray, points: np.ndarray,
-                   config: BAConfig) -> float:
-    """The BA cost 0.5 * sum rho of (T_wc, points), in float64 numpy (valid set from problem)."""
+def reference_residuals(problem: BAProblem, T_wc: np.ndarray, points: np.ndarray,
+                        config: BAConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(pixel residuals [N, 2], information [N]) of the valid observations, float64 numpy."""
     h = _host(problem)
     valid = _valid(h, config)
     cam, pt = h["cam_idx"][valid], h["pt_idx"][valid]
@@ -50,8 +50,14 @@ def reference_cost(problem: BAProblem, T_wc: np.ndarray, points: np.ndarray,
     R_cw = np.swapaxes(T[:, :3, :3], 1, 2)
     t_cw = -np.einsum("cij,cj->ci", R_cw, T[:, :3, 3])
     p = _camera_points(R_cw, t_cw, np.asarray(points, np.float64), cam, pt)
-    e = (_project(p, h["K"], cam, config.min_depth) - h["uv"][valid]) * np.sqrt(
-        h["weight"][valid])[:, None]
+    return _project(p, h["K"], cam, config.min_depth) - h["uv"][valid], h["weight"][valid]
+
+
+def reference_cost(problem: BAProblem, T_wc: np.ndarray, points: np.ndarray,
+                   config: BAConfig) -> float:
+    """The BA cost 0.5 * sum rho of (T_wc, points), in float64 numpy (valid set from problem)."""
+    r, w = reference_residuals(problem, T_wc, points, config)
+    e = r * np.sqrt(w)[:, None]
     s = np.sum(e * e, -1) if config.robust_scope == "block" else e.reshape(-1) ** 2
     d2 = config.loss_scale ** 2
     if config.loss == "huber":
@@ -61,6 +67,13 @@ def reference_cost(problem: BAProblem, T_wc: np.ndarray, points: np.ndarray,
     else:
         rho = s
     return 0.5 * float(np.sum(rho))
+
+
+def reference_rmse(problem: BAProblem, T_wc: np.ndarray, points: np.ndarray,
+                   config: BAConfig) -> float:
+    """RMSE (px) of the valid reprojection residual components, as SolveInfo.final_rmse_px."""
+    r, _ = reference_residuals(problem, T_wc, points, config)
+    return float(np.sqrt(np.mean(r * r))) if r.size else 0.0
 
 
 def _valid(h: dict, config: BAConfig) -> np.ndarray:
@@ -76,7 +89,7 @@ def scipy_solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG, *, jac: s
                 max_nfev: int | None = None, max_seconds: float | None = None) -> dict:
     """Solve with least_squares(method="trf", jac_sparsity=...); stops at max_seconds.
 
-    Returns dict(T_wc, points, cost, seconds, nfev, status, message, timed_out).
+    Returns dict(T_wc, points, cost, seconds, nfev, njev, status, message, timed_out).
     """
     h = _host(problem)
     valid = _valid(h, config)
@@ -147,4 +160,5 @@ def scipy_solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG, *, jac: s
     T_wc[:, :3, 3] = -np.einsum("cij,cj->ci", T_wc[:, :3, :3], t_cw)
     T_wc[h["fixed_cam"]] = T[h["fixed_cam"]]
     return dict(T_wc=T_wc, points=X, cost=float(out.cost), seconds=seconds, nfev=int(out.nfev),
+                njev=int(out.njev or 0),
                 status=int(out.status), message=str(out.message), timed_out=timed_out[0])

@@ -3,9 +3,10 @@
 H = [[U, W], [W^T, V]] with U block-diagonal per camera [C, 6, 6], V per point [P, 3, 3] and
 one W block [6, 3] per observation. Eliminating points gives the reduced camera system
 S = U - W V^-1 W^T, assembled as U minus, for every ordered pair (a, b) of observations of the
-same point, Y_a W_b^T with Y_a = W_a V^-1 (pairs enumerated on the host, sorted by camera
-pair, upper triangle only). S is Jacobi-scaled and solved by dense Cholesky; points follow by
-back-substitution. Inactive blocks (fixed, or no observation) get an identity and a zero step.
+same point, Y_a W_b^T with Y_a = W_a V^-1: the a == b terms per observation, the others from
+pairs enumerated on the host (sorted by camera pair, upper block triangle only). S is
+Jacobi-scaled and solved by dense Cholesky; points follow by back-substitution. Inactive
+blocks (fixed, or no observation) get an identity and a zero step.
 """
 
 from __future__ import annotations
@@ -79,6 +80,12 @@ def inv3_sym(A: jax.Array) -> jax.Array:
     return jnp.stack(rows, -2) * inv_det[..., None, None]
 
 
+def _outer_sum(A: jax.Array, B: jax.Array) -> jax.Array:
+    """A [N, 6, 3], B [N, 6, 3] -> A B^T [N, 6, 6], unrolled (XLA CPU runs tiny batched dots
+    slower than fused elementwise code)."""
+    return sum(A[:, :, None, k] * B[:, None, :, k] for k in range(A.shape[-1]))
+
+
 def _predicted(g, step, D, lam) -> jax.Array:
     """Model decrease 0.5 (-g.step + lam step^T D step) for (H + lam D) step = -g."""
     return 0.5 * (-jnp.sum(g * step) + lam * jnp.sum(D * step * step))
@@ -104,13 +111,15 @@ def solve_schur(system: BlockSystem, lam, cam_idx, pt_idx, pair_a, pair_b, pair_
     V_inv = inv3_sym(Vd)
     Y = jnp.einsum("oij,ojk->oik", system.W, V_inv[pt_idx])  # [O, 6, 3]
     ca, cb = cam_idx[pair_a], cam_idx[pair_b]
-    blocks = jnp.einsum("qik,qjk->qij", Y[pair_a], system.W[pair_b])
+    blocks = _outer_sum(Y[pair_a], system.W[pair_b])
     blocks = blocks * pair_mask[:, None, None].astype(blocks.dtype)
     upper = jax.ops.segment_sum(blocks, ca * C + cb, C * C, indices_are_sorted=True)
     upper = upper.reshape(C, C, 6, 6)
     off = (1 - jnp.eye(C, dtype=upper.dtype))[:, :, None, None]
-    reduction = upper + jnp.swapaxes(jnp.swapaxes(upper, 0, 1), 2, 3) * off
-    S = jnp.zeros((C, C, 6, 6), Ud.dtype).at[jnp.arange(C), jnp.arange(C)].set(Ud) - reduction
+    self_terms = jax.ops.segment_sum(_outer_sum(Y, system.W), cam_idx, C)
+    S_ii = Ud - self_terms - jnp.diagonal(upper, axis1=0, axis2=1).transpose(2, 0, 1)
+    S = -(upper * off + jnp.swapaxes(jnp.swapaxes(upper, 0, 1), 2, 3) * off)
+    S = S.at[jnp.arange(C), jnp.arange(C)].set(S_ii)
     S = jnp.swapaxes(S, 1, 2).reshape(6 * C, 6 * C)
     rhs = -g_cam + jax.ops.segment_sum(jnp.einsum("oij,oj->oi", Y, g_pt[pt_idx]), cam_idx, C)
     rhs = rhs.reshape(-1)

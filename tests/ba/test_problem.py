@@ -25,7 +25,7 @@ def test_pairs_match_brute_force():
     a, b = observation_pairs(cam, pt, mask)
     got = sorted(zip(a.tolist(), b.tolist(), strict=True))
     want = sorted((i, j) for i, j in itertools.product(range(60), repeat=2)
-                  if mask[i] and mask[j] and pt[i] == pt[j] and cam[i] <= cam[j])
+                  if mask[i] and mask[j] and pt[i] == pt[j] and cam[i] <= cam[j] and i != j)
     assert got == want
     key = cam[a] * 5 + cam[b]
     assert np.all(np.diff(key) >= 0)

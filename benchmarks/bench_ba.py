@@ -1,0 +1,144 @@
+"""Bundle-adjustment benchmark: gr_jax sparse LM (Schur complement) vs scipy least_squares.
+
+Problems from `gr_jax.ba.synthetic.make_synthetic`: a ring of cameras around a Gaussian point
+cloud, ~6 observations per point, 1 px pixel noise, perturbed initialisation (0.02 rad,
+0.1 m, 0.1 m), first two cameras fixed (the gauge). Huber loss (delta 2.45 px) applied per
+scalar residual (robust_scope="component"), which is scipy's own loss, so both minimise the
+same objective: scipy least_squares(method="trf", jac="2-point", jac_sparsity, x_scale="jac",
+loss="huber") runs on the same problem in the same process, capped at --scipy-cap seconds.
+final_cost is re-evaluated in float64 numpy for both. Also printed: ours with the default
+per-observation Huber ("_block" cases), analytic vs autodiff Jacobian time, and motion-only BA.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _common import emit, parser
+
+from gr_jax.ba import BAConfig, make_problem, motion_only, solve
+from gr_jax.ba import residuals as res
+from gr_jax.ba.reference import reference_cost, reference_rmse, scipy_solve
+from gr_jax.ba.solver import _gather
+from gr_jax.ba.synthetic import K_DEFAULT, look_at, make_synthetic, project_np
+
+BENCH = "ba"
+CASES = [(10, 1000), (30, 5000), (100, 20000)]
+
+
+def _problem(C: int, P: int):
+    s = make_synthetic(C, P, obs_per_point=6, noise_px=1.0, seed=0)
+    p = make_problem(s.T_wc_init.astype(np.float32), s.points_init.astype(np.float32),
+                     s.cam_idx, s.pt_idx, s.uv.astype(np.float32), s.K.astype(np.float32),
+                     fixed_cam=s.fixed_cam)
+    return s, p
+
+
+def _solve_timed(problem, config, repeats: int):
+    t0 = time.perf_counter()
+    compiled = solve.lower(problem, config).compile()
+    compile_s = time.perf_counter() - t0
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(problem))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best, out
+
+
+def _jacobian_times(problem, config, repeats: int = 5) -> dict[str, float]:
+    times = {}
+    for name, fn in (("analytic", res.analytic_jacobians), ("autodiff", res.autodiff_jacobians)):
+        f = jax.jit(lambda T, X, fn=fn: fn(*_gather(problem, T, X, config)))
+        jax.block_until_ready(f(problem.T_wc, problem.points))
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            jax.block_until_ready(f(problem.T_wc, problem.points))
+        times[name] = (time.perf_counter() - t0) / repeats
+    return times
+
+
+def run_case(C: int, P: int, scipy_cap: float, repeats: int) -> None:
+    s, p = _problem(C, P)
+    O = s.uv.shape[0]
+    case = f"{C}cam_{P // 1000}k"
+    config = BAConfig(robust_scope="component")
+    compile_s, solve_s, (out, info) = _solve_timed(p, config, repeats)
+    summary = info.summary()
+    cost = reference_cost(p, out.T_wc, out.points, config)
+    ref = scipy_solve(jax.tree_util.tree_map(np.asarray, p), config, max_seconds=scipy_cap)
+    ref_cost = ref["cost"]
+    ref_rmse = reference_rmse(p, ref["T_wc"], ref["points"], config)
+    converged = not ref["timed_out"] and ref["status"] > 0
+    note = (f"scipy {'converged' if converged else 'stopped'} after {ref['seconds']:.1f} s "
+            f"(cap {scipy_cap:.0f} s), {ref['njev']} iterations, {ref['nfev']} evaluations, "
+            f"cost {ref_cost:.6g} (ours {cost:.6g}), RMSE {ref_rmse:.3f} px: {ref['message']}")
+    base = dict(baseline="scipy")
+    sized = dict(cameras=C, points=P, observations=O)
+    emit(BENCH, case, "compile_s", compile_s, "s", **sized)
+    if converged:
+        emit(BENCH, case, "solve_s", solve_s, "s", **base, baseline_value=ref["seconds"],
+             speedup=ref["seconds"] / solve_s, baseline_note=note)
+    else:
+        emit(BENCH, case, "solve_s", solve_s, "s", **base, baseline_value=None,
+             baseline_note=note, speedup_at_least=ref["seconds"] / solve_s)
+    emit(BENCH, case, "iterations", summary["iterations"], "iterations", **base,
+         baseline_value=ref["njev"], reason=summary["reason"])
+    emit(BENCH, case, "final_rmse_px", summary["final_rmse_px"], "px", **base,
+         baseline_value=ref_rmse, initial_rmse_px=reference_rmse(p, p.T_wc, p.points, config))
+    emit(BENCH, case, "final_cost", cost, "cost", **base, baseline_value=ref_cost,
+         relative_difference=(ref_cost - cost) / cost)
+
+    block = BAConfig()
+    compile_s, solve_s, (out, info) = _solve_timed(p, block, repeats)
+    summary = info.summary()
+    emit(BENCH, case + "_block", "compile_s", compile_s, "s")
+    emit(BENCH, case + "_block", "solve_s", solve_s, "s")
+    emit(BENCH, case + "_block", "iterations", summary["iterations"], "iterations",
+         reason=summary["reason"])
+    emit(BENCH, case + "_block", "final_rmse_px", summary["final_rmse_px"], "px")
+    for name, t in _jacobian_times(p, block).items():
+        emit(BENCH, case, f"jacobian_{name}_s", t, "s", observations=O)
+
+
+def run_motion(n: int, repeats: int = 20) -> None:
+    rng = np.random.default_rng(1)
+    T = look_at(np.array([0.3, -5.0, 0.4]), np.zeros(3))
+    X = rng.normal(0, 1.0, (n, 3))
+    uv = project_np(T, X, K_DEFAULT)[0] + rng.normal(0, 1.0, (n, 2))
+    T0 = T.copy()
+    T0[:3, 3] += [0.1, -0.05, 0.08]
+    args = [jnp.asarray(a, jnp.float32) for a in (T0, X, uv, K_DEFAULT)]
+    t0 = time.perf_counter()
+    compiled = motion_only.lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out, info = jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    case = f"motion_only_{n}obs"
+    emit(BENCH, case, "compile_s", compile_s, "s")
+    emit(BENCH, case, "solve_s", best, "s")
+    emit(BENCH, case, "iterations", int(info.iterations), "iterations",
+         reason=info.summary()["reason"])
+    emit(BENCH, case, "final_rmse_px", float(info.final_rmse_px), "px")
+
+
+def main() -> None:
+    ap = parser(__doc__)
+    ap.add_argument("--scipy-cap", type=float, default=None,
+                    help="wall-clock cap of each scipy run in seconds (default 60, quick 30)")
+    args = ap.parse_args()
+    cap = args.scipy_cap or (30.0 if args.quick else 60.0)
+    for C, P in CASES[:1] if args.quick else CASES:
+        run_case(C, P, cap, repeats=2 if args.quick else 3)
+    for n in (200,) if args.quick else (200, 1000):
+        run_motion(n)
+
+
+if __name__ == "__main__":
+    main()
