@@ -5,9 +5,12 @@ cloud, ~6 observations per point, 1 px pixel noise, perturbed initialisation (0.
 0.1 m, 0.1 m), first two cameras fixed (the gauge). Huber loss (delta 2.45 px) applied per
 scalar residual (robust_scope="component"), which is scipy's own loss, so both minimise the
 same objective: scipy least_squares(method="trf", jac="2-point", jac_sparsity, x_scale="jac",
-loss="huber") runs on the same problem in the same process, capped at --scipy-cap seconds.
-final_cost is re-evaluated in float64 numpy for both. Also printed: ours with the default
-per-observation Huber ("_block" cases), analytic vs autodiff Jacobian time, and motion-only BA.
+loss="huber", default tolerances) runs on the same problem in the same process, capped at
+--scipy-cap seconds (checked once per scipy iteration); its time is the baseline only when it
+terminates within 1e-4 relative of our final cost, else baseline_value is null (baseline_note
+says where it stopped). final_cost is re-evaluated in float64 numpy for both. Also printed:
+ours with the default per-observation Huber ("_block" cases), analytic vs autodiff Jacobian
+time, and motion-only BA. Times are the best of a few runs after compile.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from gr_jax.ba.synthetic import K_DEFAULT, look_at, make_synthetic, project_np
 
 BENCH = "ba"
 CASES = [(10, 1000), (30, 5000), (100, 20000)]
+SAME_COST = 1e-4  # scipy's time counts only if it ends within this relative cost of ours
 
 
 def _problem(C: int, P: int):
@@ -72,8 +76,11 @@ def run_case(C: int, P: int, scipy_cap: float, repeats: int) -> None:
     ref = scipy_solve(jax.tree_util.tree_map(np.asarray, p), config, max_seconds=scipy_cap)
     ref_cost = ref["cost"]
     ref_rmse = reference_rmse(p, ref["T_wc"], ref["points"], config)
-    converged = not ref["timed_out"] and ref["status"] > 0
-    note = (f"scipy {'converged' if converged else 'stopped'} after {ref['seconds']:.1f} s "
+    same_cost = ref_cost <= cost * (1 + SAME_COST)
+    converged = not ref["timed_out"] and ref["status"] > 0 and same_cost
+    verdict = "reached our cost" if converged else (
+        "stopped at the cap" if ref["timed_out"] else "terminated above our cost")
+    note = (f"scipy {verdict} after {ref['seconds']:.1f} s "
             f"(cap {scipy_cap:.0f} s), {ref['njev']} iterations, {ref['nfev']} evaluations, "
             f"cost {ref_cost:.6g} (ours {cost:.6g}), RMSE {ref_rmse:.3f} px: {ref['message']}")
     base = dict(baseline="scipy")

@@ -1,5 +1,11 @@
 """Bundle adjustment: problem pytree, robust reprojection residuals, sparse LM with a Schur
-complement (full and points-only) and motion-only BA for tracking."""
+complement (full and points-only) and motion-only BA for tracking.
+
+    problem = make_problem(T_wc, points, cam_idx, pt_idx, uv, K, fixed_cam=gauge)
+    problem, info = solve(problem, BAConfig(loss_scale=2.0))   # jit: one compile per bucket
+    T_wc, points = problem.T_wc[:C], problem.points[:P]        # drop the padding
+    info.summary()  # iterations, final cost, final RMSE (px), reason, cost trace
+"""
 
 from gr_jax.ba.config import BAConfig
 from gr_jax.ba.lm import REASONS, SolveInfo

@@ -114,14 +114,16 @@ def _check_finite(name: str, x: np.ndarray) -> None:
 
 def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=None,
                  fixed_cam=None, fixed_point=None, depth=None, bf=None, pad: bool = True,
-                 dtype=None) -> BAProblem:
+                 min_sizes: dict[str, int] | None = None, dtype=None) -> BAProblem:
     """Validate, enumerate observation pairs and pad to size buckets.
 
     T_wc: [C, 4, 4] or a batched jaxlie.SE3; points: [P, 3]; cam_idx, pt_idx: [O]; uv: [O, 2];
     K: Intrinsics, [3, 3] or [C, 3, 3]; weight: [O] information (default 1); obs_mask: [O];
     fixed_cam: [C]; fixed_point: [P]; depth: [O] z-depth prior (<= 0 or non-finite = none)
-    with bf (focal x baseline, pixels x metres) for the virtual right point term. dtype
-    defaults to the dtype of `points` (float64 only with jax_enable_x64).
+    with bf (focal x baseline, pixels x metres) for the virtual right point term. With pad,
+    each size grows to the bucket of max(size, min_sizes[key]) for the keys of
+    `problem_sizes` (a caller with a fixed capacity gets a single compile). dtype defaults to
+    the dtype of `points` (float64 only with jax_enable_x64).
     """
     T = _poses(T_wc)
     X = np.asarray(points)
@@ -169,7 +171,9 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
     qa, qb = observation_pairs(ci, pi, m)
     Q = qa.size
     if pad:
-        Cb, Pb, Ob, Qb = (bucket_size(n) for n in (C, P, O, Q))
+        least = min_sizes or {}
+        Cb, Pb, Ob, Qb = (bucket_size(max(n, least.get(k, 0))) for n, k in
+                          ((C, "cameras"), (P, "points"), (O, "observations"), (Q, "pairs")))
         T = _pad(T, Cb, np.eye(4))
         if Km.ndim == 3:
             Km = _pad(Km, Cb, Km[0])

@@ -39,8 +39,8 @@ def build_system(cam_idx, pt_idx, num_cams: int, num_points: int, r, J_cam, J_pt
     [O, R]; Jacobians of fixed blocks must already be zero."""
     J = jnp.concatenate([J_cam, J_pt], -1)  # [O, R, 9]
     wJ = J * w[..., None]
-    H = jnp.einsum("ori,orj->oij", wJ, J)  # [O, 9, 9]
-    g = jnp.einsum("ori,or->oi", wJ, r)  # [O, 9]
+    H = sum(wJ[:, k, :, None] * J[:, k, None, :] for k in range(J.shape[1]))  # [O, 9, 9]
+    g = sum(wJ[:, k] * r[:, k, None] for k in range(J.shape[1]))  # [O, 9]
     O = r.shape[0]
     per_cam = jnp.concatenate([H[:, :6, :6].reshape(O, 36), g[:, :6]], -1)
     per_pt = jnp.concatenate([H[:, 6:, 6:].reshape(O, 9), g[:, 6:]], -1)

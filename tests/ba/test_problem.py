@@ -43,6 +43,9 @@ def test_padding_is_masked_and_fixed():
     assert int(np.sum(np.asarray(p.pair_mask))) == observation_pairs(s.cam_idx, s.pt_idx,
                                                                      np.ones(O, bool))[0].size
     assert p.T_wc.dtype == np.float32
+    big = make_problem(s.T_wc_init, s.points_init, s.cam_idx, s.pt_idx, s.uv, s.K,
+                       min_sizes=dict(cameras=16, points=100, observations=1000, pairs=3000))
+    assert problem_sizes(big) == dict(cameras=16, points=128, observations=1024, pairs=3072)
 
 
 def _args(s):
