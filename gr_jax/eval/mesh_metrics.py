@@ -1,6 +1,9 @@
 """Mesh metrics by point sampling: accuracy, completeness, precision, recall, F-score, chamfer.
 
-Both meshes are sampled uniformly by area (`num_points` each, seeded). accuracy = mean distance
+Both meshes are sampled uniformly by area (seeded). By default each gets 9 * area / tau^2 points
+(spacing ~tau / 3, clamped to [50k, 2M]): sparser ground-truth samples alone push precision
+down (a 100 m^2 room with 30k samples, ~6 cm apart, scores ~0.8 against itself at 5 cm).
+accuracy = mean distance
 from predicted samples to the nearest ground-truth sample, completeness = mean distance from
 ground-truth samples to the nearest predicted sample; precision / recall = fraction of those
 distances below tau; F-score = 2PR / (P + R); chamfer = (accuracy + completeness) / 2 (the
@@ -21,6 +24,15 @@ import trimesh
 from scipy.spatial import cKDTree
 
 MESH_METRIC_NAMES = ("accuracy", "completeness", "precision", "recall", "fscore", "chamfer", "tau")
+
+
+MIN_POINTS, MAX_POINTS = 50_000, 2_000_000
+
+
+def default_num_points(mesh: trimesh.Trimesh, tau: float) -> int:
+    """9 * area / tau^2 (sample spacing ~tau / 3), clamped to [MIN_POINTS, MAX_POINTS]."""
+    n = 9.0 * float(mesh.area) / tau**2 if len(mesh.faces) else 0.0
+    return int(np.clip(np.ceil(n), MIN_POINTS, MAX_POINTS))
 
 
 def sample_points(mesh: trimesh.Trimesh, num_points: int, seed: int = 0) -> np.ndarray:
@@ -83,18 +95,22 @@ def point_metrics(pred: np.ndarray, gt: np.ndarray, tau: float = 0.05,
 
 
 def mesh_metrics(pred: trimesh.Trimesh, gt: trimesh.Trimesh, *, tau: float = 0.05,
-                 num_points: int = 200_000, seed: int = 0, views=None,
+                 num_points: int | None = None, seed: int = 0, views=None,
                  visibility_tol: float | None = None) -> dict:
     """Metrics dict of pred vs gt meshes; views = (depths [N, H, W], T_wcs, K) crops the gt.
 
-    visibility_tol defaults to tau. Returns the keys in MESH_METRIC_NAMES.
+    num_points per mesh: None = `default_num_points`. visibility_tol defaults to tau.
+    Returns the keys in MESH_METRIC_NAMES.
     """
-    if num_points < 1:
+    if not tau > 0:
+        raise ValueError(f"tau: must be > 0, got {tau}")
+    if num_points is not None and num_points < 1:
         raise ValueError(f"num_points: must be >= 1, got {num_points}")
-    gt_pts = sample_points(gt, num_points, seed)
+    count = lambda m: default_num_points(m, tau) if num_points is None else num_points
+    gt_pts = sample_points(gt, count(gt), seed)
     if len(gt_pts) == 0:
         raise ValueError("gt: empty ground-truth mesh")
-    pred_pts = sample_points(pred, num_points, seed + 1)
+    pred_pts = sample_points(pred, count(pred), seed + 1)
     gt_seen = gt_pts
     if views is not None:
         depths, T_wcs, K = views

@@ -25,9 +25,13 @@ EPS_Z = 1e-6
 
 
 def _frame_table(depth, rgb, depth_min: float, depth_max: float) -> jax.Array:
-    """[H*W + 1, 4] rows (clean depth, r, g, b) per pixel plus an all-zero row for "no pixel"."""
+    """[H*W + 1, 4] rows (clean depth, r, g, b) per pixel plus an all-zero row for "no pixel".
+
+    Non-finite colour reads as 0 so it can never poison the colour averages.
+    """
     ok = jnp.isfinite(depth) & (depth >= depth_min) & (depth <= depth_max)
     d = jnp.where(ok, depth, 0.0)
+    rgb = jnp.where(jnp.isfinite(rgb), rgb, 0.0)
     rows = jnp.concatenate([d[..., None], rgb], -1).reshape(-1, 4)
     return jnp.concatenate([rows, jnp.zeros((1, 4), rows.dtype)])
 

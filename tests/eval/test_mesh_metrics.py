@@ -5,7 +5,10 @@ import pytest
 import trimesh
 
 from gr_jax.eval.mesh_metrics import (
+    MAX_POINTS,
     MESH_METRIC_NAMES,
+    MIN_POINTS,
+    default_num_points,
     mesh_metrics,
     point_metrics,
     sample_points,
@@ -61,6 +64,21 @@ def test_empty_prediction_and_ground_truth():
         mesh_metrics(square(), trimesh.Trimesh())
     with pytest.raises(ValueError, match="tau"):
         point_metrics(np.zeros((1, 3)), np.zeros((1, 3)), tau=0.0)
+
+
+def test_default_sampling_density_follows_area_and_tau():
+    big = square(size=20.0)  # 400 m^2
+    assert default_num_points(big, 0.05) == min(MAX_POINTS, int(np.ceil(9 * 400 / 0.05**2)))
+    assert default_num_points(square(size=10.0), 0.1) == 90_000
+    assert default_num_points(square(), 0.05) == MIN_POINTS
+    assert default_num_points(trimesh.Trimesh(), 0.05) == MIN_POINTS
+
+
+def test_sparse_gt_sampling_would_bias_precision():
+    # The reason for the default: 2k samples on 25 m^2 (~11 cm apart) wreck precision at 5 cm.
+    room = square(size=5.0)
+    assert mesh_metrics(room, room, num_points=2_000)["precision"] < 0.7
+    assert mesh_metrics(room, room)["precision"] > 0.999
 
 
 def test_sampling_is_seeded():

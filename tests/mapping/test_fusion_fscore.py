@@ -6,6 +6,7 @@ precision use the whole ground-truth mesh.
 """
 
 import numpy as np
+import pytest
 
 from gr_jax.eval.mesh_metrics import mesh_metrics
 from gr_jax.mapping import TSDFFusion
@@ -24,10 +25,28 @@ def test_box_room_clip_fscore():
         fusion.integrate(depth, rgb, T, K)
         depths.append(depth)
     mesh = fusion.extract_mesh()
-    m = mesh_metrics(mesh, scene.mesh(), tau=0.05, num_points=30_000,
+    # 100k samples on the ~65 m^2 room: ~2.5 cm apart, well below tau.
+    m = mesh_metrics(mesh, scene.mesh(), tau=0.05, num_points=100_000,
                      views=(np.stack(depths), poses, K))
     assert m["fscore"] >= 0.9, m
     assert m["accuracy"] < 0.03 and m["completeness"] < 0.03, m
     # vertex colours follow the scene's colour at the vertex
     got = mesh.visual.vertex_colors[:, :3] / 255.0
     assert np.median(np.abs(got - box.colour_at(mesh.vertices))) < 0.03
+
+
+@pytest.mark.slow
+def test_rendered_synthetic_clip_fscore():
+    """A clip of the synthetic renderer (train split: never tuned on test) against scene_mesh."""
+    from gr_jax.data.synthetic import load_sequence
+
+    seq = load_sequence("train", "room_000", width=96, height=72, num_frames=20, cache=False,
+                        progress=False)
+    frames = [seq[i] for i in range(len(seq))]
+    fusion = TSDFFusion(0.05)
+    for f in frames:
+        fusion.integrate(f.depth, f.rgb, f.T_wc, seq.intrinsics)
+    views = (np.stack([f.depth for f in frames]), np.stack([f.T_wc for f in frames]),
+             seq.intrinsics.K)
+    m = mesh_metrics(fusion.extract_mesh(), seq.gt_mesh, tau=0.05, views=views)
+    assert m["fscore"] >= 0.9, m
