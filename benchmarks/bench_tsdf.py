@@ -1,10 +1,11 @@
 """TSDF fusion benchmark: gr_jax block-sparse TSDF vs Open3D on the same ground-truth frames.
 
-320x240 frames, 2 cm voxels, truncation 3 voxels (6 cm), depth range [0.1, 10] m. Prints one JSON
-object per line: integrate_fps (steady state: a fresh volume after a warm-up pass, including the
-driver's block allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the
-ground-truth surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block
-resolution 8, extraction weight threshold 1 = ours) is the baseline when importable; its legacy
+The synthetic `test/handheld` sequence (`--scene boxroom`: the analytic box room), 320x240, 2 cm
+voxels, truncation 3 voxels (6 cm), depth range [0.1, 10] m. Prints one JSON object per line:
+integrate_fps (steady state: a fresh volume after a warm-up pass, including the driver's block
+allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the ground-truth
+surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block resolution 8,
+extraction weight threshold 1 = ours) is the baseline when importable; its legacy
 `ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two.
 """
 
@@ -26,6 +27,16 @@ VOXEL = 0.02
 TRUNC_VOXELS = 3.0
 DEPTH_MAX = 10.0
 W, H = 320, 240
+
+
+def synthetic_clip(num_frames: int):
+    """(case name, frames [(depth, rgb, T_wc)], K, ground-truth mesh) of synthetic test/handheld."""
+    from gr_jax.data.synthetic import load_sequence
+
+    seq = load_sequence("test", "handheld", width=W, height=H, num_frames=num_frames)
+    frames = [(f.depth, f.rgb, f.T_wc) for f in (seq[i] for i in range(len(seq)))]
+    K = np.asarray(seq.intrinsics.K, np.float64)
+    return f"synthetic_test_handheld_{W}x{H}_{num_frames}f_2cm", frames, K, seq.gt_mesh
 
 
 def box_room_clip(num_frames: int):
@@ -99,13 +110,15 @@ def emit(case, metric, value, unit, **baseline):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true", help="20 frames, one timed round")
+    ap.add_argument("--quick", action="store_true", help="30 frames, one timed round")
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--rounds", type=int, default=None)
+    ap.add_argument("--scene", choices=("synthetic", "boxroom"), default="synthetic")
     args = ap.parse_args()
-    n = args.frames or (20 if args.quick else 60)
+    n = args.frames or (30 if args.quick else 100)
     rounds = args.rounds or (1 if args.quick else 3)
-    case, frames, K, gt = box_room_clip(n)
+    clip = synthetic_clip if args.scene == "synthetic" else box_room_clip
+    case, frames, K, gt = clip(n)
     views = (np.stack([f[0] for f in frames]), np.stack([f[2] for f in frames]), K)
     try:
         import open3d as o3d
