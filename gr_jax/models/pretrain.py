@@ -38,7 +38,7 @@ class PretrainConfig:
 
     net: DepthNetConfig = DepthNetConfig()
     augment: AugmentConfig = AugmentConfig()
-    steps: int = 6000
+    steps: int = 3000
     batch_size: int = 8
     lr: float = 1e-3
     end_lr_ratio: float = 0.02
@@ -51,7 +51,7 @@ class PretrainConfig:
     silog_lambda: float = 0.85
     grad_scales: int = 4
     train_sequences: int = 0  # 0: every sequence of list_sequences("train")
-    train_frames: int = 60  # frames rendered per train sequence
+    train_frames: int = 80  # frames rendered per train sequence
     val_stride: int = 5
     test_stride: int = 5
     seed: int = 0
@@ -255,7 +255,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
             raise ValueError(f"pretrain: loss became {loss} at step {s}")
         ema = loss if ema is None else 0.98 * ema + 0.02 * loss
         bar.update(1)
-        bar.set_postfix(loss=f"{ema:.4f}")
+        bar.set_postfix(loss=f"{ema:.4f}", refresh=False)
         done = s + 1
         if done % per_epoch == 0 or done == cfg.steps:
             m = validate(apply, state.params, val_rgb, val_depth, cfg.net)
