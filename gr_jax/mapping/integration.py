@@ -165,9 +165,10 @@ def as_frame(depth, rgb, T_wc, K):
 def integrate(volume: TSDFVolume | DenseTSDF, depth, rgb, T_wc, K) -> TSDFVolume | DenseTSDF:
     """Fuse depth [H, W] + rgb [H, W, 3] seen from T_wc [4, 4] with K [3, 3] -> new volume.
 
-    Pure: the input volume is left intact. Dense volumes take one jitted update; block-sparse
-    volumes first allocate the touched blocks on the host (rebuilding the block map from the
-    volume), then take the jitted block update. `TSDFFusion` keeps the map and updates in place.
+    K may be an Intrinsics. Pure: the input volume is left intact. Dense volumes take the
+    jitted projection and update of every voxel; block-sparse volumes first allocate the touched
+    blocks on the host (rebuilding the block map from the volume), then update those blocks.
+    `TSDFFusion` keeps the map between frames and updates the pool in place.
     """
     depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
     if isinstance(volume, DenseTSDF):
