@@ -30,6 +30,9 @@ from gr_jax.ba.synthetic import K_DEFAULT, look_at, make_synthetic, project_np
 
 BENCH = "ba"
 CASES = [(10, 1000), (30, 5000), (100, 20000)]
+# scipy wall-clock caps: 10/1k converges in ~50 s and 30/5k in ~350 s on 2 loaded cores;
+# 100/20k would need ~500 iterations at ~1.5 s, so it gets a short cap (whole run < ~10 min).
+SCIPY_CAPS = {(10, 1000): 90.0, (30, 5000): 360.0, (100, 20000): 45.0}
 SAME_COST = 1e-4  # scipy's time counts only if it ends within this relative cost of ours
 
 
@@ -80,7 +83,7 @@ def run_case(C: int, P: int, scipy_cap: float, repeats: int) -> None:
     converged = not ref["timed_out"] and ref["status"] > 0 and same_cost
     verdict = "reached our cost" if converged else (
         "stopped at the cap" if ref["timed_out"] else "terminated above our cost")
-    note = (f"scipy {verdict} after {ref['seconds']:.1f} s "
+    note = (f"scipy {verdict} after {ref['seconds']:.1f} s ({ref['cpu_s']:.1f} s CPU) "
             f"(cap {scipy_cap:.0f} s), {ref['njev']} iterations, {ref['nfev']} evaluations, "
             f"cost {ref_cost:.6g} (ours {cost:.6g}), RMSE {ref_rmse:.3f} px: {ref['message']}")
     base = dict(baseline="scipy")
@@ -138,12 +141,18 @@ def run_motion(n: int, repeats: int = 20) -> None:
 def main() -> None:
     ap = parser(__doc__)
     ap.add_argument("--scipy-cap", type=float, default=None,
-                    help="wall-clock cap of each scipy run in seconds (default 60, quick 30)")
+                    help="wall-clock cap of every scipy run in seconds (default per case; "
+                         "20 with --quick)")
+    ap.add_argument("--case", choices=[f"{C}cam_{P // 1000}k" for C, P in CASES],
+                    help="run only this BA case (and no motion-only cases)")
     args = ap.parse_args()
-    cap = args.scipy_cap or (30.0 if args.quick else 60.0)
-    for C, P in CASES[:1] if args.quick else CASES:
+    cases = CASES[:1] if args.quick else CASES
+    if args.case:
+        cases = [(C, P) for C, P in CASES if f"{C}cam_{P // 1000}k" == args.case]
+    for C, P in cases:
+        cap = args.scipy_cap or (20.0 if args.quick else SCIPY_CAPS[(C, P)])
         run_case(C, P, cap, repeats=2 if args.quick else 3)
-    for n in (200,) if args.quick else (200, 1000):
+    for n in () if args.case else (200,) if args.quick else (200, 1000):
         run_motion(n)
 
 

@@ -89,7 +89,7 @@ def scipy_solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG, *, jac: s
                 max_nfev: int | None = None, max_seconds: float | None = None) -> dict:
     """Solve with least_squares(method="trf", jac_sparsity=...); stops at max_seconds.
 
-    Returns dict(T_wc, points, cost, seconds, nfev, njev, status, message, timed_out).
+    Returns dict(T_wc, points, cost, seconds, cpu_s, nfev, njev, status, message, timed_out).
     """
     h = _host(problem)
     valid = _valid(h, config)
@@ -141,7 +141,7 @@ def scipy_solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG, *, jac: s
     rows, cols = np.concatenate(rows), np.concatenate(cols)
     sparsity = scipy.sparse.csr_matrix((np.ones(rows.size), (rows, cols)),
                                        shape=(cam.size * rows_per, x0.size))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     timed_out = [False]
 
     def callback(intermediate_result):
@@ -153,12 +153,13 @@ def scipy_solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG, *, jac: s
         fun, x0, jac=jac, jac_sparsity=sparsity, method="trf", loss=_LOSS[config.loss],
         f_scale=config.loss_scale, x_scale=x_scale, ftol=ftol, xtol=xtol, gtol=gtol,
         max_nfev=max_nfev, callback=callback)
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     R_cw, t_cw, X = unpack(out.x)
     T_wc = np.tile(np.eye(4), (T.shape[0], 1, 1))
     T_wc[:, :3, :3] = np.swapaxes(R_cw, 1, 2)
     T_wc[:, :3, 3] = -np.einsum("cij,cj->ci", T_wc[:, :3, :3], t_cw)
     T_wc[h["fixed_cam"]] = T[h["fixed_cam"]]
-    return dict(T_wc=T_wc, points=X, cost=float(out.cost), seconds=seconds, nfev=int(out.nfev),
+    return dict(T_wc=T_wc, points=X, cost=float(out.cost), seconds=seconds, cpu_s=cpu,
+                nfev=int(out.nfev),
                 njev=int(out.njev or 0),
                 status=int(out.status), message=str(out.message), timed_out=timed_out[0])

@@ -80,6 +80,18 @@ def _finish(problem, config, valid, T_wc, points, trace, it, cost0, cost, reason
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
+def observation_chi2(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG
+                     ) -> tuple[jax.Array, jax.Array]:
+    """(chi2 [O], z [O]): whitened squared error (information x px^2, depth row included) and
+    camera-frame depth of every observation at the current estimate, for outlier culling."""
+    args = _gather(problem, problem.T_wc, problem.points, config)
+    r = res.residuals(*args)
+    z = jnp.einsum("oij,oj->oi", args[0], args[2])[:, 2] + args[1][:, 2]
+    info = information(problem, problem.obs_mask, config)
+    return jnp.sum(info * r * r, -1), z
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
 def solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG) -> tuple[BAProblem, SolveInfo]:
     """Levenberg-Marquardt over free cameras and points; fixed ones come back bit-identical."""
     valid = valid_observations(problem, config)

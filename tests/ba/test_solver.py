@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from conftest import SIZE, to_problem
 
-from gr_jax.ba import BAConfig, make_problem, solve, solve_points
+from gr_jax.ba import BAConfig, make_problem, observation_chi2, solve, solve_points
 from gr_jax.ba.synthetic import make_synthetic, project_np
 
 CFG = BAConfig(function_tolerance=1e-10, max_iterations=60)
@@ -76,6 +76,10 @@ def test_gross_outliers_are_down_weighted(noisy):
     bad = rng.random(uv.shape[0]) < 0.1
     uv[bad] += rng.choice([-1, 1], (bad.sum(), 2)) * rng.uniform(20, 80, (bad.sum(), 2))
     robust, info = solve(to_problem(noisy, uv=uv), CFG)
+    chi2, z = observation_chi2(robust)
+    chi2 = np.asarray(chi2[: uv.shape[0]])
+    assert np.all(chi2[bad] > 5.991) and np.mean(chi2[~bad] < 5.991) > 0.9
+    assert np.all(np.asarray(z[: uv.shape[0]]) > 0)
     C = noisy.T_wc_gt.shape[0]
     error = lambda o: np.abs(np.asarray(o.T_wc[:C, :3, 3], np.float64)
                              - noisy.T_wc_gt[:, :3, 3]).max()
