@@ -4,7 +4,7 @@ motion, IMU, named deterministic splits (see `splits`)."""
 from gr_jax.data.synthetic.dataset import SyntheticSequence, load_sequence, synthetic_intrinsics
 from gr_jax.data.synthetic.mesh import scene_mesh, scene_point_cloud
 from gr_jax.data.synthetic.primitives import Scene
-from gr_jax.data.synthetic.render import render
+from gr_jax.data.synthetic.renderer import render
 from gr_jax.data.synthetic.scenes import make_scene
 from gr_jax.data.synthetic.splits import list_sequences
 

@@ -24,14 +24,14 @@ from gr_jax.data.synthetic import motions
 from gr_jax.data.synthetic.imu import synthesize_imu
 from gr_jax.data.synthetic.mesh import scene_mesh
 from gr_jax.data.synthetic.primitives import Scene
-from gr_jax.data.synthetic.render import render
+from gr_jax.data.synthetic.renderer import render
 from gr_jax.data.synthetic.scenes import make_scene
 from gr_jax.data.synthetic.sensor import SensorModel, apply_sensor, exposure_times, to_uint8
 from gr_jax.data.synthetic.splits import FPS, SequenceSpec, get_spec
 from gr_jax.data.synthetic.trajectories import Trajectory
 from gr_jax.geometry.camera import Intrinsics
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # bump whenever scenes, motions or the renderer change their output
 FRAME_T0 = 0.5  # first frame on the trajectory clock; the IMU starts at 0
 RENDER_BATCH = 8
 
@@ -200,9 +200,13 @@ def _write(folder: Path, plan: Plan, rgb: np.ndarray, depth: np.ndarray) -> None
     info = dict(version=CACHE_VERSION, spec=dataclasses.asdict(plan.spec),
                 width=plan.intrinsics.width, height=plan.intrinsics.height, frames=len(rgb))
     (tmp / "meta.json").write_text(json.dumps(info, indent=1))
+    if folder.exists():  # stale (another version or spec): move it out of the way first
+        stale = folder.with_name(f"{folder.name}.stale-{os.getpid()}")
+        os.replace(folder, stale)
+        shutil.rmtree(stale, ignore_errors=True)
     try:
         os.replace(tmp, folder)
-    except OSError:
+    except OSError:  # another process finished the same sequence first
         shutil.rmtree(tmp, ignore_errors=True)
         if not (folder / "meta.json").exists():
             raise

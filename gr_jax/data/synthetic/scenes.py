@@ -58,10 +58,14 @@ class _Layout:
             return tx.photo_texture(rng, self.group)
         return tx.noise_texture(rng)
 
-    def free(self, cx: float, cy: float, hx: float, hy: float, margin: float = 0.05) -> bool:
-        """Footprint AABB does not overlap a previous one and stays inside the room."""
+    def inside(self, cx: float, cy: float, hx: float, hy: float) -> bool:
+        """Footprint AABB inside the room."""
         lx, ly = self.room[:2]
-        if cx - hx < 0 or cy - hy < 0 or cx + hx > lx or cy + hy > ly:
+        return cx - hx >= 0 and cy - hy >= 0 and cx + hx <= lx and cy + hy <= ly
+
+    def free(self, cx: float, cy: float, hx: float, hy: float, margin: float = 0.05) -> bool:
+        """Footprint AABB inside the room and not overlapping a previous footprint."""
+        if not self.inside(cx, cy, hx, hy):
             return False
         return all(abs(cx - fx) > hx + fhx + margin or abs(cy - fy) > hy + fhy + margin
                    for fx, fy, fhx, fhy in self.footprints)
@@ -72,10 +76,10 @@ class _Layout:
             return False
         center = np.asarray(center, np.float64)
         size = np.asarray(size, np.float64)
+        ext = np.abs(rot[:2, :]) @ size if kind == BOX else size[:2]
+        if not (self.free if footprint else self.inside)(center[0], center[1], ext[0], ext[1]):
+            return False
         if footprint:
-            ext = np.abs(rot[:2, :2]) @ size[:2] if kind == BOX else size[:2]
-            if not self.free(center[0], center[1], ext[0], ext[1]):
-                return False
             self.footprints.append((center[0], center[1], ext[0], ext[1]))
         self.items[kind].append((center, rot, size, self.texture(surface), uv_scale))
         return True
