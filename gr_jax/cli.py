@@ -11,6 +11,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gr_jax.commands",
     "gr_jax.refine.commands",
     "gr_jax.models.commands",
+    "gr_jax.data.commands",
 )
 
 
