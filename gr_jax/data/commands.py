@@ -1,4 +1,4 @@
-"""`gr-jax make-synthetic`: render synthetic sequences into the cache or export them as TUM / EuRoC."""
+"""`gr-jax make-synthetic`: render synthetic sequences into the cache, or export TUM / EuRoC."""
 
 from __future__ import annotations
 
