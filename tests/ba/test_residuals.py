@@ -29,8 +29,8 @@ def _random_obs(rng, n, with_depth):
 def test_analytic_matches_autodiff(with_depth):
     with jax.enable_x64(True):
         args = _random_obs(np.random.default_rng(0), 64, with_depth)
-        r1, Jc1, Jp1 = res.analytic_jacobians(*args, min_depth=1e-3)
-        r2, Jc2, Jp2 = res.autodiff_jacobians(*args, min_depth=1e-3)
+        r1, Jc1, Jp1 = jax.jit(res.analytic_jacobians)(*args)
+        r2, Jc2, Jp2 = jax.jit(res.autodiff_jacobians)(*args)
         assert r1.shape == (64, 3 if with_depth else 2)
         assert Jc1.shape == Jc2.shape and Jp1.shape == Jp2.shape
         np.testing.assert_allclose(r1, r2, rtol=1e-12, atol=1e-9)
@@ -49,17 +49,25 @@ def test_jacobian_matches_finite_differences_through_retract():
         T_wc = jnp.linalg.inv(T_cw)
         _, Jc, Jp = res.analytic_jacobians(R, t, X, uv, K)
         eps = 1e-6
-        for k in range(6):
-            d = jnp.zeros((8, 6)).at[:, k].set(eps)
-            f = lambda s, d=d: res.residuals(*res.camera_from_world(res.retract(T_wc, s * d)),
-                                             X, uv, K)
-            fd = (f(1.0) - f(-1.0)) / (2 * eps)
-            np.testing.assert_allclose(fd[1:], Jc[1:, :, k], rtol=1e-5, atol=1e-4)
-        for k in range(3):
-            dX = jnp.zeros((8, 3)).at[:, k].set(eps)
-            fd = (res.residuals(R, t, X + dX, uv, K)
-                  - res.residuals(R, t, X - dX, uv, K)) / (2 * eps)
-            np.testing.assert_allclose(fd[1:], Jp[1:, :, k], rtol=1e-5, atol=1e-4)
+
+        @jax.jit
+        def central_differences():
+            def pose(d):
+                f = lambda s: res.residuals(*res.camera_from_world(res.retract(T_wc, s * d)),
+                                            X, uv, K)
+                return (f(1.0) - f(-1.0)) / (2 * eps)
+
+            def point(dX):
+                return (res.residuals(R, t, X + dX, uv, K)
+                        - res.residuals(R, t, X - dX, uv, K)) / (2 * eps)
+
+            e6, e3 = eps * jnp.eye(6), eps * jnp.eye(3)
+            return (jax.vmap(pose, out_axes=-1)(jnp.broadcast_to(e6[:, None], (6, 8, 6))),
+                    jax.vmap(point, out_axes=-1)(jnp.broadcast_to(e3[:, None], (3, 8, 3))))
+
+        fd_pose, fd_point = central_differences()
+        np.testing.assert_allclose(fd_pose[1:], Jc[1:], rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(fd_point[1:], Jp[1:], rtol=1e-5, atol=1e-4)
 
 
 def test_se3_exp_matches_matrix_exponential_and_jaxlie():
@@ -67,13 +75,13 @@ def test_se3_exp_matches_matrix_exponential_and_jaxlie():
         d = np.random.default_rng(2).normal(0, 1, (40, 6))
         d[:10, 3:] *= 1e-6
         d[10:12, 3:] = 0.0
-        ours = np.asarray(res.se3_exp(jnp.asarray(d)))
+        ours = np.asarray(jax.jit(res.se3_exp)(jnp.asarray(d)))
         twist = np.zeros((40, 4, 4))
         twist[:, :3, :3] = np.asarray(res._skew(jnp.asarray(d[:, 3:])))
         twist[:, :3, 3] = d[:, :3]
         exact = np.stack([scipy.linalg.expm(x) for x in twist])
         np.testing.assert_allclose(ours, exact, atol=1e-12)
-        ref = jax.vmap(lambda x: jaxlie.SE3.exp(x).as_matrix())(jnp.asarray(d))
+        ref = jax.jit(jax.vmap(lambda x: jaxlie.SE3.exp(x).as_matrix()))(jnp.asarray(d))
         np.testing.assert_allclose(ours[12:], ref[12:], atol=1e-12)  # jaxlie's small-angle
         np.testing.assert_allclose(ours[:12], ref[:12], atol=1e-5)  # branch is first order
 
