@@ -98,7 +98,7 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: Path, trajectory: str |
     if seq.gt_mesh is not None and len(mesh.vertices):
         gt_depths = np.stack([seq[int(i)].depth for i in result["index"][::5]])
         views = (gt_depths, poses[::5], np.asarray(seq.intrinsics.K))
-        m = mesh_metrics(mesh, seq.gt_mesh, tau=cfg.tsdf.tau, views=views, num_points=100_000)
+        m = mesh_metrics(mesh, seq.gt_mesh, tau=cfg.tsdf.tau, views=views)
         mesh_block = {k: m[k] for k in ("accuracy", "completeness", "fscore", "tau")}
     wall = time.perf_counter() - t0
     metrics = {"sequence": seq.name, "mode": mode, "frames": int(len(result["index"])),

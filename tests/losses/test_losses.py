@@ -8,12 +8,17 @@ import pytest
 from gr_jax.losses import (
     LossConfig,
     LossInputs,
-    depth_consistency_loss,
     map_point_loss,
-    photometric_loss,
     smoothness_loss,
-    total_loss,
 )
+from gr_jax.losses import depth_consistency_loss as _consistency
+from gr_jax.losses import photometric_loss as _photometric
+from gr_jax.losses import total_loss as _total_loss
+
+# jitted once per shape: eager evaluation compiles every primitive separately (slow on CI)
+total_loss = jax.jit(_total_loss, static_argnums=1)
+depth_consistency_loss = jax.jit(_consistency, static_argnums=4)
+photometric_loss = jax.jit(_photometric)
 
 
 def _inputs(intr, s, depth_scale=1.0, n_points=40, seed=0):
@@ -104,7 +109,7 @@ def test_gradients_finite_with_invalid_pixels(intr, plane_snippet):
     def f(d, sd):
         return total_loss(dataclasses.replace(x, depth=d, source_depths=sd), cfg)[0]
 
-    val, (gd, gs) = jax.value_and_grad(f, argnums=(0, 1))(depth, src_d)
+    val, (gd, gs) = jax.jit(jax.value_and_grad(f, argnums=(0, 1)))(depth, src_d)
     assert np.isfinite(float(val))
     assert np.isfinite(np.asarray(gd)).all() and np.isfinite(np.asarray(gs)).all()
     assert float(jnp.abs(gd).sum()) > 0
@@ -133,4 +138,4 @@ def test_padding_sources_are_ignored(intr, plane_snippet):
     cfg = LossConfig(automask=True)
     a, ta = total_loss(one, cfg)
     b, tb = total_loss(padded, cfg)
-    np.testing.assert_allclose(float(a), float(b), rtol=1e-6)
+    np.testing.assert_allclose(float(a), float(b), rtol=1e-5)

@@ -1,12 +1,16 @@
 """The loss terms on two frames of the synthetic renderer (real textures, shading, occlusions)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from gr_jax.data.synthetic import make_scene, render, synthetic_intrinsics
 from gr_jax.data.synthetic.trajectories import look_at
-from gr_jax.losses import LossConfig, LossInputs, total_loss
+from gr_jax.losses import LossConfig, LossInputs
+from gr_jax.losses import total_loss as _total_loss
+
+total_loss = jax.jit(_total_loss, static_argnums=1)
 
 
 @pytest.fixture(scope="module")
