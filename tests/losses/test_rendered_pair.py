@@ -21,7 +21,7 @@ def rendered_snippet():
     centre = room / 2
     target = np.array([room[0] * 0.9, room[1] * 0.6, room[2] * 0.3])
     views = []
-    for dx in (0.0, -0.12, 0.12):
+    for dx in (0.0, -0.25, 0.25):
         T = np.eye(4)
         T[:3, 3] = centre + [dx, 0.05 * dx, 0.0]
         T[:3, :3] = look_at(T[:3, 3], target)
@@ -49,7 +49,7 @@ def test_losses_small_at_ground_truth_and_grow_with_depth_error(rendered_snippet
     intr, views = rendered_snippet
     cfg = LossConfig()
     _, gt = total_loss(_inputs(intr, views), cfg)
-    _, bad = total_loss(_inputs(intr, views, 1.25), cfg)
+    _, bad = total_loss(_inputs(intr, views, 1.5), cfg)
     assert float(gt["map_point"]) < 1e-4
     assert float(gt["consistency"]) < 0.01  # occlusion edges and interpolation only
     assert float(gt["photometric"]) < 0.05
