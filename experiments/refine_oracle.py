@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from gr_jax.config import load_config
+from gr_jax.data import SliceSequence
 from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.eval.report import format_table
 from gr_jax.models.depth_model import DepthModel
@@ -28,14 +29,16 @@ def main() -> None:
     p.add_argument("--sequences", nargs="*", help="default: every sequence of the split")
     p.add_argument("--configs", nargs="*", default=["paper"], help="names in experiments/configs")
     p.add_argument("--set", nargs="*", default=[], help="overrides applied to every config")
-    p.add_argument("--frames", type=int, help="limit frames per sequence")
+    p.add_argument("--max-frames", type=int, help="use only the first N frames of each sequence")
     p.add_argument("--out", help="folder for per-run outputs")
     p.add_argument("--tag", default="", help="suffix of the result files")
     args = p.parse_args()
     names = args.sequences or list_sequences(args.split)
     rows, runs = [], []
     for name in names:
-        seq = load_sequence(args.split, name, num_frames=args.frames)
+        seq = load_sequence(args.split, name)
+        if args.max_frames:
+            seq = SliceSequence(seq, 0, args.max_frames)
         for cname in args.configs:
             cfg = load_config(HERE / "configs" / f"{cname}.yaml", args.set)
             model = DepthModel.load(cfg.model)
@@ -62,7 +65,7 @@ def main() -> None:
     cmd = "python experiments/refine_oracle.py " + " ".join(
         [f"--split {args.split}", "--configs " + " ".join(args.configs)]
         + (["--set " + " ".join(args.set)] if args.set else [])
-        + ([f"--frames {args.frames}"] if args.frames else [])
+        + ([f"--max-frames {args.max_frames}"] if args.max_frames else [])
         + (["--sequences " + " ".join(args.sequences)] if args.sequences else []))
     stem.with_suffix(".md").write_text(f"`{cmd}`\n\n" + format_table(rows, cols))
     stem.with_suffix(".csv").write_text(format_table(rows, cols, fmt="csv"))

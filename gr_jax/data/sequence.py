@@ -145,3 +145,46 @@ class InMemorySequence(Sequence):
             T_wc=None if self._poses is None else self._poses[i],
             imu=self.imu_between(t0, self._t[i]),
         )
+
+
+class SliceSequence(Sequence):
+    """Frames start:stop:step of another sequence (lazy; ground truth and IMU carried along)."""
+
+    def __init__(self, seq: Sequence, start: int = 0, stop: int | None = None, step: int = 1):
+        self.base = seq
+        self.idx = np.arange(len(seq))[start:stop:step]
+        if len(self.idx) == 0:
+            raise ValueError(f"{seq.name}: slice [{start}:{stop}:{step}] selects no frames")
+        self.name = seq.name
+        self.intrinsics = seq.intrinsics
+        self.distortion = seq.distortion
+
+    def __len__(self) -> int:
+        return len(self.idx)
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        return self.base.timestamps[self.idx]
+
+    @property
+    def gt_poses(self):
+        p = self.base.gt_poses
+        return None if p is None else p[self.idx]
+
+    @property
+    def imu(self):
+        return self.base.imu
+
+    @property
+    def T_cam_imu(self):
+        return self.base.T_cam_imu
+
+    @property
+    def gt_mesh(self):
+        return self.base.gt_mesh
+
+    def load_frame(self, i: int) -> Frame:
+        f = self.base.load_frame(int(self.idx[i]))
+        t0 = self.timestamps[i - 1] if i > 0 else -np.inf
+        f.imu = self.imu_between(t0, f.timestamp)
+        return f
