@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from gr_jax.data.synthetic import make_scene, render, synthetic_intrinsics
+from gr_jax.data.synthetic.cull import rank_candidates, tile_candidates
 from gr_jax.data.synthetic.primitives import (
     BOX,
     CYLINDER,
@@ -132,6 +133,19 @@ def test_furnished_room_matches_brute_force(seed, view, intr):
     same = pid == ref_id
     assert same.mean() > 0.99
     np.testing.assert_allclose(depth[same], ref[same], rtol=1e-4)  # float32 quadrics
+
+
+def test_crowded_tiles_take_extra_rounds(scene, intr):
+    """A view whose tiles hold more candidates than slots still matches brute force."""
+    T = _pose([4.51, 4.32, 1.65], [1.73, 0.31, 0.57])
+    R, o = jnp.asarray(T[:3, :3], jnp.float32), jnp.asarray(T[:3, 3], jnp.float32)
+    _, rounds = rank_candidates(tile_candidates(scene, intr, R, o))
+    assert int(rounds) >= 2
+    out = render(scene, intr, T)
+    ref, ref_id = reference_depth(scene, intr, T)
+    same = np.asarray(out["prim_id"]) == ref_id
+    assert same.mean() > 0.99
+    np.testing.assert_allclose(np.asarray(out["depth"])[same], ref[same], rtol=1e-4)
 
 
 def test_outputs_are_finite_and_normals_face_the_camera(scene, intr):

@@ -1,10 +1,11 @@
 """Per-tile culling for the ray caster: which primitives can a tile of pixels see?
 
-Each primitive's local bounding box is clipped against the plane z = NEAR in front of the camera
-and projected; the bounding rectangle of the projected vertices contains the primitive's image
-(perspective maps the clipped convex box to a convex polygon). A tile keeps up to SLOTS[kind]
-primitives whose rectangle overlaps it; their intersection constants are gathered into dense
-arrays [T, K, C], so the tracer reads them as plain loop inputs.
+Tiles are TILE pixels. Each primitive's local bounding box is clipped against the plane
+z = NEAR in front of the camera and projected; the bounding rectangle of the projected
+vertices contains the primitive's image (perspective maps the clipped convex box to a convex
+polygon). A tile keeps up to SLOTS[kind] primitives whose rectangle overlaps it per round;
+their intersection constants are gathered into dense arrays [T, K, C], so the tracer reads
+them as plain loop inputs. Tiles with more candidates take further rounds (rarely > 1).
 """
 
 from __future__ import annotations
@@ -47,18 +48,37 @@ def tile_grid(intr: Intrinsics) -> tuple[int, int]:
 
 
 def tile_directions(intr: Intrinsics) -> jax.Array:
-    """[T, 3, S] camera rays (z = 1) of each tile's (2h+1) x (2w+1) half-pixel sample grid."""
+    """[T, 3, h * w] camera rays (z = 1) through the pixel centres of each tile."""
     th, tw = TILE
     ny, nx = tile_grid(intr)
-    v = (jnp.arange(ny) * th)[:, None] - 0.5 + 0.5 * jnp.arange(2 * th + 1)
-    u = (jnp.arange(nx) * tw)[:, None] - 0.5 + 0.5 * jnp.arange(2 * tw + 1)
+    v = (jnp.arange(ny) * th)[:, None] + jnp.arange(th)
+    u = (jnp.arange(nx) * tw)[:, None] + jnp.arange(tw)
     y = (v.astype(jnp.float32) - intr.cy) / intr.fy
     x = (u.astype(jnp.float32) - intr.cx) / intr.fx
-    shape = (ny, nx, 2 * th + 1, 2 * tw + 1)
+    shape = (ny, nx, th, tw)
     xx = jnp.broadcast_to(x[None, :, None, :], shape)
     yy = jnp.broadcast_to(y[:, None, :, None], shape)
     d = jnp.stack([xx, yy, jnp.ones(shape, jnp.float32)], axis=2)
     return d.reshape(ny * nx, 3, -1)
+
+
+def tiles_to_image(a: jax.Array, intr: Intrinsics) -> jax.Array:
+    """Per-tile pixel values [T, h * w, ...] -> image [H, W, ...]."""
+    th, tw = TILE
+    ny, nx = tile_grid(intr)
+    a = a.reshape(ny, nx, th, tw, *a.shape[2:])
+    a = jnp.swapaxes(a, 1, 2).reshape(ny * th, nx * tw, *a.shape[4:])
+    return a[: intr.height, : intr.width]
+
+
+def image_to_tiles(a: jax.Array, intr: Intrinsics, fill=0) -> jax.Array:
+    """Image [H, W, ...] -> per-tile pixel values [T, h * w, ...] (padding filled with fill)."""
+    th, tw = TILE
+    ny, nx = tile_grid(intr)
+    rest = a.shape[2:]
+    pad = [(0, ny * th - intr.height), (0, nx * tw - intr.width)] + [(0, 0)] * len(rest)
+    a = jnp.pad(a, pad, constant_values=fill).reshape(ny, th, nx, tw, *rest)
+    return jnp.swapaxes(a, 1, 2).reshape(ny * nx, th * tw, *rest)
 
 
 def primitive_constants(scene: Scene, R_wc: jax.Array, origin: jax.Array) -> dict:
@@ -110,16 +130,29 @@ def tile_candidates(scene: Scene, intr: Intrinsics, R_wc, origin) -> jax.Array:
             & (rect[None, :, 3] >= v0) & (rect[None, :, 2] <= v0 + th + 2 * MARGIN))
 
 
-def gather_slots(const: dict, cand: jax.Array, slots: dict[int, int]):
-    """Per kind (constants [T, K, C], valid [T, K], global ids [T, K]) and overflow (any tile
-    with more candidates of a kind than slots)."""
-    out, overflow = {}, jnp.asarray(False)
+MAX_ROUNDS = max(-(-KIND_COUNT[k] // SLOTS[k]) for k in KINDS)
+
+
+def rank_candidates(cand: jax.Array) -> tuple[dict, jax.Array]:
+    """Per kind, each tile's candidates first: (index within kind [T, MAX_ROUNDS * K], valid),
+    and the number of slot rounds [] the most crowded tile needs."""
+    ranked, rounds = {}, jnp.asarray(1, jnp.int32)
     for kind in KINDS:
         c = cand[:, kind_slice(kind)]
-        k = slots[kind]
-        order = c.astype(jnp.float32) - 1e-3 * jnp.arange(c.shape[1])
-        _, idx = jax.lax.top_k(order, k)
-        out[kind] = (const[kind][idx], jnp.take_along_axis(c, idx, axis=1),
-                     (idx + KIND_START[kind]).astype(jnp.int32))
-        overflow = overflow | jnp.any(jnp.sum(c, axis=1) > k)
-    return out, overflow
+        n, k = c.shape[1], SLOTS[kind]
+        _, idx = jax.lax.top_k(c.astype(jnp.float32) - 1e-3 * jnp.arange(n), n)
+        valid = jnp.take_along_axis(c, idx, axis=1)
+        pad = MAX_ROUNDS * k - n
+        ranked[kind] = (jnp.pad(idx, ((0, 0), (0, pad))), jnp.pad(valid, ((0, 0), (0, pad))))
+        rounds = jnp.maximum(rounds, (jnp.max(jnp.sum(c, axis=1)) + k - 1) // k)
+    return ranked, rounds
+
+
+def round_slots(const: dict, ranked: dict, r: jax.Array) -> dict:
+    """Slot round r: per kind (constants [T, K, C], valid [T, K], global ids [T, K])."""
+    out = {}
+    for kind in KINDS:
+        idx, valid = (jax.lax.dynamic_slice_in_dim(a, r * SLOTS[kind], SLOTS[kind], axis=1)
+                      for a in ranked[kind])
+        out[kind] = (const[kind][idx], valid, (idx + KIND_START[kind]).astype(jnp.int32))
+    return out

@@ -31,7 +31,7 @@ from gr_jax.data.synthetic.splits import FPS, SequenceSpec, get_spec
 from gr_jax.data.synthetic.trajectories import Trajectory
 from gr_jax.geometry.camera import Intrinsics
 
-CACHE_VERSION = 2  # bump whenever scenes, motions or the renderer change their output
+CACHE_VERSION = 3  # bump whenever scenes, motions or the renderer change their output
 FRAME_T0 = 0.5  # first frame on the trajectory clock; the IMU starts at 0
 RENDER_BATCH = 8
 
@@ -117,7 +117,7 @@ def render_frames(plan: Plan, progress: bool = True) -> tuple[np.ndarray, np.nda
         for i0 in range(0, n, RENDER_BATCH):
             i1 = min(i0 + RENDER_BATCH, n)
             poses = plan.trajectory.poses(sub_t[i0:i1].ravel())
-            out = render(plan.scene, plan.intrinsics, poses)
+            out = render(plan.scene, plan.intrinsics, poses, normals=False)
             irr = np.asarray(out["rgb"]).reshape(i1 - i0, s, H, W, 3).mean(axis=1)
             for j, i in enumerate(range(i0, i1)):
                 img = apply_sensor(irr[j], jax.random.fold_in(key, i), sen.vignetting, sen.gain,

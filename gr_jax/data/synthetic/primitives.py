@@ -33,7 +33,8 @@ KIND_COUNT = {PLANE: N_PLANES, BOX: N_BOXES, CYLINDER: N_CYLINDERS, SPHERE: N_SP
 class Scene:
     """A room: primitive table, packed mip-mapped textures (one per primitive), point lights.
 
-    texels: [T, 3] uint16 (value / 65535 = albedo); tex_offset: [P, L] start of each mip level.
+    texels: [T] int32, RGB packed by `shading.pack_rgb`; tex_offset: [P, L] start of each mip
+    level.
     """
 
     center: jax.Array

@@ -23,6 +23,7 @@ from gr_jax.data.synthetic.primitives import (
     Scene,
     room_planes,
 )
+from gr_jax.data.synthetic.shading import pack_rgb
 
 STYLES = ("furnished", "lowtex", "open")
 
@@ -245,7 +246,7 @@ def make_scene(seed: int, *, texture_group: str = "train", style: str = "furnish
     f32 = lambda a: jnp.asarray(np.asarray(a), jnp.float32)
     return Scene(center=f32(center), rot=f32(rot), size=f32(size),
                  active=jnp.asarray(np.asarray(active)), uv_scale=f32(uv_scale),
-                 texels=jnp.asarray(np.round(np.clip(texels, 0, 1) * 65535).astype(np.uint16)),
+                 texels=pack_rgb(jnp.asarray(texels.T)),
                  tex_offset=jnp.asarray(offsets),
                  light_pos=f32(light_pos), light_power=f32(light_power),
                  ambient=f32(rng.uniform(0.3, 0.45)), room=f32(room),

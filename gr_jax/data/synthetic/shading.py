@@ -2,7 +2,9 @@
 mip-mapped trilinear texture lookup with mirror-repeat addressing, Lambertian point lights.
 
 All functions take per-sample arrays of any shape (rays on the last axis) and vector
-components as lists of such arrays.
+components as lists of such arrays. Texels and shaded colours travel as one int32 per pixel
+(`pack_rgb`): a single gather per texel, and a single output per ray, which CPU XLA would
+otherwise recompute once per channel.
 """
 
 from __future__ import annotations
@@ -79,33 +81,49 @@ def _mirror(i: jax.Array, n: jax.Array) -> jax.Array:
     return jnp.where(m >= n, 2 * n - 1 - m, m)
 
 
-def _fetch_level(scene: Scene, idx, s, t, level) -> jax.Array:
-    """Bilinear texel lookup [S, 3] at tile coordinates (s, t) on mip `level` [S]."""
+CHANNEL_BITS = 10
+_MAX = (1 << CHANNEL_BITS) - 1
+
+
+def pack_rgb(rgb) -> jax.Array:
+    """[..., 3] values in [0, 1] -> one int32 per pixel, CHANNEL_BITS bits per channel."""
+    q = [jnp.round(jnp.clip(rgb[i], 0.0, 1.0) * _MAX).astype(jnp.int32) for i in range(3)]
+    return q[0] | (q[1] << CHANNEL_BITS) | (q[2] << (2 * CHANNEL_BITS))
+
+
+def unpack_rgb(packed: jax.Array) -> list[jax.Array]:
+    """int32 from `pack_rgb` -> [r, g, b] float32 in [0, 1]."""
+    return [((packed >> (CHANNEL_BITS * i)) & _MAX).astype(jnp.float32) * (1.0 / _MAX)
+            for i in range(3)]
+
+
+def _fetch_level(scene: Scene, idx, s, t, level) -> list[jax.Array]:
+    """Bilinear albedo rows [r, g, b] at tile coordinates (s, t) on mip `level`."""
     n = jnp.right_shift(scene.tex_size, level)
     nf = n.astype(jnp.float32)
     x, y = s * nf - 0.5, t * nf - 0.5
     x0, y0 = jnp.floor(x), jnp.floor(y)
-    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    fx, fy = x - x0, y - y0
     x0, y0 = x0.astype(jnp.int32), y0.astype(jnp.int32)
     off = scene.tex_offset[idx, level]
     rows = (off + _mirror(y0, n) * n, off + _mirror(y0 + 1, n) * n)
     cols = (_mirror(x0, n), _mirror(x0 + 1, n))
-    at = lambda r, c: scene.texels[rows[r] + cols[c]].astype(jnp.float32) * (1.0 / 65535.0)
-    top = at(0, 0) * (1 - fx) + at(0, 1) * fx
-    bottom = at(1, 0) * (1 - fx) + at(1, 1) * fx
-    return top * (1 - fy) + bottom * fy
+    at = lambda r, c: unpack_rgb(scene.texels[rows[r] + cols[c]])
+    t00, t01, t10, t11 = at(0, 0), at(0, 1), at(1, 0), at(1, 1)
+    return [(t00[i] * (1 - fx) + t01[i] * fx) * (1 - fy) + (t10[i] * (1 - fx) + t11[i] * fx) * fy
+            for i in range(3)]
 
 
-def albedo(scene: Scene, idx, uv, scale, footprint) -> jax.Array:
-    """Trilinear albedo [S, 3]; footprint [S] is the sample spacing on the surface in metres."""
+def albedo(scene: Scene, idx, uv, scale, footprint) -> list[jax.Array]:
+    """Trilinear albedo rows [r, g, b]; footprint is the sample spacing on the surface (m)."""
     levels = scene.tex_offset.shape[1]
     lam = jnp.log2(jnp.maximum(footprint * scene.tex_size / scale, 1e-6))
     lam = jnp.clip(lam, 0.0, levels - 1.0)
     l0 = jnp.minimum(jnp.floor(lam).astype(jnp.int32), levels - 2)
-    w = (lam - l0)[..., None]
+    w = lam - l0
     s, t = uv[0] / scale, uv[1] / scale
-    return (_fetch_level(scene, idx, s, t, l0) * (1 - w)
-            + _fetch_level(scene, idx, s, t, l0 + 1) * w)
+    a, b = _fetch_level(scene, idx, s, t, l0), _fetch_level(scene, idx, s, t, l0 + 1)
+    return [a[i] * (1 - w) + b[i] * w for i in range(3)]
 
 
 def irradiance(scene: Scene, p_w, n_w) -> jax.Array:
