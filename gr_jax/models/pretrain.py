@@ -222,6 +222,11 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     val_names = list(source.list_sequences("val"))
     if not train_names or not val_names:
         raise ValueError("pretrain: the data source has no 'train' or no 'val' sequences")
+    if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
+        network, optimizer, _, _ = training_functions(cfg)
+        state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
+        return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
+                            wall_before, evaluate_test)
     h, w = cfg.net.height, cfg.net.width
     rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
     val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
@@ -275,11 +280,19 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if end < cfg.steps:
         return None
 
-    model = DepthModel(network, state.params)
+    return export_model(out, name, cfg, source, state, train_names, len(rgb), wall,
+                        evaluate_test)
+
+
+def export_model(out: Path, name: str, cfg: PretrainConfig, source, state: TrainState,
+                 train_names: list[str], train_frames: int, wall_s: float,
+                 evaluate_test: bool) -> DepthModel:
+    """Evaluate state.params on val (and test); write OUT/<name>.msgpack + manifest."""
+    model = DepthModel(FlaxDepthNetwork(cfg.net), state.params)
     metrics = final_metrics(model, source, cfg, evaluate_test)
     model.save(out / name, name=name, training={
-        "data": {"split": "train", "sequences": train_names, "frames": len(rgb),
+        "data": {"split": "train", "sequences": train_names, "frames": train_frames,
                  "frames_per_sequence": cfg.train_frames, "seed": cfg.seed},
-        "pretrain_config": cfg.to_dict(), "steps": int(state.step), "wall_s": round(wall, 1),
-        "git_commit": _git_commit()}, metrics=metrics)
+        "pretrain_config": cfg.to_dict(), "steps": int(state.step),
+        "wall_s": round(wall_s, 1), "git_commit": _git_commit()}, metrics=metrics)
     return model
