@@ -32,7 +32,7 @@ class RefineConfig:
     keyframe_steps: int = 3  # K*
     frame_steps: int = 1  # K
     per_frame: bool = True
-    lr: float = 3e-4  # tuned on val (experiments/results/refine_oracle_val_lr*.md); paper: 1e-5 for DPT
+    lr: float = 3e-4  # tuned on val (results/refine_oracle_val_lr*.md); paper: 1e-5 (DPT)
     freeze: tuple[str, ...] = ("decoder",)
     max_map_points: int = 512
     min_sources: int = 1  # fewer valid sources than this: no step
