@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
     p.add_argument("--frames", type=int, help="number of frames (default: the sequence's own)")
+    p.add_argument("--preview", metavar="PNG",
+                   help="also write a picture grid (RGB over depth, one frame each)")
     p.set_defaults(func=make_synthetic)
 
 
@@ -52,6 +54,7 @@ def make_synthetic(args: argparse.Namespace) -> int:
     if args.format != "cache" and not args.out:
         raise ValueError(f"--out: required with --format {args.format}")
     names = _names(args.split, args.name)
+    done = []
     for name in names:
         seq = load_sequence(args.split, name, width=args.width, height=args.height,
                             num_frames=args.frames)
@@ -66,4 +69,9 @@ def make_synthetic(args: argparse.Namespace) -> int:
 
             where = write_euroc(seq, Path(args.out) / name, progress=True)
         print(f"{args.split}/{name}: {len(seq)} frames -> {where}")
+        done.append(seq)
+    if args.preview:
+        from gr_jax.data.synthetic.preview import preview_grid
+
+        print(f"preview -> {preview_grid(done, args.preview)}")
     return 0

@@ -1,5 +1,6 @@
 """`gr-jax make-synthetic`: listing, errors, and exports that read back through the real readers."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -29,6 +30,13 @@ def test_bad_requests_fail_clearly(capsys, cache):
     assert "nope" in capsys.readouterr().err
     assert main(["make-synthetic", "--name", "fast", "--format", "tum"]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_preview_grid(cache):
+    out = cache / "grid.png"
+    assert main(["make-synthetic", *ARGS, "--preview", str(out)]) == 0
+    img = cv2.imread(str(out))
+    assert img.shape == (96, 64, 3) and img.std() > 10
 
 
 def test_tum_and_euroc_exports_read_back(cache):

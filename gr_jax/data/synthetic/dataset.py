@@ -13,6 +13,7 @@ import dataclasses
 import json
 import os
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import jax
@@ -26,14 +27,14 @@ from gr_jax.data.synthetic.mesh import scene_mesh
 from gr_jax.data.synthetic.primitives import Scene
 from gr_jax.data.synthetic.renderer import render
 from gr_jax.data.synthetic.scenes import make_scene
-from gr_jax.data.synthetic.sensor import SensorModel, apply_sensor, exposure_times, to_uint8
+from gr_jax.data.synthetic.sensor import SensorModel, apply_sensor, exposure_times
 from gr_jax.data.synthetic.splits import FPS, SequenceSpec, get_spec
 from gr_jax.data.synthetic.trajectories import Trajectory
 from gr_jax.geometry.camera import Intrinsics
 
-CACHE_VERSION = 3  # bump whenever scenes, motions or the renderer change their output
+CACHE_VERSION = 5  # bump whenever scenes, motions or the renderer change their output
 FRAME_T0 = 0.5  # first frame on the trajectory clock; the IMU starts at 0
-RENDER_BATCH = 8
+RENDER_THREADS = 2
 
 
 def synthetic_intrinsics(width: int, height: int) -> Intrinsics:
@@ -102,29 +103,33 @@ def plan_sequence(spec: SequenceSpec, width: int, height: int, num_frames: int) 
                 bias, sensor)
 
 
+def _frame(plan: Plan, key: jax.Array, i: int, times: np.ndarray):
+    """Frame i: (rgb uint8 [H, W, 3] after blur and sensor, depth float32 [H, W])."""
+    poses = plan.trajectory.poses(times).astype(np.float32)
+    outs = [render(plan.scene, plan.intrinsics, T, normals=False) for T in poses]
+    irr = sum(o["rgb"] for o in outs) / len(outs)
+    sen = plan.sensor
+    img = apply_sensor(irr, jax.random.fold_in(key, i), sen.vignetting, sen.gain,
+                       sen.read_noise, sen.shot_noise)
+    return np.asarray(img), np.asarray(outs[len(outs) // 2]["depth"])
+
+
 def render_frames(plan: Plan, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """All frames: (rgb uint8 [N, H, W, 3] after blur and sensor, depth float32 [N, H, W])."""
+    """All frames: (rgb uint8 [N, H, W, 3] after blur and sensor, depth float32 [N, H, W]).
+
+    Two frames are in flight at a time (threads; XLA releases the GIL), one per core."""
     n = len(plan.timestamps)
     H, W = plan.intrinsics.height, plan.intrinsics.width
     rgb = np.zeros((n, H, W, 3), np.uint8)
     depth = np.zeros((n, H, W), np.float32)
     sub_t = exposure_times(plan.timestamps, plan.sensor)
-    s = sub_t.shape[1]
     key = jax.random.PRNGKey(plan.spec.motion_seed)
-    sen = plan.sensor
     with tqdm(total=n, desc=f"render {plan.spec.split}/{plan.spec.name}", unit="frame",
-              disable=not progress) as bar:
-        for i0 in range(0, n, RENDER_BATCH):
-            i1 = min(i0 + RENDER_BATCH, n)
-            poses = plan.trajectory.poses(sub_t[i0:i1].ravel())
-            out = render(plan.scene, plan.intrinsics, poses, normals=False)
-            irr = np.asarray(out["rgb"]).reshape(i1 - i0, s, H, W, 3).mean(axis=1)
-            for j, i in enumerate(range(i0, i1)):
-                img = apply_sensor(irr[j], jax.random.fold_in(key, i), sen.vignetting, sen.gain,
-                                   sen.read_noise, sen.shot_noise)
-                rgb[i] = to_uint8(img)
-            depth[i0:i1] = np.asarray(out["depth"]).reshape(i1 - i0, s, H, W)[:, s // 2]
-            bar.update(i1 - i0)
+              disable=not progress) as bar, ThreadPoolExecutor(RENDER_THREADS) as pool:
+        for i, (img, d) in enumerate(pool.map(lambda i: _frame(plan, key, i, sub_t[i]),
+                                              range(n))):
+            rgb[i], depth[i] = img, d
+            bar.update(1)
     return rgb, depth
 
 

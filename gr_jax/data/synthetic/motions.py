@@ -44,12 +44,14 @@ def _free_box(scene: Scene, margin: float, z: tuple[float, float]):
     return np.array([margin, margin, z[0]]), np.array([room[0] - margin, room[1] - margin, z[1]])
 
 
-def _view_distance(scene: Scene, p: np.ndarray, d: np.ndarray) -> float:
-    """Distance from p along unit direction d to the room's walls (furniture ignored)."""
-    room = np.asarray(scene.room, np.float64)
-    with np.errstate(divide="ignore"):
-        t = np.where(d > 0, (room - p) / d, np.where(d < 0, -p / d, np.inf))
-    return float(t.min())
+def free_distance(scene: Scene, p: np.ndarray, d: np.ndarray, far: float = 4.0) -> np.ndarray:
+    """Distance from p [3] along unit directions d [C, 3] to the first surface (capped at far),
+    by sphere tracing the scene's distance field."""
+    t = np.zeros(len(d))
+    for _ in range(48):
+        step = scene_clearance(scene, p[None] + t[:, None] * d)
+        t = np.minimum(t + np.maximum(step, 0.01) * (step > 0.02), far)
+    return t
 
 
 def _keyframes(rng, scene, n, step, turn, margin, z, yaw_step, pitch):
@@ -70,14 +72,13 @@ def _keyframes(rng, scene, n, step, turn, margin, z, yaw_step, pitch):
     yaw = rng.uniform(0, 2 * np.pi)
     rots = []
     for q in p:
-        for _ in range(30):
-            cand = yaw + rng.normal(0, yaw_step)
-            pit = np.clip(rng.normal(*pitch), -0.7, 0.2)
-            d = np.array([np.cos(cand) * np.cos(pit), np.sin(cand) * np.cos(pit), np.sin(pit)])
-            if _view_distance(scene, q, d) > 1.2:
-                break
-        yaw = cand
-        rots.append(look_at(q, q + d, rng.normal(0, 0.05)))
+        # Look where the view is open (as people do): best of a few turns by free distance.
+        cand = yaw + rng.normal(0, yaw_step, 12)
+        pit = np.clip(rng.normal(*pitch, 12), -0.7, 0.2)
+        d = np.stack([np.cos(cand) * np.cos(pit), np.sin(cand) * np.cos(pit), np.sin(pit)], 1)
+        best = int(np.argmax(free_distance(scene, q, d) + rng.uniform(0, 0.5, 12)))
+        yaw = cand[best]
+        rots.append(look_at(q, q + d[best], rng.normal(0, 0.05)))
     return np.asarray(p), np.asarray(rots)
 
 
@@ -124,8 +125,8 @@ def mav_trajectory(rng: np.random.Generator, scene: Scene, duration: float, star
     rows = load_mh04()
     m = (rows[:, 0] >= start - 0.1) & (rows[:, 0] <= start + duration + 0.1)
     if start < 0.1 or rows[m, 0].max(initial=0.0) < start + duration:
-        raise ValueError(f"start: MH_04 ({rows[-1, 0]:.0f} s) has no window "
-                         f"[{start}, {start + duration}] s")
+        raise ValueError(f"num_frames / start: MH_04 ({rows[-1, 0]:.0f} s) has no window "
+                         f"[{start:.1f}, {start + duration:.1f}] s")
     t = rows[m, 0] - start
     R_b = Rotation.from_quat(rows[m, 4:8])
     lo, hi = _free_box(scene, 1.0, (0.7, float(scene.room[2]) - 0.6))

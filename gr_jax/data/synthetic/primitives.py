@@ -16,7 +16,7 @@ import jax
 import numpy as np
 
 N_PLANES = 6
-N_BOXES = 18
+N_BOXES = 24
 N_CYLINDERS = 4
 N_SPHERES = 3
 N_PRIMS = N_PLANES + N_BOXES + N_CYLINDERS + N_SPHERES

@@ -221,17 +221,17 @@ def make_scene(seed: int, *, texture_group: str = "train", style: str = "furnish
                       [rng.uniform(4.5, 7.0), rng.uniform(4.0, 6.0), rng.uniform(2.5, 3.1)])
     lay = _Layout(rng, texture_group, style, room)
     lowtex = style == "lowtex"
-    _wall_furniture(lay, int(rng.integers(2, 5)))
+    _wall_furniture(lay, int(rng.integers(3, 6)))
     if style == "furnished":
         _table(lay)
-    _wall_slabs(lay, posters=1 if lowtex else int(rng.integers(1, 4)), door=rng.uniform() < 0.7)
-    _floor_items(lay, bins=int(rng.integers(0, 3)), balls=int(rng.integers(0, 3)),
+    _wall_slabs(lay, posters=1 if lowtex else int(rng.integers(2, 5)), door=rng.uniform() < 0.7)
+    _floor_items(lay, bins=int(rng.integers(1, 4)), balls=int(rng.integers(0, 3)),
                  lamp=rng.uniform() < 0.5)
 
     p_center, p_rot, p_size = room_planes(room)
     plane_tex = [lay.texture("floor"), lay.texture("ceiling")] + [lay.texture("wall")
                                                                   for _ in range(4)]
-    plane_scale = [rng.uniform(0.5, 1.5), 2.0] + list(rng.uniform(0.8, 2.5, 4))
+    plane_scale = [rng.uniform(0.4, 1.2), 2.0] + list(rng.uniform(0.6, 1.6, 4))
     rows = [(p_center[i], p_rot[i], p_size[i], plane_tex[i], plane_scale[i], True)
             for i in range(N_PLANES)]
     blank = tx.plain_texture(rng)

@@ -43,11 +43,12 @@ def vignette(height: int, width: int, strength: float) -> jax.Array:
 @jax.jit
 def apply_sensor(rgb: jax.Array, key: jax.Array, vignetting, gain, read_noise,
                  shot_noise) -> jax.Array:
-    """rgb [.., H, W, 3] irradiance -> noisy sensor image in [0, 1] (float32)."""
+    """rgb [.., H, W, 3] irradiance -> noisy 8-bit sensor image (uint8, rounded)."""
     H, W = rgb.shape[-3:-1]
     x = rgb * gain * vignette(H, W, vignetting)[..., None]
     sigma = jnp.sqrt(read_noise**2 + shot_noise * jnp.clip(x, 0.0, 1.0))
-    return jnp.clip(x + sigma * jax.random.normal(key, x.shape, x.dtype), 0.0, 1.0)
+    x = jnp.clip(x + sigma * jax.random.normal(key, x.shape, x.dtype), 0.0, 1.0)
+    return jnp.round(x * 255.0).astype(jnp.uint8)
 
 
 def exposure_times(t: np.ndarray, sensor: SensorModel) -> np.ndarray:
@@ -58,7 +59,3 @@ def exposure_times(t: np.ndarray, sensor: SensorModel) -> np.ndarray:
     offsets = (np.arange(s) + 0.5) / s - 0.5
     return np.asarray(t, np.float64)[:, None] + sensor.exposure * offsets[None]
 
-
-def to_uint8(rgb) -> np.ndarray:
-    """[0, 1] float image -> uint8 (round to nearest)."""
-    return np.asarray(np.clip(np.rint(np.asarray(rgb) * 255.0), 0, 255), np.uint8)
