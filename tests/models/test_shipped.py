@@ -9,8 +9,8 @@ from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.eval.depth_metrics import depth_metrics
 from gr_jax.models.depth_model import DEFAULT_MODEL, DepthModel, resolve
 
-# A regression guard, not a tuned number: the shipped model scores ~VAL_ABS_REL on this clip.
-VAL_CLIP_ABS_REL_BOUND = 0.5
+# A regression guard, not a tuned number: the shipped model scores about 0.25 on this clip.
+VAL_CLIP_ABS_REL_BOUND = 0.4
 
 
 @pytest.fixture(scope="module")
