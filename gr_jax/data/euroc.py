@@ -50,7 +50,7 @@ from gr_jax.data._io import (
     write_image,
     yaml_array,
 )
-from gr_jax.data.sequence import Frame, Sequence
+from gr_jax.data.sequence import Frame, Sequence, StampedSequence
 from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy
 
 FMT = "EuRoC"
@@ -154,7 +154,7 @@ def _read_camera(cam_dir: Path) -> dict:
     }
 
 
-class EuRoCSequence(Sequence):
+class EuRoCSequence(StampedSequence):
     """A EuRoC ASL folder; images (and the point cloud, for depth) load lazily."""
 
     def __init__(self, root, *, cam: str = "cam0", rectify: bool = True, gt_depth: bool = True,
@@ -239,16 +239,6 @@ class EuRoCSequence(Sequence):
         self._window = OCCLUSION_WINDOW_PX if occlusion_filter else 0
         self._points = None
 
-    def __len__(self) -> int:
-        return len(self._t)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return self._t
-
-    @property
-    def gt_poses(self) -> np.ndarray | None:
-        return self._poses
 
     @property
     def gt_trajectory(self) -> tuple[np.ndarray, np.ndarray] | None:

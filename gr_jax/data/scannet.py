@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from gr_jax.data._io import INVALID_POSE, read_depth, read_image, require_file
-from gr_jax.data.sequence import Frame, Sequence
+from gr_jax.data.sequence import Frame, StampedSequence
 from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy, rescale
 
 FMT = "ScanNet"
@@ -54,7 +54,7 @@ def _frame_ids(color_dir: Path) -> tuple[np.ndarray, list[Path]]:
     return np.array(ids, np.int64)[order], [files[k] for k in order]
 
 
-class ScanNetSequence(Sequence):
+class ScanNetSequence(StampedSequence):
     """An exported ScanNet scene; images load lazily in `load_frame`."""
 
     def __init__(self, root, *, fps: float = 30.0):
@@ -103,16 +103,6 @@ class ScanNetSequence(Sequence):
         if not np.allclose(A, [[1, 0, 0], [0, 1, 0]], atol=1e-4):
             self._affine = A
 
-    def __len__(self) -> int:
-        return len(self._t)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return self._t
-
-    @property
-    def gt_poses(self) -> np.ndarray | None:
-        return self._poses
 
     def load_frame(self, i: int) -> Frame:
         rgb = read_image(self._color[i], FMT)

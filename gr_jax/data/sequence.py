@@ -93,7 +93,25 @@ class Sequence(abc.ABC):
         return imu[m]
 
 
-class InMemorySequence(Sequence):
+class StampedSequence(Sequence):
+    """A sequence whose stamps [N] and GT poses [N, 4, 4] (or None) are arrays `_t`, `_poses`."""
+
+    _t: np.ndarray
+    _poses: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        return self._t
+
+    @property
+    def gt_poses(self) -> np.ndarray | None:
+        return self._poses
+
+
+class InMemorySequence(StampedSequence):
     """A sequence held in arrays (tests, synthetic clips, exported results)."""
 
     def __init__(self, name: str, intrinsics: Intrinsics, timestamps, rgb, depth=None,
@@ -113,16 +131,6 @@ class InMemorySequence(Sequence):
             if arr is not None and len(arr) != n:
                 raise ValueError(f"{name}: {label} has {len(arr)} entries for {n} timestamps")
 
-    def __len__(self) -> int:
-        return len(self._t)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return self._t
-
-    @property
-    def gt_poses(self):
-        return self._poses
 
     @property
     def imu(self):

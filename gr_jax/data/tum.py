@@ -49,7 +49,7 @@ from gr_jax.data._io import (
     write_depth,
     write_image,
 )
-from gr_jax.data.sequence import Frame, Sequence
+from gr_jax.data.sequence import Frame, Sequence, StampedSequence
 from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy, rescale
 
 FMT = "TUM"
@@ -122,7 +122,7 @@ def _read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return t, pose_from_quat(vals[:, :3], vals[:, 3:7], "xyzw")
 
 
-class TUMSequence(Sequence):
+class TUMSequence(StampedSequence):
     """A TUM RGB-D folder; images load lazily in `load_frame`."""
 
     def __init__(self, root, *, max_time_diff: float = 0.02, depth_scale: float = 5000.0,
@@ -171,16 +171,6 @@ class TUMSequence(Sequence):
         self.intrinsics = Intrinsics.from_matrix(K, *size)
         self.distortion = None if dist is None or not np.any(dist) else dist
 
-    def __len__(self) -> int:
-        return len(self._t)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return self._t
-
-    @property
-    def gt_poses(self) -> np.ndarray | None:
-        return self._poses
 
     @property
     def gt_trajectory(self) -> tuple[np.ndarray, np.ndarray] | None:

@@ -20,7 +20,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from gr_jax.data.sequence import Frame, Sequence, cache_dir
+from gr_jax.data.sequence import Frame, StampedSequence, cache_dir
 from gr_jax.data.synthetic import motions
 from gr_jax.data.synthetic.imu import synthesize_imu
 from gr_jax.data.synthetic.mesh import scene_mesh
@@ -133,7 +133,7 @@ def render_frames(plan: Plan, progress: bool = True) -> tuple[np.ndarray, np.nda
     return rgb, depth
 
 
-class SyntheticSequence(Sequence):
+class SyntheticSequence(StampedSequence):
     """A rendered synthetic sequence (arrays in memory or memory-mapped from the cache)."""
 
     def __init__(self, spec: SequenceSpec, intrinsics: Intrinsics, rgb, depth, meta: dict):
@@ -150,16 +150,6 @@ class SyntheticSequence(Sequence):
         self._scene = None
         self._mesh = None
 
-    def __len__(self) -> int:
-        return len(self._t)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        return self._t
-
-    @property
-    def gt_poses(self) -> np.ndarray:
-        return self._poses
 
     @property
     def imu(self) -> np.ndarray:
