@@ -1,0 +1,86 @@
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+from conftest import TINY
+
+from gr_jax.models.depth_model import DepthModel
+from gr_jax.models.pretrain import PretrainConfig, batch_indices, pretrain
+
+CFG = PretrainConfig(net=TINY, steps=4, batch_size=4, warmup_steps=1, train_frames=6,
+                     val_stride=2, test_stride=3, checkpoint_every=2, lr=1e-2)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory, fake_source_module):
+    out = tmp_path_factory.mktemp("full")
+    model = pretrain(out, CFG, source=fake_source_module, name="tiny", progress=False)
+    return out, model
+
+
+@pytest.fixture(scope="module")
+def fake_source_module():
+    from conftest import FakeSource
+    return FakeSource()
+
+
+def test_batch_indices_cover_each_epoch_once():
+    n, b = 10, 3
+    per_epoch = [np.concatenate([batch_indices(n, b, s, 7) for s in range(e * 3, e * 3 + 3)])
+                 for e in range(2)]
+    for idx in per_epoch:
+        assert len(set(idx.tolist())) == 9
+    assert not np.array_equal(per_epoch[0], per_epoch[1])
+    np.testing.assert_array_equal(batch_indices(n, b, 4, 7), batch_indices(n, b, 4, 7))
+
+
+def test_full_run_writes_model_manifest_history(full_run):
+    out, model = full_run
+    manifest = json.loads((out / "tiny.json").read_text())
+    assert manifest["training"]["steps"] == 4
+    assert manifest["training"]["data"]["frames"] == 12
+    assert set(manifest["metrics"]["test"]) == {"t0", "t1"}
+    m = manifest["metrics"]["val"]["v"]
+    assert set(m) == {"frames", "stride", "raw", "median_scaled"}
+    assert 0 < m["raw"]["abs_rel"] < 10 and m["frames"] == 3
+    rows = [json.loads(r) for r in (out / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [3, 4]
+    loaded = DepthModel.load(out / "tiny")
+    for a, b in zip(jax.tree.leaves(loaded.params), jax.tree.leaves(model.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_resume_matches_uninterrupted(full_run, tmp_path, fake_source_module):
+    out_full, model = full_run
+    assert pretrain(tmp_path, CFG, stop_at=2, source=fake_source_module,
+                    progress=False) is None
+    assert json.loads((tmp_path / "progress.json").read_text())["step"] == 2
+    with pytest.raises(ValueError, match="resume"):
+        pretrain(tmp_path, CFG, source=fake_source_module, progress=False)
+    resumed = pretrain(tmp_path, resume=True, source=fake_source_module, name="tiny",
+                       evaluate_test=False, progress=False)
+    for a, b in zip(jax.tree.leaves(resumed.params), jax.tree.leaves(model.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_bad_setup(tmp_path, fake_source_module):
+    with pytest.raises(FileNotFoundError, match="progress.json"):
+        pretrain(tmp_path, resume=True, source=fake_source_module)
+    big = dataclasses.replace(CFG, batch_size=64)
+    with pytest.raises(ValueError, match="batch size"):
+        pretrain(tmp_path / "b", big, source=fake_source_module, progress=False)
+
+
+def test_resume_of_finished_run_reexports(full_run, tmp_path, fake_source_module):
+    import shutil
+    out_full, model = full_run
+    shutil.copytree(out_full, tmp_path / "run")
+    again = pretrain(tmp_path / "run", resume=True, source=fake_source_module, name="again",
+                     evaluate_test=False, progress=False)
+    for a, b in zip(jax.tree.leaves(again.params), jax.tree.leaves(model.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    manifest = json.loads((tmp_path / "run" / "again.json").read_text())
+    assert manifest["training"]["steps"] == 4 and manifest["training"]["data"]["frames"] == 12
+    assert manifest["metrics"]["test"] == {}
