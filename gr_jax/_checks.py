@@ -29,8 +29,9 @@ def check_trailing(name: str, x, trailing: tuple[int, ...]) -> tuple[int, ...]:
 
 def check_float(name: str, x) -> None:
     """Raise ValueError unless `x` has a floating dtype."""
-    if not np.issubdtype(np.asarray(x).dtype if not hasattr(x, "dtype") else x.dtype, np.floating):
-        raise ValueError(f"{name}: expected a floating dtype, got {x.dtype}")
+    dtype = x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype
+    if not np.issubdtype(dtype, np.floating):
+        raise ValueError(f"{name}: expected a floating dtype, got {dtype}")
 
 
 def check_same(names: tuple[str, str], a: tuple[int, ...], b: tuple[int, ...]) -> None:

@@ -20,7 +20,7 @@ def translation_between(T_a: np.ndarray, T_b: np.ndarray) -> float:
 
 @dataclasses.dataclass
 class Snippet:
-    """A target frame and its source frames A_i (oldest first), plus how many are real."""
+    """A target frame and its source frames A_i (oldest first)."""
 
     target: Any
     sources: list[Any]
