@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 
 from gr_jax.config import Config, to_dict
+from gr_jax.data._io import quat_from_pose
 from gr_jax.data.sequence import Sequence
 from gr_jax.eval.mesh_metrics import mesh_metrics
 from gr_jax.eval.report import format_table
 from gr_jax.eval.trajectory import ate, rpe
-from gr_jax.geometry.poses import tum_from_matrix
 from gr_jax.mapping import TSDFFusion, save_mesh
 from gr_jax.refine.inputs import trajectory_frames
 from gr_jax.refine.run import refine_sequence, score, write_depth_pngs
@@ -75,11 +75,11 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: Path, trajectory: str |
     poses = result["poses"].astype(np.float64)
     stamps = seq.timestamps[result["index"]]
     tracked = np.isfinite(poses).all((1, 2))
-    rows = np.asarray(tum_from_matrix(poses[tracked].astype(np.float32)), np.float64)
+    trans, quat = quat_from_pose(poses[tracked], "xyzw")
     with open(out / "trajectory.txt", "w") as fh:
         fh.write("# timestamp tx ty tz qx qy qz qw (T_wc)\n")
-        for ts, r in zip(stamps[tracked], rows, strict=True):
-            fh.write(f"{ts:.6f} " + " ".join(f"{v:.7f}" for v in r) + "\n")
+        for ts, p, q in zip(stamps[tracked], trans, quat, strict=True):
+            fh.write(f"{ts:.6f} " + " ".join(f"{v:.9f}" for v in (*p, *q)) + "\n")
     traj = None
     gt = seq.gt_poses
     if gt is not None:

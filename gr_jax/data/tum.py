@@ -109,8 +109,9 @@ def _intrinsics(root: Path, size: tuple[int, int], intrinsics: Intrinsics | None
     return K, dist
 
 
-def _read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """groundtruth.txt -> (stamps [K], T_wc [K, 4, 4])."""
+def read_trajectory(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A TUM `timestamp tx ty tz qx qy qz qw` file (groundtruth.txt or an estimate) ->
+    (stamps [K] sorted, T_wc [K, 4, 4])."""
     t, rows = read_stamped_table(path, FMT, 8, "timestamp tx ty tz qx qy qz qw")
     if not len(t):
         raise ValueError(f"{FMT}: {path} holds no poses")
@@ -152,7 +153,7 @@ class TUMSequence(StampedSequence):
         self._gt = None
         self._poses = None
         if (root / "groundtruth.txt").is_file():
-            self._gt = _read_groundtruth(root / "groundtruth.txt")
+            self._gt = read_trajectory(root / "groundtruth.txt")
             t_gt, T_gt = self._gt
             if interpolate_gt:
                 self._poses = interpolate_poses(t, t_gt, T_gt, 2.0 * max_time_diff)

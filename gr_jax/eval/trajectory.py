@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gr_jax.data._io import invert_poses
 from gr_jax.geometry.align import umeyama
 
 
@@ -42,15 +43,6 @@ def ate(est, gt, align: str = "sim3") -> dict[str, float]:
             "median": float(np.median(e)), "max": float(e.max()), "scale": s, "align": align}
 
 
-def _inv(T: np.ndarray) -> np.ndarray:
-    R, t = T[..., :3, :3], T[..., :3, 3]
-    out = np.zeros_like(T)
-    out[..., :3, :3] = np.swapaxes(R, -1, -2)
-    out[..., :3, 3] = -np.einsum("...ji,...j->...i", R, t)
-    out[..., 3, 3] = 1.0
-    return out
-
-
 def rpe(est, gt, delta: int = 1, scale: float = 1.0) -> dict[str, float]:
     """Relative pose error over `delta` frames: translation RMSE (m) and rotation RMSE (deg).
 
@@ -62,9 +54,9 @@ def rpe(est, gt, delta: int = 1, scale: float = 1.0) -> dict[str, float]:
     if not 1 <= delta < len(est):
         raise ValueError(f"delta: expected 1 <= delta < {len(est)}, got {delta}")
     est[:, :3, 3] *= scale
-    rel_e = _inv(est[:-delta]) @ est[delta:]
-    rel_g = _inv(gt[:-delta]) @ gt[delta:]
-    err = _inv(rel_g) @ rel_e
+    rel_e = invert_poses(est[:-delta]) @ est[delta:]
+    rel_g = invert_poses(gt[:-delta]) @ gt[delta:]
+    err = invert_poses(rel_g) @ rel_e
     trans = np.linalg.norm(err[:, :3, 3], axis=1)
     cos = np.clip((np.trace(err[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
     rot = np.degrees(np.arccos(cos))

@@ -18,6 +18,7 @@ import numpy as np
 
 from gr_jax.config import OracleConfig
 from gr_jax.data.sequence import Sequence
+from gr_jax.data.tum import read_trajectory
 from gr_jax.geometry.camera import Intrinsics, rescale
 from gr_jax.geometry.image import resize
 
@@ -86,31 +87,11 @@ def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | N
                           *pad_points(uv, d, max_points, rng), tracking_ok=ok)
 
 
-def read_tum_trajectory(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(timestamps [N], T_wc [N, 4, 4]) from a TUM `t tx ty tz qx qy qz qw` file."""
-    from scipy.spatial.transform import Rotation
-
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"trajectory file {p} not found")
-    rows = [ln.split() for ln in p.read_text().splitlines() if ln.strip() and ln[0] != "#"]
-    try:
-        a = np.array(rows, np.float64)
-    except ValueError as e:
-        raise ValueError(f"trajectory file {p}: expected 8 numbers per line ({e})") from e
-    if a.ndim != 2 or a.shape[1] != 8:
-        raise ValueError(f"trajectory file {p}: expected 8 columns, got shape {a.shape}")
-    T = np.tile(np.eye(4), (len(a), 1, 1))
-    T[:, :3, :3] = Rotation.from_quat(a[:, 4:8]).as_matrix()
-    T[:, :3, 3] = a[:, 1:4]
-    return a[:, 0], T
-
-
 def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str | Path,
                       points: str | Path | None = None, max_points: int = 512,
                       max_time_diff: float = 0.02) -> Iterator[RefineFrame]:
     """Frames posed by an external trajectory; world map points (.npy [M, 3]) projected in."""
-    t, T = read_tum_trajectory(trajectory)
+    t, T = read_trajectory(Path(trajectory))
     pts = None if points is None else np.load(points).astype(np.float64)
     if pts is not None and (pts.ndim != 2 or pts.shape[1] != 3):
         raise ValueError(f"points file {points}: expected [M, 3], got {pts.shape}")

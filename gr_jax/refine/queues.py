@@ -41,21 +41,20 @@ class SnippetQueues:
         self.keyframes.clear()
         self.frames.clear()
 
+    @staticmethod
+    def _offer(queue: collections.deque, item, min_translation: float) -> bool:
+        if queue and translation_between(queue[-1].T_wc, item.T_wc) < min_translation:
+            return False
+        queue.append(item)
+        return True
+
     def offer_keyframe(self, item) -> bool:
         """Append item (with .T_wc) to Q* if it moved far enough from the last keyframe."""
-        if self.keyframes and translation_between(self.keyframes[-1].T_wc, item.T_wc) \
-                < self.keyframe_translation:
-            return False
-        self.keyframes.append(item)
-        return True
+        return self._offer(self.keyframes, item, self.keyframe_translation)
 
     def offer_frame(self, item) -> bool:
         """Append item to Q if it moved far enough from the last frame in Q."""
-        if self.frames and translation_between(self.frames[-1].T_wc, item.T_wc) \
-                < self.frame_translation:
-            return False
-        self.frames.append(item)
-        return True
+        return self._offer(self.frames, item, self.frame_translation)
 
     def keyframe_snippet(self, offsets: tuple[int, ...] = (-9, -6, -3, 1)) -> Snippet | None:
         """Target i = the second newest keyframe; sources i+o for the offsets that exist."""
