@@ -1,4 +1,4 @@
-"""Shared benchmark output: one JSON object per line and per measurement (DESIGN.md)."""
+"""Shared benchmark output: one JSON object per line and per measurement (docs/design.md)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Synthetic renderer throughput: compile time and frames/s along a hand-held path.
 
-Prints one JSON object per measurement (DESIGN.md). Cases: `<W>x<H>` renders every output
+Prints one JSON object per measurement (docs/design.md). Cases: `<W>x<H>` renders every output
 (rgb, depth, normal, prim_id) frame by frame; `<W>x<H>_dataset` is what `load_sequence` runs
 (no normals), also with two frames in flight from two threads (`threads2`), which lets both
 cores work on separate frames. `cpu_s_per_frame` (process CPU time per frame) and `load_avg`

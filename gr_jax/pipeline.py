@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 
 from gr_jax.config import Config, to_dict
-from gr_jax.data._io import quat_from_pose
 from gr_jax.data.sequence import Sequence
 from gr_jax.eval.mesh_metrics import mesh_metrics
 from gr_jax.eval.report import format_table
 from gr_jax.eval.trajectory import ate, rpe
+from gr_jax.geometry.poses_np import quat_from_pose
 from gr_jax.mapping import TSDFFusion, save_mesh
 from gr_jax.refine.inputs import trajectory_frames
 from gr_jax.refine.run import refine_sequence, score, write_depth_pngs

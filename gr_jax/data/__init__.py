@@ -1,6 +1,6 @@
 """Sequences: the common interface, synthetic benchmark, TUM / EuRoC / ScanNet readers."""
 
-from gr_jax.data._io import open_sequence
+from gr_jax.data.open import open_sequence
 from gr_jax.data.sequence import Frame, InMemorySequence, Sequence, SliceSequence, cache_dir
 
 __all__ = ["Frame", "InMemorySequence", "Sequence", "SliceSequence", "cache_dir",

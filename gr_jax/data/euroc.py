@@ -35,13 +35,9 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
-from gr_jax.data._io import (
-    interpolate_poses,
-    invert_poses,
+from gr_jax.data.files import (
     load_yaml,
     parse_floats,
-    pose_from_quat,
-    quat_from_pose,
     read_image,
     read_ns_csv,
     remap,
@@ -52,6 +48,7 @@ from gr_jax.data._io import (
 )
 from gr_jax.data.sequence import Frame, Sequence, StampedSequence
 from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy
+from gr_jax.geometry.poses_np import interpolate_poses, invert_poses, pose_from_quat, quat_from_pose
 
 FMT = "EuRoC"
 GT_MAX_GAP_S = 0.2

@@ -23,9 +23,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from gr_jax.data._io import INVALID_POSE, read_depth, read_image, require_file
+from gr_jax.data.files import read_depth, read_image, require_file
 from gr_jax.data.sequence import Frame, StampedSequence
 from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy, rescale
+from gr_jax.geometry.poses_np import INVALID_POSE
 
 FMT = "ScanNet"
 DEPTH_SCALE = 1000.0

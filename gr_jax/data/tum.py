@@ -33,12 +33,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from gr_jax.data._io import (
+from gr_jax.data.files import (
     associate,
-    interpolate_poses,
     parse_floats,
-    pose_from_quat,
-    quat_from_pose,
     read_depth,
     read_image,
     read_lines,
@@ -51,6 +48,7 @@ from gr_jax.data._io import (
 )
 from gr_jax.data.sequence import Frame, Sequence, StampedSequence
 from gr_jax.geometry.camera import Intrinsics, intrinsics_numpy, rescale
+from gr_jax.geometry.poses_np import interpolate_poses, pose_from_quat, quat_from_pose
 
 FMT = "TUM"
 # Published calibration of the Freiburg Kinects (fx, fy, cx, cy), (k1, k2, p1, p2, k3), 640x480.

@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gr_jax.data._io import invert_poses
 from gr_jax.geometry.align import umeyama
+from gr_jax.geometry.poses_np import invert_poses
 
 
 def _check_traj(est: np.ndarray, gt: np.ndarray) -> None:

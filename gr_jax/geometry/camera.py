@@ -1,6 +1,6 @@
 """Pinhole camera: intrinsics pytree, projection, back-projection, pixel grid, rescaling.
 
-Conventions (DESIGN.md): OpenCV camera frame (x right, y down, z forward); pixel (u, v) =
+Conventions (docs/design.md): OpenCV camera frame (x right, y down, z forward); pixel (u, v) =
 (column, row) with the centre of pixel (0, 0) at (0, 0).
 """
 

@@ -68,7 +68,7 @@ def score(seq: Sequence, result: dict, min_depth: float = 0.1, max_depth: float 
 
 def write_depth_pngs(out: Path, seq: Sequence, result: dict) -> None:
     """depth/<timestamp>.png: refined depth per frame, 16-bit PNG, metres x 5000 (TUM)."""
-    from gr_jax.data._io import write_depth
+    from gr_jax.data.files import write_depth
 
     (Path(out) / "depth").mkdir(parents=True, exist_ok=True)
     for i, d in zip(result["index"], result["refined"], strict=True):

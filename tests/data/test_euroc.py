@@ -6,9 +6,9 @@ import pytest
 import trimesh
 
 from gr_jax.data import open_sequence
-from gr_jax.data._io import invert_poses, quat_from_pose
 from gr_jax.data.euroc import project_depth, read_euroc, write_euroc
 from gr_jax.geometry.camera import Intrinsics
+from gr_jax.geometry.poses_np import invert_poses, quat_from_pose
 
 # cam0 of the real dataset (sensor.yaml of V1_01_easy).
 T_BS_CAM0 = np.array([

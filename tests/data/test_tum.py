@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from gr_jax.data import open_sequence
-from gr_jax.data._io import associate, quat_from_pose
+from gr_jax.data.files import associate
 from gr_jax.data.tum import FREIBURG, read_tum, write_tum
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses import matrix_from_tum
+from gr_jax.geometry.poses_np import quat_from_pose
 
 
 def associate_reference(first, second, offset, max_difference):

@@ -1,9 +1,8 @@
-"""Shared host-side helpers of the TUM / EuRoC / ScanNet readers and writers.
+"""Files on disk, shared by the TUM / EuRoC / ScanNet readers and writers and the run outputs.
 
-Text tables, TUM `associate.py` matching, pose interpolation, quaternion conversion (done here,
-at the I/O boundary only, in float64), YAML with OpenCV headers, PNG I/O, undistortion maps and
-`open_sequence` (format autodetection). Every failure raises one ValueError or
-FileNotFoundError that names the format and the file.
+Text tables, TUM `associate.py` matching, YAML with OpenCV headers, image and 16-bit depth PNG
+I/O, undistortion maps. Every failure raises one ValueError or FileNotFoundError that names the
+format and the file. (Pose conversions live in `gr_jax.geometry.poses_np`.)
 """
 
 from __future__ import annotations
@@ -13,11 +12,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
-from scipy.spatial.transform import Rotation
-
-from gr_jax.data.sequence import Sequence
-
-INVALID_POSE = np.full((4, 4), np.nan)
 
 
 def require_file(root: Path, rel: str, fmt: str) -> Path:
@@ -123,67 +117,8 @@ def associate(first: np.ndarray, second: np.ndarray, max_difference: float,
     return idx[:, 0], idx[:, 1]
 
 
-def pose_from_quat(t: np.ndarray, q: np.ndarray, order: str) -> np.ndarray:
-    """Translations [N, 3] + quaternions [N, 4] ('xyzw' TUM or 'wxyz' EuRoC) -> [N, 4, 4]."""
-    q = np.asarray(q, np.float64)
-    xyzw = q if order == "xyzw" else q[:, [1, 2, 3, 0]]
-    T = np.tile(np.eye(4), (len(q), 1, 1))
-    T[:, :3, :3] = Rotation.from_quat(xyzw).as_matrix()
-    T[:, :3, 3] = t
-    return T
 
 
-def quat_from_pose(T: np.ndarray, order: str) -> tuple[np.ndarray, np.ndarray]:
-    """[N, 4, 4] -> (translations [N, 3], quaternions [N, 4] in `order`, w >= 0)."""
-    T = np.asarray(T, np.float64)
-    xyzw = Rotation.from_matrix(T[:, :3, :3]).as_quat()
-    xyzw = np.where(xyzw[:, 3:] < 0, -xyzw, xyzw)
-    q = xyzw if order == "xyzw" else xyzw[:, [3, 0, 1, 2]]
-    return T[:, :3, 3].copy(), q
-
-
-def invert_poses(T: np.ndarray) -> np.ndarray:
-    """Closed-form inverse of rigid transforms [..., 4, 4] in float64 numpy."""
-    T = np.asarray(T, np.float64)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    out = np.zeros_like(T)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def interpolate_poses(t_query: np.ndarray, t_ref: np.ndarray, T_ref: np.ndarray,
-                      max_gap: float) -> np.ndarray:
-    """Poses at t_query [N]: linear translation + SLERP between the bracketing samples.
-
-    t_ref [K] strictly increasing, T_ref [K, 4, 4]. NaN where t_query lies outside t_ref or its
-    bracketing samples are more than max_gap apart.
-    """
-    t_query = np.asarray(t_query, np.float64)
-    out = np.full((len(t_query), 4, 4), np.nan)
-    if len(t_ref) == 0:
-        return out
-    if len(t_ref) == 1:
-        out[t_query == t_ref[0]] = T_ref[0]
-        return out
-    k = np.clip(np.searchsorted(t_ref, t_query, "right") - 1, 0, len(t_ref) - 2)
-    t0, t1 = t_ref[k], t_ref[k + 1]
-    ok = (t_query >= t_ref[0]) & (t_query <= t_ref[-1]) & (t1 - t0 <= max_gap)
-    if not ok.any():
-        return out
-    k, t0, t1 = k[ok], t0[ok], t1[ok]
-    alpha = (t_query[ok] - t0) / (t1 - t0)
-    R0 = Rotation.from_matrix(T_ref[k, :3, :3])
-    R1 = Rotation.from_matrix(T_ref[k + 1, :3, :3])
-    R = R0 * Rotation.from_rotvec(alpha[:, None] * (R0.inv() * R1).as_rotvec())
-    T = np.tile(np.eye(4), (len(k), 1, 1))
-    T[:, :3, :3] = R.as_matrix()
-    T[:, :3, 3] = (1 - alpha)[:, None] * T_ref[k, :3, 3] + alpha[:, None] * T_ref[k + 1, :3, 3]
-    T[alpha == 0.0] = T_ref[k[alpha == 0.0]]
-    T[alpha == 1.0] = T_ref[k[alpha == 1.0] + 1]
-    out[ok] = T
-    return out
 
 
 class _YamlLoader(yaml.SafeLoader):
@@ -295,29 +230,3 @@ def remap(img: np.ndarray, maps: tuple[np.ndarray, np.ndarray], nearest: bool = 
     """Apply undistortion maps (bilinear for images, nearest for depth)."""
     interp = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
     return cv2.remap(img, maps[0], maps[1], interp, borderMode=cv2.BORDER_CONSTANT)
-
-
-def open_sequence(path, **kwargs) -> Sequence:
-    """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
-    (color/ + pose/); or `synthetic:<split>/<name>` for the built-in benchmark. kwargs go to
-    the reader (`load_sequence` for synthetic: width, height, num_frames)."""
-    from gr_jax.data.euroc import read_euroc
-    from gr_jax.data.scannet import read_scannet
-    from gr_jax.data.tum import read_tum
-
-    if str(path).startswith("synthetic:"):
-        from gr_jax.data.synthetic import load_sequence
-
-        split, _, name = str(path)[len("synthetic:"):].partition("/")
-        return load_sequence(split, name, **kwargs)
-    p = Path(path)
-    if not p.is_dir():
-        raise FileNotFoundError(f"open_sequence: {p} is not a directory")
-    if (p / "rgb.txt").is_file():
-        return read_tum(p, **kwargs)
-    if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
-        return read_euroc(p, **kwargs)
-    if (p / "color").is_dir() and (p / "pose").is_dir():
-        return read_scannet(p, **kwargs)
-    raise ValueError(f"open_sequence: {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
-                     "(color/ and pose/) folder")

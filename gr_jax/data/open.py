@@ -1,0 +1,32 @@
+"""`open_sequence`: a dataset folder (format detected from its layout) or a synthetic name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gr_jax.data.euroc import read_euroc
+from gr_jax.data.scannet import read_scannet
+from gr_jax.data.sequence import Sequence
+from gr_jax.data.tum import read_tum
+
+
+def open_sequence(path, **kwargs) -> Sequence:
+    """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
+    (color/ + pose/); or `synthetic:<split>/<name>` for the built-in benchmark. kwargs go to
+    the reader (`load_sequence` for synthetic: width, height, num_frames)."""
+    if str(path).startswith("synthetic:"):
+        from gr_jax.data.synthetic import load_sequence
+
+        split, _, name = str(path)[len("synthetic:"):].partition("/")
+        return load_sequence(split, name, **kwargs)
+    p = Path(path)
+    if not p.is_dir():
+        raise FileNotFoundError(f"open_sequence: {p} is not a directory")
+    if (p / "rgb.txt").is_file():
+        return read_tum(p, **kwargs)
+    if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
+        return read_euroc(p, **kwargs)
+    if (p / "color").is_dir() and (p / "pose").is_dir():
+        return read_scannet(p, **kwargs)
+    raise ValueError(f"open_sequence: {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
+                     "(color/ and pose/) folder")
