@@ -59,11 +59,20 @@ class TSDFConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """Depth evaluation range: ground-truth pixels outside (min_depth, max_depth) are ignored."""
+
+    min_depth: float = 0.1
+    max_depth: float = 10.0  # TUM / Monodepth2 indoor cap
+
+
+@dataclasses.dataclass(frozen=True)
 class Config:
     refine: RefineConfig = RefineConfig()
     losses: LossConfig = LossConfig()
     oracle: OracleConfig = OracleConfig()
     tsdf: TSDFConfig = TSDFConfig()
+    eval: EvalConfig = EvalConfig()
     model: str = "gr_jax_small"
 
 
