@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from gr_jax.losses.registry import LossConfig
+from gr_jax.slam.config import SlamConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +74,7 @@ class Config:
     oracle: OracleConfig = OracleConfig()
     tsdf: TSDFConfig = TSDFConfig()
     eval: EvalConfig = EvalConfig()
+    slam: SlamConfig = SlamConfig()
     model: str = "gr_jax_small"
 
 

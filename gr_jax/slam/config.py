@@ -1,0 +1,60 @@
+"""SLAM settings (a frozen dataclass: `Config.slam`); ORB-SLAM's values where it has one."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class SlamConfig:
+    """Front-end, tracking, initialisation and local-mapping settings (paper Sec. 3.1)."""
+
+    # front-end
+    flow_prior: bool = True  # False: the ablation's BaseSystem (descriptors + constant velocity)
+    flow: str = "dis"
+    flow_preset: str = "medium"
+    flow_fb_max_error: float = 1.0  # px, forward-backward check
+    flow_radius: float = 1.0  # px around p + F(p) searched for an existing keypoint
+    flow_pose_fraction: float = 0.1  # N_f / N_t: associations that feed the initial pose
+    n_features: int = 1000  # N_t
+    scale_factor: float = 1.2
+    n_levels: int = 8
+    fast_threshold: int = 7
+    grid_cell: int = 32  # px; features are spread over cells of this size
+    # matching (Hamming distances of 256-bit ORB descriptors)
+    match_threshold: int = 100  # ORB-SLAM TH_HIGH
+    match_ratio: float = 0.9  # best / second best inside a window
+    motion_radius: float = 15.0  # px window of the constant-velocity search (x scale^octave)
+    local_radius: float = 4.0  # px window of the local-map search (x scale^octave)
+    # tracking
+    chi2_threshold: float = 5.991  # 95 % for 2 dof
+    min_tracked: int = 30  # inliers after local-map tracking, else lost
+    local_keyframes: int = 10  # covisible keyframes whose points form the local map
+    # initialisation
+    init_min_features: int = 100
+    init_min_matches: int = 100
+    init_min_triangulated: int = 50
+    init_min_parallax_deg: float = 1.0
+    init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
+    init_sigma: float = 1.0  # px, measurement noise of the model scores
+    init_max_frames: int = 30  # frames after the reference before a new reference is taken
+    # keyframes and local mapping
+    keyframe_max_frames: int = 10
+    keyframe_min_ratio: float = 0.9  # tracked / reference keyframe's tracked below: keyframe
+    triangulation_keyframes: int = 10  # covisible keyframes searched for new points
+    min_parallax_deg: float = 1.0
+    cull_min_found_ratio: float = 0.25
+    cull_min_keyframes: int = 3  # a point seen by fewer, 2 keyframes after creation, goes
+    local_ba_iterations: int = 10
+    # map points handed to refinement (paper Sec. 3.2)
+    refine_min_keyframes: int = 5
+    refine_max_error_px: float = 1.0
+    seed: int = 0  # OpenCV's RANSAC generator
+
+    def __post_init__(self) -> None:
+        if self.n_features < 50 or self.n_levels < 1 or self.scale_factor <= 1.0:
+            raise ValueError("SlamConfig: need n_features >= 50, n_levels >= 1, scale_factor > 1")
+        if not 0 < self.flow_pose_fraction <= 1:
+            raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
+        if self.min_tracked < 6:
+            raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
