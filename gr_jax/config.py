@@ -6,18 +6,23 @@ An ablation row is a YAML file that overrides some fields of the defaults, e.g.
       weights: {photometric: 1.0, smoothness: 1.0e-4, map_point: 5.0e-2}
     refine:
       lr: 1.0e-4
+
+`load_config(path, ["refine.lr=1e-4", ...])` checks every key and value against the dataclass
+fields (`gr_jax.config_tree`): unknown keys name the valid ones, a wrong type names the
+key, the value and the expected type.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
 
-import yaml
-
-from gr_jax.losses.registry import LossConfig
+from gr_jax.config_tree import FIELD_CHECKS, ConfigError, load, to_dict
+from gr_jax.losses.registry import LOSSES, LossConfig
 from gr_jax.slam.config import SlamConfig
+
+__all__ = ["Config", "ConfigError", "load_config", "to_dict"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,70 +83,23 @@ class Config:
     model: str = "gr_jax_small"
 
 
-def _build(cls, d: dict[str, Any] | None):
-    d = dict(d or {})
-    if cls is LossConfig:
-        return LossConfig.from_dict(d)
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(d) - set(names)
+# Checks the types cannot say, run on every load (gr_jax.config_tree.FIELD_CHECKS).
+def _check_loss_terms(weights: tuple[tuple[str, float], ...]) -> None:
+    unknown = sorted({name for name, _ in weights} - set(LOSSES))
     if unknown:
-        raise ValueError(f"config: unknown keys {sorted(unknown)} for {cls.__name__} "
-                         f"(known: {sorted(names)})")
-    kw = {}
-    for k, v in d.items():
-        default = getattr(cls(), k)
-        if dataclasses.is_dataclass(default):
-            kw[k] = _build(type(default), v)
-        elif isinstance(default, tuple):
-            kw[k] = tuple(v) if isinstance(v, list | tuple) else (v,)
-        else:
-            kw[k] = type(default)(v) if default is not None else v
-    return cls(**kw)
+        raise ValueError(f"unknown terms {unknown}; registered: {', '.join(sorted(LOSSES))}")
 
 
-def to_dict(cfg) -> dict[str, Any]:
-    """Config -> plain dict (weights as a mapping), for manifests and reports."""
-    out = {}
-    for f in dataclasses.fields(cfg):
-        v = getattr(cfg, f.name)
-        if isinstance(v, LossConfig):
-            d = dataclasses.asdict(v)
-            d["weights"] = dict(v.weights)
-            out[f.name] = d
-        elif dataclasses.is_dataclass(v):
-            out[f.name] = to_dict(v)
-        else:
-            out[f.name] = list(v) if isinstance(v, tuple) else v
-    return out
+def _check_reduce(value: str) -> None:
+    if value not in ("min", "mean"):
+        raise ValueError("expected 'min' or 'mean'")
 
 
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) \
-            and k != "weights" else v
-    return out
+FIELD_CHECKS[(LossConfig, "weights")] = _check_loss_terms
+FIELD_CHECKS[(LossConfig, "consistency_reduce")] = _check_reduce
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()):
-    """Defaults <- YAML file <- `a.b=value` overrides (values parsed as YAML)."""
-    d = to_dict(Config())
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise FileNotFoundError(f"config file {p} not found")
-        try:
-            loaded = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise ValueError(f"config file {p}: invalid YAML ({e})") from e
-        d = _merge(d, loaded)
-    for item in overrides:
-        if "=" not in item:
-            raise ValueError(f"override {item!r}: expected key.path=value")
-        key, value = item.split("=", 1)
-        node = d
-        *parents, leaf = key.split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = yaml.safe_load(value)
-    return _build(Config, d)
+def load_config(path: str | Path | None = None,
+                overrides: Iterable[str] = ()) -> Config:
+    """Config defaults <- YAML file <- `a.b=value` overrides (values parsed as YAML)."""
+    return load(Config(), path, overrides)
