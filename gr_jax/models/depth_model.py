@@ -30,8 +30,12 @@ from gr_jax._checks import check_float, check_rank, check_trailing
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.image import resize
 from gr_jax.models import checkpoint
+from gr_jax.models.base_network import ARCH as BASE_ARCH
+from gr_jax.models.base_network import BaseDepthNet, BaseNetConfig
 from gr_jax.models.groups import param_group_labels
 from gr_jax.models.network import DepthNet, DepthNetConfig
+
+NetConfig = DepthNetConfig | BaseNetConfig
 
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "models"
 DEFAULT_MODEL = "gr_jax_small"
@@ -51,12 +55,22 @@ class DepthNetwork(Protocol):
     def param_groups(self, params: Any) -> Any: ...
 
 
-class FlaxDepthNetwork:
-    """`DepthNetwork` for the gr_jax `DepthNet` (params {'encoder': ..., 'decoder': ...})."""
+def net_config_from_dict(d: dict) -> NetConfig:
+    """A manifest's / recipe's 'config' dict -> DepthNetConfig (gr_jax_small's U-Net, no 'arch'
+    key) or BaseNetConfig (arch 'resnet_convex', gr_jax_base)."""
+    if d.get("arch") == BASE_ARCH:
+        return BaseNetConfig.from_dict(d)
+    return DepthNetConfig.from_dict(d)
 
-    def __init__(self, config: DepthNetConfig | None = None):
+
+class FlaxDepthNetwork:
+    """`DepthNetwork` for the gr_jax networks (params {'encoder': ..., 'decoder': ...}):
+    `DepthNet` for a DepthNetConfig, `BaseDepthNet` for a BaseNetConfig."""
+
+    def __init__(self, config: NetConfig | None = None):
         self.config = config or DepthNetConfig()
-        self.module = DepthNet(self.config)
+        self.module = (BaseDepthNet(self.config) if isinstance(self.config, BaseNetConfig)
+                       else DepthNet(self.config))
         self._init = jax.jit(self.module.init)
 
     @property
@@ -127,14 +141,15 @@ class DepthModel:
         self._predict = jax.jit(self._predict_impl)
 
     @classmethod
-    def create(cls, config: DepthNetConfig | None = None, seed: int = 0) -> DepthModel:
-        """A randomly initialised gr_jax DepthNet."""
+    def create(cls, config: NetConfig | None = None, seed: int = 0) -> DepthModel:
+        """A randomly initialised gr_jax network (DepthNet, or BaseDepthNet for BaseNetConfig)."""
         net = FlaxDepthNetwork(config)
         return cls(net, net.init(jax.random.PRNGKey(seed)))
 
     @classmethod
     def load(cls, name_or_path: str | os.PathLike = DEFAULT_MODEL) -> DepthModel:
-        """Load a shipped model by name (e.g. 'gr_jax_small') or a .msgpack/.json pair by path."""
+        """Load a shipped model by name ('gr_jax_small', 'gr_jax_base') or a .msgpack/.json pair
+        by path."""
         weights, manifest_path = resolve(name_or_path)
         try:
             manifest = json.loads(manifest_path.read_text())
@@ -143,7 +158,7 @@ class DepthModel:
         if manifest.get("format") != MANIFEST_FORMAT or "config" not in manifest:
             raise ValueError(f"manifest {manifest_path}: expected format {MANIFEST_FORMAT!r} "
                              "with a 'config' entry")
-        net = FlaxDepthNetwork(DepthNetConfig.from_dict(manifest["config"]))
+        net = FlaxDepthNetwork(net_config_from_dict(manifest["config"]))
         params = checkpoint.load(weights, net.param_shapes())
         return cls(net, params, manifest)
 

@@ -25,18 +25,26 @@ from tqdm import tqdm
 
 from gr_jax.models import checkpoint
 from gr_jax.models.augment import AugmentConfig, augment
+from gr_jax.models.base_network import BaseNetConfig
 from gr_jax.models.checkpoint import TrainState
-from gr_jax.models.depth_model import DEFAULT_MODEL, DepthModel, FlaxDepthNetwork
+from gr_jax.models.depth_model import (
+    DEFAULT_MODEL,
+    DepthModel,
+    FlaxDepthNetwork,
+    net_config_from_dict,
+)
 from gr_jax.models.evaluate import evaluate_sequence, metrics_pair, predict_frames
 from gr_jax.models.network import DepthNetConfig
 from gr_jax.models.supervised_loss import pretrain_loss
+
+TRAIN_DATA = ("synthetic", "randomized")
 
 
 @dataclasses.dataclass(frozen=True)
 class PretrainConfig:
     """Data, loss and optimiser settings of one pretraining run."""
 
-    net: DepthNetConfig = DepthNetConfig()
+    net: DepthNetConfig | BaseNetConfig = DepthNetConfig()
     augment: AugmentConfig = AugmentConfig()
     steps: int = 3000
     batch_size: int = 8
@@ -50,6 +58,9 @@ class PretrainConfig:
     grad_weight: float = 0.5
     silog_lambda: float = 0.85
     grad_scales: int = 4
+    # "synthetic": the 48-room train split; "randomized": domain-randomised rooms
+    # (gr_jax.data.synthetic.randomize; train_sequences rooms of train_frames views each).
+    train_data: str = "synthetic"
     train_sequences: int = 0  # 0: every sequence of list_sequences("train")
     train_frames: int = 80  # frames rendered per train sequence
     val_stride: int = 5
@@ -63,12 +74,17 @@ class PretrainConfig:
     @classmethod
     def from_dict(cls, d: dict) -> PretrainConfig:
         d = dict(d)
-        net = DepthNetConfig.from_dict(d.pop("net", {}))
+        net = net_config_from_dict(d.pop("net", {}))
         aug = AugmentConfig(**d.pop("augment", {}))
         names = {f.name for f in dataclasses.fields(cls)}
         if set(d) - names:
             raise ValueError(f"PretrainConfig: unknown keys {sorted(set(d) - names)}")
-        return cls(net=net, augment=aug, **d)
+        cfg = cls(net=net, augment=aug, **d)
+        if cfg.train_data not in TRAIN_DATA:
+            raise ValueError(f"train_data: expected one of {TRAIN_DATA}, got {cfg.train_data!r}")
+        if cfg.train_data == "randomized" and cfg.train_sequences < 1:
+            raise ValueError("train_data 'randomized' needs train_sequences >= 1 (rooms)")
+        return cfg
 
 
 def make_optimizer(cfg: PretrainConfig) -> optax.GradientTransformation:
@@ -147,7 +163,8 @@ def load_frames(source, split: str, names: list[str], height: int, width: int,
     return np.stack(rgb), np.stack(depth)
 
 
-def validate(apply, params, rgb: np.ndarray, depth: np.ndarray, net: DepthNetConfig) -> dict:
+def validate(apply, params, rgb: np.ndarray, depth: np.ndarray,
+             net: DepthNetConfig | BaseNetConfig) -> dict:
     """Metrics (raw and median-scaled) of apply(params, images) on frames at network size."""
     pred = predict_frames(lambda x: apply(params, x), rgb)
     return metrics_pair(pred, depth, net.min_depth, net.max_depth)
@@ -176,7 +193,10 @@ def _git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
-def _default_source():
+def _default_source(cfg: PretrainConfig):
+    if cfg.train_data == "randomized":
+        from gr_jax.data.synthetic.randomize import RandomizedSource
+        return RandomizedSource(cfg.train_sequences, cfg.train_frames)
     from gr_jax.data import synthetic
     return synthetic
 
@@ -199,7 +219,6 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     (default gr_jax.data.synthetic).
     """
     out = Path(out_dir)
-    source = source or _default_source()
     state_path, progress_path = out / "state.msgpack", out / "progress.json"
     if resume:
         if cfg is not None:
@@ -216,6 +235,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         wall_before = 0.0
     if steps is not None:
         cfg = dataclasses.replace(cfg, steps=int(steps))
+    source = source or _default_source(cfg)
     train_names = list(source.list_sequences("train"))
     if cfg.train_sequences:
         train_names = train_names[:cfg.train_sequences]
@@ -291,7 +311,8 @@ def export_model(out: Path, name: str, cfg: PretrainConfig, source, state: Train
     model = DepthModel(FlaxDepthNetwork(cfg.net), state.params)
     metrics = final_metrics(model, source, cfg, evaluate_test)
     model.save(out / name, name=name, training={
-        "data": {"split": "train", "sequences": train_names, "frames": train_frames,
+        "data": {"split": "train", "source": cfg.train_data, "sequences": train_names,
+                 "frames": train_frames,
                  "frames_per_sequence": cfg.train_frames, "seed": cfg.seed},
         "pretrain_config": cfg.to_dict(), "steps": int(state.step),
         "wall_s": round(wall_s, 1), "git_commit": _git_commit()}, metrics=metrics)

@@ -209,8 +209,12 @@ def _lights(rng: np.random.Generator, room: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def make_scene(seed: int, *, texture_group: str = "train", style: str = "furnished",
-               room_size: tuple[float, float, float] | None = None) -> Scene:
-    """A random room from `seed`; `style` in STYLES, textures from `texture_group`'s photographs."""
+               room_size: tuple[float, float, float] | None = None,
+               clutter: float = 1.0) -> Scene:
+    """A random room from `seed`; `style` in STYLES, textures from `texture_group`'s photographs.
+
+    clutter scales the drawn furniture / poster / bin / ball counts (1: the splits' rooms; the
+    draws themselves do not change, so clutter=1 gives the same room as before)."""
     if texture_group not in tx.PHOTO_GROUPS:
         raise ValueError(f"texture_group: expected one of {sorted(tx.PHOTO_GROUPS)}, "
                          f"got {texture_group!r}")
@@ -221,11 +225,12 @@ def make_scene(seed: int, *, texture_group: str = "train", style: str = "furnish
                       [rng.uniform(4.5, 7.0), rng.uniform(4.0, 6.0), rng.uniform(2.5, 3.1)])
     lay = _Layout(rng, texture_group, style, room)
     lowtex = style == "lowtex"
-    _wall_furniture(lay, int(rng.integers(3, 6)))
+    n = lambda k: round(int(k) * clutter)  # noqa: E731
+    _wall_furniture(lay, n(rng.integers(3, 6)))
     if style == "furnished":
         _table(lay)
-    _wall_slabs(lay, posters=1 if lowtex else int(rng.integers(2, 5)), door=rng.uniform() < 0.7)
-    _floor_items(lay, bins=int(rng.integers(1, 4)), balls=int(rng.integers(0, 3)),
+    _wall_slabs(lay, posters=1 if lowtex else n(rng.integers(2, 5)), door=rng.uniform() < 0.7)
+    _floor_items(lay, bins=n(rng.integers(1, 4)), balls=n(rng.integers(0, 3)),
                  lamp=rng.uniform() < 0.5)
 
     p_center, p_rot, p_size = room_planes(room)
