@@ -254,8 +254,9 @@ def read_yaml(path: str | Path) -> Any:
     """A YAML file's tree (FileNotFoundError / ValueError naming the file)."""
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"config file {p} not found" if not p.exists()
-                                else f"config file {p} is not a file")
+        what = "not found" if not p.exists() else "is not a file"
+        raise FileNotFoundError(f"config file {p} {what} (from {Path.cwd()}); give a YAML file "
+                                f"such as experiments/configs/paper.yaml")
     try:
         return yaml.safe_load(p.read_text()) or {}
     except (yaml.YAMLError, UnicodeDecodeError) as e:

@@ -6,16 +6,33 @@ import argparse
 import json
 from pathlib import Path
 
+from gr_jax.cli_config import add_check, add_config_args, positive_int
+
+
+def _pretrain_config():
+    from gr_jax.models.pretrain import PretrainConfig
+
+    return PretrainConfig()
+
+
+def _check_resume(args: argparse.Namespace) -> None:
+    if args.resume and (args.config or args.set):
+        raise ValueError("--config / --set: a resumed run keeps its saved config; drop them "
+                         "or start a new run in another --out")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("pretrain", help="pretrain the depth network on the synthetic train split",
                        description=__doc__)
     p.add_argument("--out", required=True, help="run folder (state, history, final model)")
-    p.add_argument("--steps", type=int, help="total training steps (default: the config's)")
+    p.add_argument("--steps", type=positive_int,
+                   help="total training steps (default: the config's)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--config", help="YAML/JSON file of PretrainConfig fields (nested 'net', "
-                   "'augment'), e.g. experiments/pretrain/gr_jax_small.yaml; not with --resume")
-    p.add_argument("--stop-at", type=int, help="checkpoint and stop after this step")
+    add_check(p, _check_resume)
+    add_config_args(p, _pretrain_config, "YAML/JSON file of PretrainConfig fields (nested "
+                    "'net', 'augment'), e.g. experiments/pretrain/gr_jax_small.yaml; "
+                    "--config / --set not with --resume")
+    p.add_argument("--stop-at", type=positive_int, help="checkpoint and stop after this step")
     p.add_argument("--name", default=None, help="model name of the exported files "
                    "(OUT/NAME.msgpack + OUT/NAME.json; default gr_jax_small)")
     p.add_argument("--no-test", action="store_true",
@@ -25,23 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import yaml
-
+    from gr_jax.cli_config import config_from_args
     from gr_jax.eval.report import format_table
     from gr_jax.models.depth_model import DEFAULT_MODEL
-    from gr_jax.models.pretrain import PretrainConfig, pretrain
+    from gr_jax.models.pretrain import pretrain
 
-    cfg = None
-    if args.config:
-        if args.resume:
-            raise ValueError("--config: a resumed run keeps its saved config")
-        path = Path(args.config)
-        if not path.is_file():
-            raise FileNotFoundError(f"--config {path} does not exist")
-        try:
-            cfg = PretrainConfig.from_dict(yaml.safe_load(path.read_text()) or {})
-        except (yaml.YAMLError, TypeError, AttributeError) as e:
-            raise ValueError(f"--config {path}: {e}") from e
+    cfg = config_from_args(args) if args.config or args.set else None
     name = args.name or DEFAULT_MODEL
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps, stop_at=args.stop_at,
                      name=name, evaluate_test=not args.no_test, progress=not args.no_progress)

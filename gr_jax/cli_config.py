@@ -1,0 +1,107 @@
+"""Arguments shared by the subcommands: `--config FILE`, repeatable `--set KEY=VALUE`, a sequence.
+
+Each helper declares its arguments and registers a check that `gr_jax.cli.main` runs right
+after parsing, before the command loads any sequence or model: a bad key, type or flag
+combination is a one-line error at once, not after minutes of work.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+SET_HELP = ("override one config field, KEY=VALUE with the value parsed as YAML, e.g. "
+            "--set refine.lr=1e-4; repeat --set for several (one pair each); applied in "
+            "order after --config")
+
+
+def add_check(parser: argparse.ArgumentParser, check: Callable[[argparse.Namespace], Any]) -> None:
+    """Run `check(args)` after parsing, before the command (gr_jax.cli.main)."""
+    checks = parser.get_default("checks") or ()
+    parser.set_defaults(checks=(*checks, check))
+
+
+def run_checks(args: argparse.Namespace) -> None:
+    for check in getattr(args, "checks", ()):
+        check(args)
+
+
+def _key_value(text: str) -> str:
+    key, sep, _ = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. refine.lr=1e-4), got {text!r}")
+    return text
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def add_config_args(parser: argparse.ArgumentParser, root: Callable[[], Any] | None = None,
+                    config_help: str = "YAML config over the defaults "
+                                       "(see experiments/configs/)") -> None:
+    """--config FILE and repeatable --set KEY=VALUE; root() builds the defaults (Config)."""
+    parser.add_argument("--config", metavar="FILE", help=config_help)
+    parser.add_argument("--set", action="append", type=_key_value, metavar="KEY=VALUE",
+                        help=SET_HELP)
+    parser.set_defaults(config_root=root)
+    add_check(parser, config_from_args)
+
+
+def config_from_args(args: argparse.Namespace) -> Any:
+    """The validated config of --config / --set over the parser's defaults (Config())."""
+    from gr_jax.config_tree import load
+
+    root = getattr(args, "config_root", None)
+    if root is None:
+        from gr_jax.config import Config
+
+        root = Config
+    return load(root(), args.config, args.set or ())
+
+
+def add_sequence_args(parser: argparse.ArgumentParser) -> None:
+    """The sequence positional plus --trajectory / --points / --frames, with their checks."""
+    parser.add_argument("sequence", help="dataset folder (TUM/EuRoC/ScanNet) or "
+                        "synthetic:SPLIT/NAME")
+    parser.add_argument("--trajectory", metavar="FILE",
+                        help="TUM trajectory file to use instead of ground-truth poses")
+    parser.add_argument("--points", metavar="NPY",
+                        help=".npy [M, 3] world map points (only with --trajectory)")
+    parser.add_argument("--observations", metavar="FILE",
+                        help="per-frame map-point observations, lines 'timestamp u v depth' "
+                             "(only with --trajectory; exact, unlike --points)")
+    parser.add_argument("--trajectory-scale", choices=("mono", "metric"), default=None,
+                        help="mono (default): the trajectory has an arbitrary scale, aligned to "
+                             "the depth network with the map points; metric: it is in metres")
+    parser.add_argument("--frames", type=positive_int,
+                        help="synthetic:SPLIT/NAME only: number of frames")
+    add_check(parser, check_sequence_args)
+
+
+def check_sequence_args(args: argparse.Namespace) -> None:
+    """Flags that would do nothing in this context are errors (ValueError, one line)."""
+    synthetic = str(args.sequence).startswith("synthetic:")
+    if getattr(args, "frames", None) is not None and not synthetic:
+        raise ValueError(f"--frames: only synthetic:SPLIT/NAME sequences are rendered to a "
+                         f"length; {args.sequence} is a folder, drop --frames")
+    traj = getattr(args, "trajectory", None)
+    for flag in ("points", "observations", "trajectory_scale"):
+        if getattr(args, flag, None) and not traj:
+            raise ValueError(f"--{flag.replace('_', '-')}: goes with an estimated trajectory; "
+                             f"add --trajectory FILE or drop --{flag.replace('_', '-')}")
+    if getattr(args, "points", None) and getattr(args, "observations", None):
+        raise ValueError("--points and --observations: pass one source of map points, not both")
+    for flag in ("trajectory", "points", "observations"):
+        path = getattr(args, flag, None)
+        if path and not Path(path).is_file():
+            raise FileNotFoundError(f"--{flag} {path}: no such file")
