@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 from pathlib import Path
 
 from gr_jax.config import load_config
@@ -18,7 +19,7 @@ from gr_jax.data import SliceSequence
 from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.eval.report import format_table
 from gr_jax.models.depth_model import DepthModel
-from gr_jax.refine.run import refine_sequence, score, write_outputs
+from gr_jax.pipeline import run_pipeline
 
 HERE = Path(__file__).resolve().parent
 
@@ -28,7 +29,8 @@ def main() -> None:
     p.add_argument("--split", default="test")
     p.add_argument("--sequences", nargs="*", help="default: every sequence of the split")
     p.add_argument("--configs", nargs="*", default=["paper"], help="names in experiments/configs")
-    p.add_argument("--set", nargs="*", default=[], help="overrides applied to every config")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override applied to every config (repeat for several)")
     p.add_argument("--max-frames", type=int, help="use only the first N frames of each sequence")
     p.add_argument("--out", help="folder for per-run outputs")
     p.add_argument("--tag", default="", help="suffix of the result files")
@@ -42,20 +44,20 @@ def main() -> None:
         for cname in args.configs:
             cfg = load_config(HERE / "configs" / f"{cname}.yaml", args.set)
             model = DepthModel.load(cfg.model)
-            result = refine_sequence(seq, model, cfg)
-            m = score(seq, result)
-            if args.out:
-                write_outputs(Path(args.out) / cname / name, seq, result, m, cfg)
+            with tempfile.TemporaryDirectory() as tmp:
+                out = Path(args.out) / cname / name if args.out else Path(tmp)
+                run = run_pipeline(seq, model, cfg, out, mesh=False)
+            m = run["depth"]
             for kind in ("pretrained", "refined"):
                 rows.append({"sequence": name, "config": cname, "depth": kind,
-                             "frames": len(result["index"]),
+                             "frames": run["frames"],
                              **{k: m[kind][k] for k in ("abs_rel", "rmse", "delta1")}})
             rows[-1]["ratio"] = m["refined"]["abs_rel"] / m["pretrained"]["abs_rel"]
-            rows[-1]["kf_steps"] = result["stats"].get("keyframe_steps", 0)
-            rows[-1]["frame_steps"] = result["stats"].get("frame_steps", 0)
-            rows[-1]["s_per_frame"] = result["wall_s"] / len(result["index"])
+            rows[-1]["kf_steps"] = run["refine_stats"].get("keyframe_steps", 0)
+            rows[-1]["frame_steps"] = run["refine_stats"].get("frame_steps", 0)
+            rows[-1]["s_per_frame"] = run["runtime"]["refine_s"] / run["frames"]
             runs.append({"sequence": name, "config": cname, "metrics": m,
-                         "stats": result["stats"], "wall_s": result["wall_s"]})
+                         "stats": run["refine_stats"], "wall_s": run["runtime"]["refine_s"]})
             print(format_table(rows[-2:]), flush=True)
     res = HERE / "results"
     res.mkdir(exist_ok=True)

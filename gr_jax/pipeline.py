@@ -1,127 +1,194 @@
 """The GeoRefine system over one sequence: poses -> online refinement -> TSDF -> mesh -> eval.
 
-Poses and map points come from ground truth ('oracle' mode) or an external trajectory file
-('trajectory' mode); the output folder follows DESIGN.md's contract.
+Poses and map points come from a `PoseSource`: ground truth ('oracle' mode, for testing
+refinement without SLAM) or an external trajectory file, metric or monocular (then aligned to
+the network's scale). The output folder follows docs/design.md's contract; metrics.json is
+written last.
 """
 
 from __future__ import annotations
 
-import json
+import dataclasses
+import sys
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
+from tqdm import tqdm
 
 from gr_jax.config import Config, to_dict
 from gr_jax.data.sequence import Sequence
+from gr_jax.eval.figures import depth_sheet, save_png, trajectory_top_view
 from gr_jax.eval.mesh_metrics import mesh_metrics
-from gr_jax.eval.report import format_table
-from gr_jax.eval.trajectory import ate, rpe
-from gr_jax.geometry.poses_np import quat_from_pose
+from gr_jax.eval.report import write_run_report
+from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
 from gr_jax.mapping import TSDFFusion, save_mesh
+from gr_jax.outputs import start_output, write_depth_pngs, write_metrics, write_tum_trajectory
 from gr_jax.refine.inputs import trajectory_frames
-from gr_jax.refine.run import refine_sequence, score, write_depth_pngs
+from gr_jax.refine.run import refine_sequence, score
 
 
-def _colour_depth(d: np.ndarray, d_max: float) -> np.ndarray:
-    u8 = np.clip(np.nan_to_num(d) / d_max * 255, 0, 255).astype(np.uint8)
-    out = cv2.applyColorMap(u8, cv2.COLORMAP_TURBO)
-    out[~(np.isfinite(d) & (d > 0))] = 0
-    return out
+@dataclasses.dataclass(frozen=True)
+class PoseSource:
+    """Where refinement's poses and map points come from.
+
+    trajectory: TUM file of T_wc (None: ground truth, oracle mode); points: world map points
+    .npy [M, 3]; observations: per-frame observation file (`read_observations`); metric: the
+    trajectory is in metres (else monocular: poses and points are scale-aligned to the
+    network, paper Eq. 1, and ATE is Sim3-aligned).
+    """
+
+    trajectory: str | Path | None = None
+    points: str | Path | None = None
+    observations: str | Path | None = None
+    metric: bool = False
+
+    def __post_init__(self):
+        if self.trajectory is None and (self.points or self.observations):
+            raise ValueError("map points (--points / --observations) need --trajectory")
+
+    @property
+    def oracle(self) -> bool:
+        return self.trajectory is None
+
+    @property
+    def name(self) -> str:
+        return "ground truth" if self.oracle else "file"
+
+    @property
+    def align(self) -> str:
+        return "se3" if self.oracle or self.metric else "sim3"
+
+    def frames(self, seq: Sequence, model, cfg: Config):
+        """The refinement inputs (None: refine_sequence's oracle frames)."""
+        if self.oracle:
+            return None
+        return trajectory_frames(seq, model.input_size, self.trajectory, self.points,
+                                 cfg.refine.max_map_points, observations=self.observations)
 
 
-def depth_figure(seq: Sequence, result: dict, path: Path, n: int = 4) -> None:
-    """Rows of RGB | GT depth | pretrained | refined for n evenly spaced frames."""
-    rows = []
-    d_max = float(np.nanpercentile(result["pretrained"], 99)) * 1.2
-    for k in np.linspace(0, len(result["index"]) - 1, n).astype(int):
-        f = seq[int(result["index"][k])]
-        rgb = cv2.cvtColor((np.clip(f.rgb, 0, 1) * 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
-        gt = np.zeros_like(f.depth) if f.depth is None else f.depth
-        rows.append(np.hstack([rgb, _colour_depth(gt, d_max),
-                               _colour_depth(result["pretrained"][k], d_max),
-                               _colour_depth(result["refined"][k], d_max)]))
-    cv2.imwrite(str(path), np.vstack(rows))
-
-
-def fuse(seq: Sequence, result: dict, poses: np.ndarray, cfg: Config) -> TSDFFusion:
-    """TSDF fusion of the refined depth with the poses refinement used."""
+def fuse(seq: Sequence, result: dict, poses: np.ndarray, cfg: Config,
+         progress: bool = True) -> TSDFFusion:
+    """TSDF fusion of the refined depth with the poses refinement used (lost frames skipped)."""
     t = cfg.tsdf
     fusion = TSDFFusion(t.voxel_size, t.voxel_size * t.truncation_voxels, depth_max=t.depth_max)
     K = np.asarray(seq.intrinsics.K, np.float32)
-    for k in range(0, len(result["index"]), t.frame_stride):
-        i = int(result["index"][k])
+    ks = range(0, len(result["index"]), t.frame_stride)
+    for k in tqdm(ks, desc="fuse TSDF", disable=not progress, leave=False):
         if np.isfinite(poses[k]).all():
-            fusion.integrate(result["refined"][k], seq[i].rgb, poses[k], K)
+            fusion.integrate(result["refined"][k], seq[int(result["index"][k])].rgb, poses[k], K)
     return fusion
 
 
-def run_pipeline(seq: Sequence, model, cfg: Config, out: Path, trajectory: str | None = None,
-                 points: str | None = None) -> dict:
-    """Run and write everything to `out`; returns the metrics.json dict."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+def _mesh_block(seq: Sequence, mesh, result: dict, poses: np.ndarray, source: PoseSource,
+                cfg: Config) -> dict | None:
+    """Mesh accuracy / completeness / F-score against the GT mesh, in the GT world frame (the
+    mesh of an estimated trajectory is moved there by the trajectory's alignment)."""
+    if seq.gt_mesh is None or not len(mesh.vertices):
+        return None
+    gt_poses = seq.gt_poses
+    if not source.oracle:
+        if gt_poses is None:
+            return None
+        gt = gt_poses[result["index"]]
+        ok = np.isfinite(poses).all((1, 2)) & np.isfinite(gt).all((1, 2))
+        if ok.sum() < 3:
+            return None
+        s, R, t = align_trajectory(poses[ok], gt[ok], source.align)
+        mesh = mesh.copy()
+        mesh.vertices = s * np.asarray(mesh.vertices) @ R.T + t
+    views = None
+    if gt_poses is not None:
+        pick = result["index"][::5]
+        depths = [seq[int(i)].depth for i in pick]
+        Ts = gt_poses[pick]
+        keep = [d is not None and np.isfinite(T).all() for d, T in zip(depths, Ts, strict=True)]
+        if any(keep):
+            views = (np.stack([d for d, k in zip(depths, keep, strict=True) if k]), Ts[keep],
+                     np.asarray(seq.intrinsics.K))
+    m = mesh_metrics(mesh, seq.gt_mesh, tau=cfg.tsdf.tau, views=views)
+    return {k: m[k] for k in ("accuracy", "completeness", "fscore", "tau")}
+
+
+def _figures(out: Path, seq: Sequence, result: dict, poses: np.ndarray,
+             source: PoseSource) -> list[tuple[str, str]]:
+    """depth.png (4 frames) and, for estimated poses, trajectory.png; [(caption, file)]."""
+    ks = np.unique(np.linspace(0, len(result["index"]) - 1, 4).round().astype(int))
+    frames = [seq[int(result["index"][k])] for k in ks]
+    sheet = depth_sheet([f.rgb for f in frames], [f.depth for f in frames],
+                        [result["pretrained"][k] for k in ks], [result["refined"][k] for k in ks])
+    pictures = [("RGB | GT depth | pretrained | refined", save_png(out / "depth.png", sheet).name)]
+    if not source.oracle:
+        gt = None if seq.gt_poses is None else seq.gt_poses[result["index"]]
+        est = poses[:, :3, 3]
+        if gt is not None:
+            ok = np.isfinite(poses).all((1, 2)) & np.isfinite(gt).all((1, 2))
+            if ok.sum() >= 3:
+                s, R, t = align_trajectory(poses[ok], gt[ok], source.align)
+                est = s * est @ R.T + t
+            gt = gt[:, :3, 3]
+        lost = ~np.isfinite(poses).all((1, 2))
+        view = trajectory_top_view(est, gt, lost=lost)
+        pictures.append(("trajectory, top view", save_png(out / "trajectory.png", view).name))
+    return pictures
+
+
+def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
+                 source: PoseSource | None = None, *, mesh: bool = True,
+                 progress: bool = True) -> dict:
+    """Refine (and fuse, with mesh=True) over seq, write the output folder; returns metrics."""
+    source = source or PoseSource()
+    out = start_output(out)
     t0 = time.perf_counter()
-    frames = None
-    mode = "oracle"
-    if trajectory is not None:
-        mode = "trajectory"
-        frames = trajectory_frames(seq, model.input_size, trajectory, points,
-                                   cfg.refine.max_map_points)
-    result = refine_sequence(seq, model, cfg, frames)
-    depth = score(seq, result)
-    write_depth_pngs(out, seq, result)
+    runtime: dict[str, float] = {}
+    result = refine_sequence(seq, model, cfg, source.frames(seq, model, cfg), progress,
+                             scale_align=not source.oracle and not source.metric)
+    runtime["refine_s"] = time.perf_counter() - t0
     poses = result["poses"].astype(np.float64)
     stamps = seq.timestamps[result["index"]]
-    tracked = np.isfinite(poses).all((1, 2))
-    trans, quat = quat_from_pose(poses[tracked], "xyzw")
-    with open(out / "trajectory.txt", "w") as fh:
-        fh.write("# timestamp tx ty tz qx qy qz qw (T_wc)\n")
-        for ts, p, q in zip(stamps[tracked], trans, quat, strict=True):
-            fh.write(f"{ts:.6f} " + " ".join(f"{v:.9f}" for v in (*p, *q)) + "\n")
-    traj = None
-    gt = seq.gt_poses
-    if gt is not None:
-        gt = gt[result["index"]]
-        ok = np.isfinite(gt).all((1, 2)) & tracked
-        if ok.sum() >= 2:
-            a = ate(poses[ok], gt[ok], align="se3")
-            r = rpe(poses[ok], gt[ok], delta=1)
-            traj = {"ate_rmse": a["rmse"], "rpe_trans": r["trans_rmse"],
-                    "rpe_rot_deg": r["rot_rmse_deg"], "align": "se3",
-                    "lost_frames": int((~ok).sum())}
-    fusion = fuse(seq, result, poses, cfg)
-    mesh = fusion.extract_mesh()
-    save_mesh(mesh, out / "mesh.ply")
+
+    t1 = time.perf_counter()
+    depth = score(seq, result, cfg.eval)
+    gt = None if seq.gt_poses is None else seq.gt_poses[result["index"]]
+    traj = trajectory_summary(poses, gt, result["index"], source.name, source.align)
+    traj["scale_alignment"] = result["scale"]
+    runtime["eval_s"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    write_depth_pngs(out, stamps, result["refined"], progress)
+    write_tum_trajectory(out / "trajectory.txt", stamps, poses)
+    runtime["write_s"] = time.perf_counter() - t1
+
     mesh_block = None
-    if seq.gt_mesh is not None and len(mesh.vertices):
-        gt_depths = np.stack([seq[int(i)].depth for i in result["index"][::5]])
-        views = (gt_depths, poses[::5], np.asarray(seq.intrinsics.K))
-        m = mesh_metrics(mesh, seq.gt_mesh, tau=cfg.tsdf.tau, views=views)
-        mesh_block = {k: m[k] for k in ("accuracy", "completeness", "fscore", "tau")}
+    if mesh:
+        t1 = time.perf_counter()
+        fusion = fuse(seq, result, poses, cfg, progress)
+        runtime["fuse_s"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        _stage("extract mesh", progress)
+        surface = fusion.extract_mesh()
+        save_mesh(surface, out / "mesh.ply")
+        runtime["extract_s"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        _stage("mesh metrics", progress and seq.gt_mesh is not None)
+        mesh_block = _mesh_block(seq, surface, result, poses, source, cfg)
+        runtime["eval_s"] += time.perf_counter() - t1
+    pictures = _figures(out, seq, result, poses, source)
     wall = time.perf_counter() - t0
-    metrics = {"sequence": seq.name, "mode": mode, "frames": int(len(result["index"])),
-               "depth": {"pretrained": depth["pretrained"], "refined": depth["refined"]},
+    n = int(len(result["index"]))
+    metrics = {"sequence": seq.name, "mode": "oracle" if source.oracle else "trajectory",
+               "frames": n,
+               "depth": None if depth["refined"] is None else
+               {k: depth[k] for k in ("pretrained", "refined", "pretrained_median_scaled",
+                                      "refined_median_scaled")} | {"frames": depth["frames"]},
                "trajectory": traj, "mesh": mesh_block,
-               "runtime": {"wall_s": wall, "fps": len(result["index"]) / wall},
+               "runtime": {"wall_s": wall, "fps": n / wall, **runtime},
                "refine_stats": result["stats"], "config": to_dict(cfg)}
-    depth_figure(seq, result, out / "depth.png")
-    _report(out, metrics)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    write_run_report(out, metrics, pictures)
+    write_metrics(out, metrics)
     return metrics
 
 
-def _report(out: Path, m: dict) -> None:
-    lines = [f"# gr_jax run: {m['sequence']} ({m['mode']} poses, {m['frames']} frames)\n"]
-    if m["depth"]["refined"] is not None:
-        rows = [{"depth": k, **m["depth"][k]} for k in ("pretrained", "refined")]
-        lines.append(format_table(rows, ["depth", "mae", "abs_rel", "sq_rel", "rmse", "rmse_log",
-                                         "delta1", "delta2", "delta3"]))
-    if m["trajectory"] is not None:
-        lines.append(format_table([m["trajectory"]]))
-    if m["mesh"] is not None:
-        lines.append(format_table([m["mesh"]]))
-    lines.append(format_table([m["runtime"] | m["refine_stats"]], floatfmt=".2f"))
-    lines.append("RGB | GT depth | pretrained | refined\n\n![depth](depth.png)\n")
-    (out / "report.md").write_text("\n".join(lines))
+def _stage(name: str, show: bool) -> None:
+    if show:
+        tqdm.write(f"{name} ...", file=sys.stderr)

@@ -1,10 +1,12 @@
-"""Result tables in markdown and CSV: one formatter used by every experiment."""
+"""Result tables in markdown and CSV (one formatter used by every experiment) and the run's
+report.md."""
 
 from __future__ import annotations
 
 import csv
 import io
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 
 def _cell(v, floatfmt: str) -> str:
@@ -33,3 +35,36 @@ def format_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None,
     for r in rows:
         lines.append("| " + " | ".join(_cell(r.get(c), floatfmt) for c in columns) + " |")
     return "\n".join(lines) + "\n"
+
+
+DEPTH_COLUMNS = ["depth", "mae", "abs_rel", "sq_rel", "rmse", "rmse_log", "delta1", "delta2",
+                 "delta3"]
+
+
+def write_run_report(out: str | Path, m: Mapping, pictures: Sequence[tuple[str, str]] = ()
+                     ) -> Path:
+    """report.md of a run from its metrics.json dict: depth, trajectory, mesh and runtime
+    tables (a line saying why where a block is missing) and the pictures [(caption, file)]."""
+    lines = [f"# gr_jax run: {m['sequence']} ({m['mode']} poses, {m['frames']} frames)\n"]
+    depth = m.get("depth")
+    if depth is not None:
+        rows = [{"depth": k.replace("_", " "), **depth[k]} for k in
+                ("pretrained", "refined", "pretrained_median_scaled", "refined_median_scaled")]
+        lines += [f"## Depth ({depth['frames']} frames with ground truth)\n",
+                  format_table(rows, DEPTH_COLUMNS)]
+    else:
+        lines.append("Depth: no ground-truth depth, not evaluated.\n")
+    traj = m.get("trajectory")
+    if traj is not None:
+        lines += ["## Trajectory\n", format_table([traj])]
+    if m.get("mesh") is not None:
+        lines += ["## Mesh\n", format_table([m["mesh"]])]
+    elif "mesh.ply" in {p.name for p in Path(out).iterdir()}:
+        lines.append("Mesh: no ground-truth mesh (or poses to align it), not evaluated.\n")
+    lines += ["## Runtime\n", format_table([dict(m["runtime"]) | dict(m.get("refine_stats", {}))],
+                                            floatfmt=".2f")]
+    for caption, file in pictures:
+        lines.append(f"{caption}\n\n![{caption}]({file})\n")
+    path = Path(out) / "report.md"
+    path.write_text("\n".join(lines))
+    return path

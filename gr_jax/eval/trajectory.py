@@ -43,22 +43,64 @@ def ate(est, gt, align: str = "sim3") -> dict[str, float]:
             "median": float(np.median(e)), "max": float(e.max()), "scale": s, "align": align}
 
 
-def rpe(est, gt, delta: int = 1, scale: float = 1.0) -> dict[str, float]:
+def rpe(est, gt, delta: int = 1, scale: float = 1.0, frame_ids=None) -> dict[str, float]:
     """Relative pose error over `delta` frames: translation RMSE (m) and rotation RMSE (deg).
 
     `scale` multiplies estimated translations first (use the Sim3 scale for monocular runs).
+    frame_ids [N] (increasing ints): the sequence index of each pose; pairs are then taken only
+    where the two frames really are `delta` apart, so a gap (lost frames) is never measured as
+    one step. Without frame_ids the poses are consecutive frames.
     """
     est = np.asarray(est, np.float64).copy()
     gt = np.asarray(gt, np.float64)
     _check_traj(est, gt)
-    if not 1 <= delta < len(est):
-        raise ValueError(f"delta: expected 1 <= delta < {len(est)}, got {delta}")
+    if delta < 1:
+        raise ValueError(f"delta: expected >= 1, got {delta}")
+    ids = np.arange(len(est)) if frame_ids is None else np.asarray(frame_ids, np.int64)
+    if ids.shape != (len(est),):
+        raise ValueError(f"frame_ids: expected [{len(est)}], got {ids.shape}")
+    i = np.arange(len(ids))
+    j = np.searchsorted(ids, ids + delta)
+    found = j < len(ids)
+    found[found] = ids[j[found]] == ids[found] + delta
+    i, j = i[found], j[found]
+    if len(i) == 0:
+        raise ValueError(f"rpe: no pair of poses {delta} frames apart")
     est[:, :3, 3] *= scale
-    rel_e = invert_poses(est[:-delta]) @ est[delta:]
-    rel_g = invert_poses(gt[:-delta]) @ gt[delta:]
+    rel_e = invert_poses(est[i]) @ est[j]
+    rel_g = invert_poses(gt[i]) @ gt[j]
     err = invert_poses(rel_g) @ rel_e
     trans = np.linalg.norm(err[:, :3, 3], axis=1)
     cos = np.clip((np.trace(err[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
     rot = np.degrees(np.arccos(cos))
     return {"trans_rmse": float(np.sqrt(np.mean(trans**2))),
-            "rot_rmse_deg": float(np.sqrt(np.mean(rot**2))), "delta": delta}
+            "rot_rmse_deg": float(np.sqrt(np.mean(rot**2))), "delta": delta, "pairs": len(i)}
+
+
+def trajectory_summary(est, gt, frame_ids, source: str, align: str) -> dict:
+    """The `trajectory` block of metrics.json.
+
+    est [N, 4, 4] (NaN rows = lost frames), gt [N, 4, 4] or None (NaN rows = no ground truth),
+    frame_ids [N] sequence indices, source in {slam, file, ground truth}, align in {sim3, se3}.
+    Error fields are None where they cannot be measured: without ground truth, with fewer than
+    3 frames having both, or when the poses are the ground truth itself (oracle mode).
+    """
+    est = np.asarray(est, np.float64)
+    tracked = np.isfinite(est).all((1, 2))
+    block = {"source": source, "align": align, "ate_rmse": None, "rpe_trans": None,
+             "rpe_rot_deg": None, "scale": None, "tracked_frames": int(tracked.sum()),
+             "lost_frames": int((~tracked).sum())}
+    if gt is None or source == "ground truth":
+        return block
+    gt = np.asarray(gt, np.float64)
+    ok = tracked & np.isfinite(gt).all((1, 2))
+    if ok.sum() < 3:
+        return block
+    a = ate(est[ok], gt[ok], align=align)
+    block.update(ate_rmse=a["rmse"], scale=a["scale"])
+    try:
+        r = rpe(est[ok], gt[ok], 1, scale=a["scale"], frame_ids=np.asarray(frame_ids)[ok])
+        block.update(rpe_trans=r["trans_rmse"], rpe_rot_deg=r["rot_rmse_deg"])
+    except ValueError:  # no two consecutive frames both tracked
+        pass
+    return block

@@ -3,14 +3,19 @@
 `RefineFrame` is the one input type. Producers:
 - `oracle_frames`: ground-truth poses and sparse ground-truth depth with noise (the stand-in for
   filtered SLAM map points), for testing refinement before / without SLAM;
-- `trajectory_frames`: an external TUM trajectory plus optional world map points (.npy [M, 3]);
+- `trajectory_frames`: an external TUM trajectory plus either what each frame observed (an
+  observation file, exact) or world map points (.npy [M, 3], visibility judged from the points);
+  frames with no pose are emitted as lost (`tracking_ok=False`), never dropped;
 - gr_jax's SLAM emits them directly.
+
+`scale_aligned` brings a monocular trajectory of arbitrary scale to the depth network's scale
+(paper Eq. 1) before refinement sees it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -87,30 +92,175 @@ def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | N
                           *pad_points(uv, d, max_points, rng), tracking_ok=ok)
 
 
+def read_observations(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Observation file: one line `timestamp u v depth` per map point seen in a frame (pixels at
+    the sequence's image resolution, depth in metres along z in that camera, in the
+    trajectory's scale; `#` comments) -> (stamps [M], uv [M, 2], depth [M])."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"observations file {path} not found")
+    rows = []
+    for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.replace(",", " ").split()
+        try:
+            vals = [float(x) for x in parts]
+        except ValueError:
+            vals = []
+        if len(vals) != 4 or not np.all(np.isfinite(vals)):
+            raise ValueError(f"observations file {path} line {n}: expected 'timestamp u v depth' "
+                             f"(4 finite numbers), got {line[:80]!r}")
+        rows.append(vals)
+    if not rows:
+        raise ValueError(f"observations file {path}: holds no observations")
+    a = np.asarray(rows, np.float64)
+    return a[:, 0], a[:, 1:3], a[:, 3]
+
+
+def nearest_index(sorted_t: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """[Q] index of the nearest entry of sorted_t [K] (K >= 1) to each query stamp."""
+    if len(sorted_t) == 1:
+        return np.zeros(len(query), np.int64)
+    j = np.clip(np.searchsorted(sorted_t, query), 1, len(sorted_t) - 1)
+    return np.where(np.abs(sorted_t[j - 1] - query) <= np.abs(sorted_t[j] - query), j - 1, j)
+
+
+def visible_points(uv: np.ndarray, z: np.ndarray, size_wh: tuple[int, int], cell: int = 4,
+                   tolerance: float = 0.1) -> np.ndarray:
+    """[N] bool: points not hidden behind a nearer point of the same cell x cell pixel cell
+    (a point z-buffer: kept when z <= (1 + tolerance) * the cell's nearest z)."""
+    if len(z) == 0:
+        return np.zeros(0, bool)
+    cols = -(-size_wh[0] // cell)
+    key = (uv[:, 1] // cell).astype(np.int64) * cols + (uv[:, 0] // cell).astype(np.int64)
+    nearest = np.full(int(key.max()) + 1, np.inf)
+    np.minimum.at(nearest, key, z)
+    return z <= nearest[key] * (1.0 + tolerance)
+
+
+def _project_world(pts: np.ndarray, T_wc: np.ndarray, K: np.ndarray, size_wh: tuple[int, int]):
+    """World points -> (uv [n, 2], z [n]) of those in front of the camera, inside the image and
+    not occluded by a nearer point."""
+    pc = (pts - T_wc[:3, 3]) @ T_wc[:3, :3]
+    z = pc[:, 2]
+    front = z > 1e-3
+    uv = pc[front, :2] / z[front, None] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    z = z[front]
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] <= size_wh[0] - 1) & (uv[:, 1] >= 0) \
+        & (uv[:, 1] <= size_wh[1] - 1)
+    uv, z = uv[inside], z[inside]
+    keep = visible_points(uv, z, size_wh)
+    return uv[keep], z[keep]
+
+
 def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str | Path,
                       points: str | Path | None = None, max_points: int = 512,
-                      max_time_diff: float = 0.02) -> Iterator[RefineFrame]:
-    """Frames posed by an external trajectory; world map points (.npy [M, 3]) projected in."""
+                      max_time_diff: float = 0.02, observations: str | Path | None = None
+                      ) -> Iterator[RefineFrame]:
+    """Frames posed by an external TUM trajectory (pose within max_time_diff seconds of the
+    frame, else the frame is lost) with map points from `observations` (what each frame saw,
+    see `read_observations`) or world `points` (.npy [M, 3], projected with a visibility test).
+    """
+    if points is not None and observations is not None:
+        raise ValueError("pass either world points or an observations file, not both")
     t, T = read_trajectory(Path(trajectory))
-    pts = None if points is None else np.load(points).astype(np.float64)
-    if pts is not None and (pts.ndim != 2 or pts.shape[1] != 3):
-        raise ValueError(f"points file {points}: expected [M, 3], got {pts.shape}")
+    stamps = np.asarray(seq.timestamps, np.float64)
+    j = nearest_index(t, stamps)
+    posed = np.abs(t[j] - stamps) <= max_time_diff
+    if not posed.any():
+        raise ValueError(f"trajectory {trajectory}: no pose within {max_time_diff} s of any frame "
+                         f"of {seq.name} (trajectory {t[0]:.3f}-{t[-1]:.3f} s, frames "
+                         f"{stamps[0]:.3f}-{stamps[-1]:.3f} s): are both in the same clock?")
+    pts = None
+    if points is not None:
+        pts = np.load(points).astype(np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
+            raise ValueError(f"points file {points}: expected finite [M, 3], got {pts.shape}")
+    obs = None
+    if observations is not None:
+        o_t, o_uv, o_d = read_observations(observations)
+        frame_of = nearest_index(stamps, o_t)
+        near = np.abs(stamps[frame_of] - o_t) <= max_time_diff
+        obs = (frame_of[near], o_uv[near], o_d[near])
     net = rescale(seq.intrinsics, (size_hw[1], size_hw[0]))
     K = np.asarray(net.K, np.float64)
     rng = np.random.default_rng(0)
-    for i, ts in enumerate(seq.timestamps):
-        j = int(np.argmin(np.abs(t - ts)))
-        if abs(t[j] - ts) > max_time_diff:
+    for i in range(len(seq)):
+        f = seq[i]
+        image = network_image(f.rgb, size_hw)
+        if not posed[i]:
+            yield RefineFrame(i, f.timestamp, image, np.eye(4, dtype=np.float32),
+                              *pad_points(np.zeros((0, 2)), np.zeros(0), max_points),
+                              tracking_ok=False)
             continue
+        T_wc = T[j[i]]
         uv, d = np.zeros((0, 2)), np.zeros(0)
         if pts is not None:
-            pc = (pts - T[j, :3, 3]) @ T[j, :3, :3]
-            z = pc[:, 2]
-            front = z > 1e-3
-            uv = (pc[front, :2] / z[front, None]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-            inside = (uv[:, 0] >= 0) & (uv[:, 0] <= net.width - 1) & (uv[:, 1] >= 0) \
+            uv, d = _project_world(pts, T_wc, K, (net.width, net.height))
+        elif obs is not None:
+            sel = obs[0] == i
+            uv = _scale_uv(obs[1][sel], seq.intrinsics, net)
+            d = obs[2][sel]
+            ok = (d > 0) & (uv[:, 0] >= 0) & (uv[:, 0] <= net.width - 1) & (uv[:, 1] >= 0) \
                 & (uv[:, 1] <= net.height - 1)
-            uv, d = uv[inside], z[front][inside]
-        f = seq[i]
-        yield RefineFrame(i, f.timestamp, network_image(f.rgb, size_hw), T[j].astype(np.float32),
+            uv, d = uv[ok], d[ok]
+        yield RefineFrame(i, f.timestamp, image, T_wc.astype(np.float32),
                           *pad_points(uv, d, max_points, rng))
+
+
+class ScaleAlignment:
+    """Monocular trajectories have an arbitrary scale; refinement's losses are metric. This
+    rescales poses and map-point depths by s = argmin sum (d_cnn - s d_map)^2 (paper Eq. 1)
+    over the map points of the first `n_frames` tracked frames that have points (the paper
+    aligns for five steps after initialisation), d_cnn the pretrained network's depth.
+
+    `frames(iterator)` yields the rescaled frames; `scale` is set once the first frames are in.
+    """
+
+    def __init__(self, predict, n_frames: int = 5, min_points: int = 10):
+        self.predict = predict  # images [B, h, w, 3] -> depth [B, h, w]
+        self.n_frames = n_frames
+        self.min_points = min_points
+        self.scale: float | None = None
+
+    def _estimate(self, buffered: list[RefineFrame]) -> float:
+        use = [f for f in buffered if f.tracking_ok and f.mp_mask.sum() >= self.min_points]
+        if not use:
+            raise ValueError("scale alignment: no tracked frame among the first "
+                             f"{len(buffered)} has {self.min_points}+ map points; pass map points "
+                             "(--observations or --points), or --trajectory-scale metric if the "
+                             "trajectory is metric")
+        depth = self.predict(np.stack([f.image for f in use]))
+        num = den = 0.0
+        for f, d in zip(use, depth, strict=True):
+            uv = np.round(f.mp_uv[f.mp_mask]).astype(np.int64)
+            d_cnn = d[uv[:, 1], uv[:, 0]].astype(np.float64)
+            d_map = f.mp_depth[f.mp_mask].astype(np.float64)
+            ok = np.isfinite(d_cnn) & (d_cnn > 0) & (d_map > 0)
+            num += float(d_cnn[ok] @ d_map[ok])
+            den += float(d_map[ok] @ d_map[ok])
+        if not den > 0:
+            raise ValueError("scale alignment: the map points have no valid depth")
+        return num / den
+
+    def _apply(self, f: RefineFrame) -> RefineFrame:
+        T = f.T_wc.copy()
+        T[:3, 3] *= self.scale
+        return dataclasses.replace(f, T_wc=T, mp_depth=(f.mp_depth * self.scale).astype(
+            np.float32))
+
+    def frames(self, frames: Iterable[RefineFrame]) -> Iterator[RefineFrame]:
+        it = iter(frames)
+        buffered: list[RefineFrame] = []
+        for f in it:
+            buffered.append(f)
+            good = sum(g.tracking_ok and g.mp_mask.sum() >= self.min_points for g in buffered)
+            if good >= self.n_frames:
+                break
+        self.scale = self._estimate(buffered)
+        for f in buffered:
+            yield self._apply(f)
+        for f in it:
+            yield self._apply(f)

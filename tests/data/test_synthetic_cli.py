@@ -36,7 +36,9 @@ def test_preview_grid(cache):
     out = cache / "grid.png"
     assert main(["make-synthetic", *ARGS, "--preview", str(out)]) == 0
     img = cv2.imread(str(out))
-    assert img.shape == (96, 64, 3) and img.std() > 10
+    # one 64x48 column (RGB over depth) plus the 56-pixel colour bar beside the depth half
+    assert img.shape == (96, 64 + 56, 3) and img[:, :64].std() > 10
+    assert np.all(img[:48, 64:] == 255) and img[48:, 64:78].std() > 10
 
 
 def test_tum_and_euroc_exports_read_back(cache):

@@ -8,23 +8,7 @@ import cv2
 import numpy as np
 
 from gr_jax.data.sequence import Sequence
-
-
-def depth_to_colour(depth: np.ndarray, max_depth: float) -> np.ndarray:
-    """[H, W] metres -> [H, W, 3] uint8 RGB (turbo colour map, near = red; invalid = black)."""
-    valid = np.isfinite(depth) & (depth > 0)
-    x = np.clip(np.where(valid, depth, 0) / max_depth, 0, 1)
-    bgr = cv2.applyColorMap(np.uint8(255 * (1 - x)), cv2.COLORMAP_TURBO)
-    return np.where(valid[..., None], bgr[..., ::-1], 0).astype(np.uint8)
-
-
-def _label(img: np.ndarray, text: str) -> np.ndarray:
-    out = img.copy()
-    scale = max(img.shape[1] / 640, 0.35)
-    for colour, width in (((0, 0, 0), 3), ((255, 255, 255), 1)):
-        cv2.putText(out, text, (6, int(22 * scale) + 4), cv2.FONT_HERSHEY_SIMPLEX, scale,
-                    colour, width, cv2.LINE_AA)
-    return out
+from gr_jax.eval.figures import colour_bar, colour_depth, put_label
 
 
 def _telling_frame(seq: Sequence):
@@ -43,11 +27,14 @@ def preview_grid(sequences: list[Sequence], out_png, max_depth: float = 6.0) -> 
     for seq in sequences:
         f = _telling_frame(seq)
         rgb = np.uint8(np.clip(np.rint(np.asarray(f.rgb) * 255), 0, 255))
-        depth = (depth_to_colour(np.asarray(f.depth), max_depth) if f.depth is not None
+        depth = (colour_depth(np.asarray(f.depth), max_depth) if f.depth is not None
                  else np.zeros_like(rgb))
-        columns.append(np.concatenate([_label(rgb, seq.name.split("/")[-1]), depth], axis=0))
+        columns.append(np.concatenate([put_label(rgb, seq.name.split("/")[-1]), depth], axis=0))
     h = min(c.shape[0] for c in columns)
     grid = np.concatenate([c[:h] for c in columns], axis=1)
+    bar = colour_bar(h // 2, max_depth)  # beside the depth half of each column
+    bar = np.concatenate([np.full((h - bar.shape[0], *bar.shape[1:]), 255, np.uint8), bar])
+    grid = np.concatenate([grid, bar], axis=1)
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), grid[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9]):
