@@ -15,7 +15,7 @@ import numpy as np
 
 from gr_jax.flow.base import sample_flow
 from gr_jax.slam.config import SlamConfig
-from gr_jax.slam.matching import hamming_pairs
+from gr_jax.slam.matching import candidate_pairs, hamming_pairs
 
 
 @dataclasses.dataclass
@@ -128,18 +128,20 @@ def flow_associate(src_uv: np.ndarray, src_desc: np.ndarray, src_octave: np.ndar
         # the radius is 1 px at the source feature's pyramid level, and the keypoint must come
         # from a neighbouring level (ORB-SLAM's scale check): FAST positions are whole pixels
         # of their level, and a blob seen at two levels must not steal the other's match
-        radius = cfg.flow_radius * cfg.scale_factor ** src_octave.astype(np.float32)
-        d2 = np.sum((target[:, None, :] - cur.uv[None, :, :]) ** 2, -1)
-        near = d2 <= radius[:, None] ** 2
-        near &= np.abs(src_octave[:, None] - cur.octave[None, :]) <= 1
-        si, ci = np.nonzero(near & valid[:, None])
+        radius = cfg.flow_radius * cfg.scale_factor ** src_octave.astype(np.float64)
+        live = np.flatnonzero(valid)
+        si, ci = candidate_pairs(target[live], radius[live], cur.uv)
+        si = live[si]
+        near = np.abs(src_octave[si] - cur.octave[ci]) <= 1
+        si, ci = si[near], ci[near]
         if si.size:
             hd = hamming_pairs(src_desc[si], cur.desc[ci])
             ok = hd <= cfg.match_threshold
             si, ci, hd = si[ok], ci[ok], hd[ok]
             order = np.argsort(hd, kind="stable")
             taken_s, taken_c = np.zeros(S, bool), np.zeros(len(cur), bool)
-            for s, c, h in zip(si[order], ci[order], hd[order], strict=True):
+            for s, c, h in zip(si[order].tolist(), ci[order].tolist(), hd[order].tolist(),
+                               strict=True):
                 if not taken_s[s] and not taken_c[c]:
                     taken_s[s], taken_c[c] = True, True
                     idx[s], dist[s] = c, h

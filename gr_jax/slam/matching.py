@@ -1,12 +1,14 @@
 """Descriptor matching: Hamming distances, brute force with a ratio test, windowed search.
 
-Pure functions over arrays (descriptors [N, 32] uint8, pixels [N, 2]); distances are computed
-as one matrix product of unpacked bits (BLAS), which beats a byte popcount table in numpy.
+Pure functions over arrays (descriptors [N, 32] uint8, pixels [N, 2]). Window searches gather
+candidate pairs with a k-d tree and score only those; full distance matrices are one matrix
+product of unpacked bits (BLAS), which beats a byte popcount table in numpy.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.int32)
 NO_MATCH = 256
@@ -25,35 +27,53 @@ def hamming_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.rint(d).astype(np.int32)
 
 
-def _unique_best(cost: np.ndarray, threshold: int, ratio: float) -> np.ndarray:
-    """[A] column of the best admissible entry of each row of cost [A, B] (-1 none): below
-    threshold, best < ratio * second best in its row, each column used once (lowest cost)."""
-    A, B = cost.shape
-    out = np.full(A, -1, np.int64)
-    if A == 0 or B == 0:
+def candidate_pairs(query_uv: np.ndarray, radius, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols): every keypoint uv [N, 2] within radius (scalar or [M]) of query_uv [M, 2]."""
+    M = len(query_uv)
+    if M == 0 or len(uv) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    r = np.broadcast_to(np.asarray(radius, np.float64), (M,))
+    lists = cKDTree(uv).query_ball_point(query_uv, r=r)
+    lengths = np.fromiter((len(a) for a in lists), np.int64, M)
+    rows = np.repeat(np.arange(M), lengths)
+    cols = np.fromiter((c for a in lists for c in a), np.int64, int(lengths.sum()))
+    return rows, cols
+
+
+def best_per_row(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, M: int, threshold: int,
+                 ratio: float) -> np.ndarray:
+    """[M] column of each row's best candidate pair (-1 none): cost <= threshold, best < ratio x
+    second best of the row, each column used once (lowest cost wins, as a greedy pass)."""
+    out = np.full(M, -1, np.int64)
+    if rows.size == 0:
         return out
-    if B == 1:
-        best, second = cost[:, 0], np.full(A, NO_MATCH)
-        col = np.zeros(A, np.int64)
-    else:
-        part = np.partition(cost, 1, axis=1)
-        best, second = part[:, 0], part[:, 1]
-        col = np.argmin(cost, axis=1)
-    ok = (best <= threshold) & ((best < ratio * second) | (second >= NO_MATCH))
-    rows = np.flatnonzero(ok)
-    rows = rows[np.argsort(best[rows], kind="stable")]
-    used = np.zeros(B, bool)
-    for r in rows:
-        if not used[col[r]]:
-            used[col[r]] = True
-            out[r] = col[r]
+    order = np.lexsort((cost, rows))
+    r, c, d = rows[order], cols[order], cost[order]
+    first = np.ones(r.size, bool)
+    first[1:] = r[1:] != r[:-1]
+    start = np.flatnonzero(first)
+    second = np.full(start.size, NO_MATCH)
+    has2 = (start + 1 < r.size)
+    has2[has2] &= r[start[has2] + 1] == r[start[has2]]
+    second[has2] = d[start[has2] + 1]
+    best = d[start]
+    ok = (best <= threshold) & ((best < ratio * second) | ~has2)
+    br, bc, bd = r[start[ok]], c[start[ok]], best[ok]
+    by_cost = np.argsort(bd, kind="stable")
+    _, keep = np.unique(bc[by_cost], return_index=True)
+    win = by_cost[keep]
+    out[br[win]] = bc[win]
     return out
 
 
 def match_brute_force(a: np.ndarray, b: np.ndarray, threshold: int, ratio: float = 0.8
                       ) -> np.ndarray:
     """[A] index into b of each descriptor of a (-1 none): ratio test, one-to-one."""
-    return _unique_best(hamming_matrix(a, b), threshold, ratio)
+    A, B = len(a), len(b)
+    if A == 0 or B == 0:
+        return np.full(A, -1, np.int64)
+    rows, cols = np.divmod(np.arange(A * B), B)
+    return best_per_row(rows, cols, hamming_matrix(a, b).ravel(), A, threshold, ratio)
 
 
 def search_window(pred_uv: np.ndarray, pred_desc: np.ndarray, radius: np.ndarray,
@@ -64,20 +84,11 @@ def search_window(pred_uv: np.ndarray, pred_desc: np.ndarray, radius: np.ndarray
 
     Keypoints flagged in `taken` [N] are not offered.
     """
-    M, N = len(pred_uv), len(uv)
-    if M == 0 or N == 0:
-        return np.full(M, -1, np.int64)
-    d2 = np.sum((pred_uv[:, None, :] - uv[None, :, :]) ** 2, -1)
-    inside = d2 <= np.asarray(radius, np.float32)[:, None] ** 2
-    if taken is not None:
-        inside &= ~taken[None, :]
-    rows, cols = np.nonzero(inside.any(1))[0], np.nonzero(inside.any(0))[0]
-    out = np.full(M, -1, np.int64)
+    M = len(pred_uv)
+    free = np.arange(len(uv)) if taken is None else np.flatnonzero(~taken)
+    rows, cols = candidate_pairs(pred_uv, radius, uv[free])
     if rows.size == 0:
-        return out
-    cost = np.where(inside[np.ix_(rows, cols)], hamming_matrix(pred_desc[rows], desc[cols]),
-                    NO_MATCH)
-    sub = _unique_best(cost, threshold, ratio)
-    hit = sub >= 0
-    out[rows[hit]] = cols[sub[hit]]
-    return out
+        return np.full(M, -1, np.int64)
+    cols = free[cols]
+    return best_per_row(rows, cols, hamming_pairs(pred_desc[rows], desc[cols]), M, threshold,
+                        ratio)

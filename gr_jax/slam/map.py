@@ -1,0 +1,150 @@
+"""The SLAM map: map points as struct-of-arrays, keyframes, observations, covisibility.
+
+Bookkeeping with identity lives here (the driver's side of DESIGN.md); every number the
+kernels need comes out as plain arrays: `points_xyz(ids)`, `keyframe_points(kf)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from gr_jax.slam.frontend import Features
+from gr_jax.slam.matching import hamming_matrix
+
+
+@dataclasses.dataclass
+class KeyFrame:
+    """A keyframe: pose T_wc [4, 4] float64, its features and point_ids [N] (-1: none)."""
+
+    id: int
+    frame_index: int
+    timestamp: float
+    T_wc: np.ndarray
+    features: Features
+    point_ids: np.ndarray
+
+
+class Map:
+    """Map points (xyz [M, 3], desc [M, 32], octave [M], valid [M], counters) and keyframes.
+
+    Observations: `obs[point] = {keyframe id: feature index}`. Capacity grows by doubling.
+    """
+
+    def __init__(self, capacity: int = 4096):
+        self.xyz = np.zeros((capacity, 3))
+        self.desc = np.zeros((capacity, 32), np.uint8)
+        self.octave = np.zeros(capacity, np.int32)  # level of the reference observation
+        self.valid = np.zeros(capacity, bool)
+        self.n_visible = np.zeros(capacity, np.int64)  # frames it projected into
+        self.n_found = np.zeros(capacity, np.int64)  # frames it was matched in as an inlier
+        self.first_kf = np.zeros(capacity, np.int64)
+        self.obs: list[dict[int, int]] = [{} for _ in range(capacity)]
+        self.size = 0
+        self.keyframes: dict[int, KeyFrame] = {}
+        self._next_kf = 0
+
+    def _grow(self, need: int) -> None:
+        cap = len(self.valid)
+        if need <= cap:
+            return
+        new = max(need, 2 * cap)
+        for name in ("xyz", "desc", "octave", "valid", "n_visible", "n_found", "first_kf"):
+            a = getattr(self, name)
+            b = np.zeros((new,) + a.shape[1:], a.dtype)
+            b[:cap] = a
+            setattr(self, name, b)
+        self.obs.extend({} for _ in range(new - cap))
+
+    @property
+    def n_points(self) -> int:
+        return int(self.valid[: self.size].sum())
+
+    def add_keyframe(self, frame_index: int, timestamp: float, T_wc: np.ndarray,
+                     features: Features, point_ids: np.ndarray) -> KeyFrame:
+        """Insert a keyframe and register its existing point observations."""
+        kf = KeyFrame(self._next_kf, frame_index, timestamp, np.asarray(T_wc, np.float64).copy(),
+                      features, np.asarray(point_ids, np.int64).copy())
+        self._next_kf += 1
+        self.keyframes[kf.id] = kf
+        for i in np.flatnonzero(kf.point_ids >= 0):
+            pid = int(kf.point_ids[i])
+            if self.valid[pid] and kf.id not in self.obs[pid]:
+                self.obs[pid][kf.id] = int(i)
+            else:
+                kf.point_ids[i] = -1
+        return kf
+
+    def add_points(self, xyz: np.ndarray, kf: KeyFrame, feat_idx: np.ndarray) -> np.ndarray:
+        """New points [n, 3] first seen by kf at feature indices [n]; returns their ids."""
+        n = len(xyz)
+        ids = np.arange(self.size, self.size + n)
+        self._grow(self.size + n)
+        self.size += n
+        self.xyz[ids] = xyz
+        self.desc[ids] = kf.features.desc[feat_idx]
+        self.octave[ids] = kf.features.octave[feat_idx]
+        self.valid[ids] = True
+        self.n_visible[ids] = 1
+        self.n_found[ids] = 1
+        self.first_kf[ids] = kf.id
+        for pid, f in zip(ids, feat_idx, strict=True):
+            self.obs[pid] = {kf.id: int(f)}
+            kf.point_ids[f] = pid
+        return ids
+
+    def add_observation(self, pid: int, kf: KeyFrame, feat: int) -> None:
+        if self.valid[pid] and kf.id not in self.obs[pid] and kf.point_ids[feat] < 0:
+            self.obs[pid][kf.id] = int(feat)
+            kf.point_ids[feat] = pid
+
+    def erase_observation(self, pid: int, kf_id: int) -> None:
+        feat = self.obs[pid].pop(kf_id, None)
+        if feat is not None:
+            self.keyframes[kf_id].point_ids[feat] = -1
+        if len(self.obs[pid]) < 2 and self.valid[pid] and len(self.keyframes) > 1:
+            self.erase_point(pid)
+
+    def erase_point(self, pid: int) -> None:
+        for kf_id, feat in self.obs[pid].items():
+            self.keyframes[kf_id].point_ids[feat] = -1
+        self.obs[pid] = {}
+        self.valid[pid] = False
+
+    def update_descriptor(self, pid: int) -> None:
+        """The observation descriptor with the least median distance to the others (ORB-SLAM)."""
+        obs = self.obs[pid]
+        if len(obs) < 2:
+            return
+        d = np.stack([self.keyframes[k].features.desc[f] for k, f in obs.items()])
+        D = hamming_matrix(d, d)
+        self.desc[pid] = d[int(np.argmin(np.median(D, axis=1)))]
+
+    def covisible(self, kf_id: int, n: int | None = None, min_shared: int = 1) -> list[int]:
+        """Keyframes sharing >= min_shared points with kf_id, most shared first (at most n)."""
+        counts = self.shared_counts(self.keyframes[kf_id].point_ids)
+        counts.pop(kf_id, None)
+        order = sorted((k for k, c in counts.items() if c >= min_shared),
+                       key=lambda k: (-counts[k], -k))
+        return order if n is None else order[:n]
+
+    def shared_counts(self, point_ids: np.ndarray) -> dict[int, int]:
+        """{keyframe id: how many of point_ids it observes}."""
+        counts: dict[int, int] = {}
+        for pid in point_ids[point_ids >= 0]:
+            if self.valid[pid]:
+                for k in self.obs[pid]:
+                    counts[k] = counts.get(k, 0) + 1
+        return counts
+
+    def keyframe_points(self, kf: KeyFrame) -> tuple[np.ndarray, np.ndarray]:
+        """(feature indices [n], point ids [n]) of kf's valid observations."""
+        f = np.flatnonzero(kf.point_ids >= 0)
+        f = f[self.valid[kf.point_ids[f]]]
+        return f, kf.point_ids[f]
+
+    def all_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ids [M], xyz [M, 3]) of every valid point."""
+        ids = np.flatnonzero(self.valid[: self.size])
+        return ids, self.xyz[ids]

@@ -1,0 +1,212 @@
+"""The SLAM system: `Slam(intrinsics, cfg).track(image, timestamp) -> TrackResult`.
+
+States: NOT_INITIALIZED until a two-frame initialisation (or a depth-seeded one) succeeds,
+then OK while tracking holds, LOST when it fails. Frame poses are kept relative to their
+reference keyframe, so `trajectory()` follows every keyframe correction local BA makes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import cv2
+import numpy as np
+
+from gr_jax.flow import checked_flow, make_flow
+from gr_jax.flow.base import FlowEstimator
+from gr_jax.geometry.camera import Intrinsics
+from gr_jax.slam import tracking as trk
+from gr_jax.slam.config import SlamConfig
+from gr_jax.slam.frontend import OrbExtractor, to_gray
+from gr_jax.slam.map import KeyFrame, Map
+from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
+
+
+class TrackingState(enum.IntEnum):
+    NOT_INITIALIZED = 0
+    OK = 1
+    LOST = 2
+
+
+@dataclasses.dataclass
+class FramePoints:
+    """Map points the frame observes, filtered for refinement: point_ids [n], uv [n, 2] px,
+    depth [n] metres (map units) in this camera."""
+
+    point_ids: np.ndarray
+    uv: np.ndarray
+    depth: np.ndarray
+
+
+@dataclasses.dataclass
+class TrackResult:
+    """One frame's output; T_wc [4, 4] is finite in every state (the last good pose if lost)."""
+
+    state: TrackingState
+    T_wc: np.ndarray
+    n_tracked: int
+    frame_points: FramePoints
+
+
+def _empty_points() -> FramePoints:
+    return FramePoints(np.zeros(0, np.int64), np.zeros((0, 2), np.float32), np.zeros(0, np.float32))
+
+
+class Slam:
+    """Flow-guided monocular ORB SLAM (tracking + initialisation + local mapping)."""
+
+    def __init__(self, intrinsics: Intrinsics, cfg: SlamConfig | None = None,
+                 flow: FlowEstimator | None = None):
+        self.cfg = cfg or SlamConfig()
+        self.intrinsics = intrinsics
+        self.width, self.height = int(intrinsics.width), int(intrinsics.height)
+        self.K = np.asarray(intrinsics.K, np.float64)
+        self.flow = flow or make_flow(self.cfg.flow, self.cfg.flow_preset)
+        self.orb = OrbExtractor(self.cfg)
+        self.opt = PoseOptimizer(self.K, self.cfg, 2 * self.cfg.n_features)
+        self.map = Map()
+        self.state = TrackingState.NOT_INITIALIZED
+        cv2.setRNGSeed(self.cfg.seed)
+        self._index = 0
+        self._last_t = -np.inf
+        self._prev_gray: np.ndarray | None = None
+        self._last: Frame | None = None
+        self._velocity: np.ndarray | None = None
+        self._ref_kf: KeyFrame | None = None
+        self._last_good_T = np.eye(4)
+        # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
+        self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
+
+    # -- public views ------------------------------------------------------------------------
+    @property
+    def keyframes(self) -> list[KeyFrame]:
+        return [self.map.keyframes[k] for k in sorted(self.map.keyframes)]
+
+    @property
+    def map_points(self) -> np.ndarray:
+        """[M, 3] world positions of the valid map points."""
+        return self.map.all_points()[1]
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(timestamps [N] float64, T_wc [N, 4, 4], state [N] int) of every frame so far."""
+        t = np.array([f[0] for f in self._frames], np.float64)
+        states = np.array([int(f[1]) for f in self._frames], np.int64)
+        T = np.stack([self._world_pose(kf, T_rc) for _, _, kf, T_rc in self._frames]) \
+            if self._frames else np.zeros((0, 4, 4))
+        return t, T, states
+
+    def _world_pose(self, kf_id: int, T_rc: np.ndarray) -> np.ndarray:
+        kf = self.map.keyframes.get(kf_id)
+        return T_rc if kf is None else kf.T_wc @ T_rc
+
+    # -- the per-frame entry point -----------------------------------------------------------
+    def track(self, image: np.ndarray, timestamp: float) -> TrackResult:
+        """Track one frame ([H, W] / [H, W, 3], uint8 or float in [0, 1]) at `timestamp` s."""
+        t = float(timestamp)
+        if not np.isfinite(t) or t <= self._last_t:
+            raise ValueError(f"timestamp {timestamp!r}: expected finite and after "
+                             f"{self._last_t:.6f}")
+        gray = to_gray(image, (self.width, self.height))
+        frame = Frame(self._index, t, self.orb(gray), np.zeros(0, np.int64), np.eye(4))
+        frame.sync()
+        flow = None
+        if self.cfg.flow_prior and self._prev_gray is not None:
+            flow = checked_flow(self.flow, self._prev_gray, gray, self.cfg.flow_fb_max_error)
+        n = 0
+        if self.state == TrackingState.OK:
+            n = self._track(frame, flow)
+            self.state = TrackingState.OK if n >= self.cfg.min_tracked else TrackingState.LOST
+        self._finish(frame, gray, t)
+        return self._result(frame, n)
+
+    def initialize_from_depth(self, image: np.ndarray, timestamp: float, depth: np.ndarray,
+                              T_wc: np.ndarray | None = None) -> TrackResult:
+        """Start the map from one frame with depth [H, W] metres (pRGBD / RGB-D start)."""
+        t = float(timestamp)
+        gray = to_gray(image, (self.width, self.height))
+        d = np.asarray(depth, np.float64)
+        if d.shape != gray.shape:
+            raise ValueError(f"depth: expected {gray.shape}, got {d.shape}")
+        feats = self.orb(gray)
+        frame = Frame(self._index, t, feats, np.full(len(feats), -1, np.int64),
+                      np.eye(4) if T_wc is None else np.asarray(T_wc, np.float64))
+        r = np.clip(np.rint(feats.uv).astype(int), 0, [self.width - 1, self.height - 1])
+        z = d[r[:, 1], r[:, 0]]
+        good = np.flatnonzero(np.isfinite(z) & (z > 0))
+        if good.size < self.cfg.init_min_triangulated:
+            raise ValueError(f"depth: only {good.size} features with valid depth")
+        rays = np.concatenate([feats.uv[good], np.ones((good.size, 1))], 1)
+        Xc = rays @ np.linalg.inv(self.K).T * z[good, None]
+        Xw = Xc @ frame.T_wc[:3, :3].T + frame.T_wc[:3, 3]
+        kf = self.map.add_keyframe(frame.index, t, frame.T_wc, feats, frame.point_ids)
+        self.map.add_points(Xw, kf, good)
+        frame.point_ids = kf.point_ids.copy()
+        self._ref_kf = kf
+        self.state = TrackingState.OK
+        self._finish(frame, gray, t)
+        return self._result(frame, int(good.size))
+
+    # -- tracking ----------------------------------------------------------------------------
+    def _track(self, frame: Frame, flow) -> int:
+        prev, cfg = self._last, self.cfg
+        T_pred = prev.T_wc @ self._velocity if self._velocity is not None else prev.T_wc.copy()
+        frame.T_wc = T_pred.copy()
+        ok = False
+        if flow is not None:
+            subset = trk.track_flow(prev, frame, flow[0], flow[1], cfg)
+            ok = optimize_frame(frame, self.map, self.opt, pose_only=subset) >= 10
+        if not ok and self._velocity is not None:
+            frame.point_ids[:], frame.T_wc = -1, T_pred.copy()
+            if trk.track_motion_model(prev, frame, self.map, self.K, cfg, self.width,
+                                  self.height) >= 20:
+                ok = optimize_frame(frame, self.map, self.opt) >= 10
+        if not ok and self._ref_kf is not None:
+            frame.point_ids[:], frame.T_wc = -1, prev.T_wc.copy()
+            if trk.track_reference(self._ref_kf.features, self._ref_kf.point_ids, frame, self.map,
+                               cfg) >= 15:
+                ok = optimize_frame(frame, self.map, self.opt) >= 10
+        if not ok:
+            frame.point_ids[:] = -1
+            return 0
+        kfs = trk.local_keyframes(self.map, frame, cfg.local_keyframes)
+        trk.search_local_points(frame, self.map, kfs, self.K, cfg, self.width, self.height)
+        n = optimize_frame(frame, self.map, self.opt)
+        tied = frame.point_ids[frame.tied()]
+        self.map.n_found[tied] += 1
+        if kfs:
+            self._ref_kf = self.map.keyframes[kfs[0]]
+        return n
+
+    def _finish(self, frame: Frame, gray: np.ndarray, t: float) -> None:
+        """Velocity, reference-relative pose and the previous-frame state for the next call."""
+        if self.state == TrackingState.OK:
+            if self._last is not None and self._frames and self._frames[-1][1] == TrackingState.OK:
+                self._velocity = np.linalg.inv(self._last.T_wc) @ frame.T_wc
+            self._last_good_T = frame.T_wc.copy()
+            ref = self._ref_kf
+            self._frames.append((t, self.state, ref.id, np.linalg.inv(ref.T_wc) @ frame.T_wc))
+            self._last = frame
+        else:
+            self._velocity = None
+            self._frames.append((t, self.state, -1, self._last_good_T.copy()))
+        self._prev_gray = gray
+        self._last_t = t
+        self._index += 1
+
+    def _result(self, frame: Frame, n: int) -> TrackResult:
+        if self.state != TrackingState.OK:
+            return TrackResult(self.state, self._last_good_T.copy(), 0, _empty_points())
+        return TrackResult(self.state, frame.T_wc.copy(), n, self._frame_points(frame))
+
+    def _frame_points(self, frame: Frame) -> FramePoints:
+        """The frame's own tied points seen by enough keyframes and reprojecting within bound."""
+        f = frame.tied()
+        pid = frame.point_ids[f]
+        n_kf = np.array([len(self.map.obs[p]) for p in pid], np.int64)
+        uv, z = project(frame.T_wc, self.map.xyz[pid], self.K)
+        err = np.linalg.norm(uv - frame.features.uv[f], axis=1)
+        keep = (n_kf >= self.cfg.refine_min_keyframes) & (err < self.cfg.refine_max_error_px) \
+            & (z > 0)
+        return FramePoints(pid[keep], frame.features.uv[f][keep].astype(np.float32),
+                           z[keep].astype(np.float32))

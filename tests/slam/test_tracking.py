@@ -1,0 +1,32 @@
+"""Tracking against a map seeded from one depth frame (no initialiser, no local mapping)."""
+
+import numpy as np
+import pytest
+
+from gr_jax.slam import Slam, SlamConfig, TrackingState
+
+
+def _relative_gt(clip, n):
+    T = np.asarray(clip.gt_poses[:n], np.float64)
+    return np.linalg.inv(T[0]) @ T
+
+
+@pytest.mark.parametrize("flow_prior", [True, False])
+def test_tracking_from_a_depth_seeded_map(handheld_clip, handheld_gray, flow_prior):
+    n = 20
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(flow_prior=flow_prior))
+    slam.initialize_from_depth(handheld_gray[0], 0.0, np.asarray(handheld_clip[0].depth))
+    for i in range(1, n):
+        r = slam.track(handheld_gray[i], i / 30.0)
+        assert r.state == TrackingState.OK, i
+        assert r.n_tracked >= 100
+        assert np.all(np.isfinite(r.T_wc))
+    gt = _relative_gt(handheld_clip, n)
+    _, T, states = slam.trajectory()
+    assert np.all(states == TrackingState.OK)
+    err = np.linalg.norm(T[:, :3, 3] - gt[:, :3, 3], axis=1)
+    travelled = np.linalg.norm(gt[-1, :3, 3])
+    assert err.max() < 0.02 + 0.05 * travelled, (err.max(), travelled)
+    rot = [np.degrees(np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1)))
+           for a, b in zip(T, gt, strict=True)]
+    assert max(rot) < 1.0
