@@ -59,6 +59,15 @@ class PoseSource:
     def align(self) -> str:
         return "se3" if self.oracle or self.metric else "sim3"
 
+    def check(self, seq: Sequence) -> None:
+        """ValueError (one line, what to do) when seq lacks what this source needs."""
+        if self.oracle and seq.gt_poses is None:
+            raise ValueError(f"{seq.name}: no ground-truth poses for oracle mode; pass "
+                             "--trajectory FILE (TUM, T_wc) with --observations or --points")
+        if self.oracle and seq[0].depth is None:
+            raise ValueError(f"{seq.name}: no ground-truth depth for oracle map points; pass "
+                             "--trajectory FILE with --observations or --points")
+
     def frames(self, seq: Sequence, model, cfg: Config):
         """The refinement inputs (None: refine_sequence's oracle frames)."""
         if self.oracle:
@@ -138,6 +147,7 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
                  progress: bool = True) -> dict:
     """Refine (and fuse, with mesh=True) over seq, write the output folder; returns metrics."""
     source = source or PoseSource()
+    source.check(seq)
     out = start_output(out)
     t0 = time.perf_counter()
     runtime: dict[str, float] = {}

@@ -102,7 +102,8 @@ def trajectory_top_view(est: np.ndarray, gt: np.ndarray | None = None, size: int
     _, _, vt = np.linalg.svd(allp - centre, full_matrices=False)
     axes = vt[:2].T
     flat = (allp - centre) @ axes
-    lo, span = flat.min(0), float(max(np.ptp(flat, 0).max(), 1e-6))
+    span = float(max(np.ptp(flat, 0).max(), 1e-6))
+    lo = flat.min(0) - (span - np.ptp(flat, 0)) / 2  # centre the shorter axis
     margin = 0.08 * size
 
     def px(p):
@@ -134,7 +135,9 @@ def trajectory_top_view(est: np.ndarray, gt: np.ndarray | None = None, size: int
     cv2.putText(img, f"{metres:g} m", (10, y - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
                 cv2.LINE_AA)
     legend = "estimate (blue)" + ("  ground truth (grey)" if gt is not None else "")
-    return put_label(img, legend + ("  lost (red)" if lost is not None else ""), scale=0.4)
+    legend += "  lost (red)" if lost is not None and np.any(lost) else ""
+    cv2.putText(img, legend, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
 
 
 def save_png(path: str | Path, rgb: np.ndarray) -> Path:
