@@ -35,5 +35,6 @@ def freeze(optimizer: optax.GradientTransformation, params, groups: str | Iterab
     frozen = {groups} if isinstance(groups, str) else set(groups)
     if frozen - names:
         raise ValueError(f"groups: {sorted(frozen - names)} not among {sorted(names)}")
-    transforms = {g: optax.set_to_zero() if g in frozen else optimizer for g in names}
+    # sorted: set order follows PYTHONHASHSEED and would change the HLO (and its cache key)
+    transforms = {g: optax.set_to_zero() if g in frozen else optimizer for g in sorted(names)}
     return optax.multi_transform(transforms, labels)

@@ -47,3 +47,22 @@ def test_frozen_group_bit_identical_after_updates(frozen, trained, tiny_params):
 def test_freeze_rejects_unknown_group(tiny_params):
     with pytest.raises(ValueError, match="head"):
         freeze(optax.adam(1e-3), tiny_params, "head")
+
+
+def test_freeze_program_does_not_depend_on_hash_seed():
+    """Same HLO in every process, so the persistent compilation cache can hit across runs."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import hashlib, jax, jax.numpy as jnp, optax\n"
+            "from gr_jax.models.groups import freeze\n"
+            "p = {g: {'w': jnp.ones(2)} for g in ('encoder', 'decoder', 'head')}\n"
+            "labels = {g: {'w': g} for g in p}\n"
+            "opt = freeze(optax.adam(1e-3), p, ('decoder',), labels)\n"
+            "hlo = jax.jit(opt.update).lower(p, opt.init(p), p).as_text()\n"
+            "print(hashlib.sha1(hlo.encode()).hexdigest())\n")
+    out = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                          env={**os.environ, "PYTHONHASHSEED": seed}).stdout
+           for seed in ("1", "2", "3")]
+    assert out[0] and out[0] == out[1] == out[2]
