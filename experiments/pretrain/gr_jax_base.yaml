@@ -1,11 +1,12 @@
 # The recipe of gr_jax/assets/models/gr_jax_base: the ResNet + convex-upsampling network at
 # 192x256 (gr_jax.models.base_network) on 256 domain-randomised rooms x 16 views
 # (gr_jax.data.synthetic.randomize), SILog + L1 log-depth (metric) + 4-scale gradient matching.
-#   start:  gr-jax pretrain --out /work/runs/pretrain_base --config experiments/pretrain/gr_jax_base.yaml --name gr_jax_base
-#   resume: gr-jax pretrain --out /work/runs/pretrain_base --resume --name gr_jax_base [--steps N]
-# (--steps N stretches the cosine schedule of a resumed run to N steps). Export a snapshot of
-# a run in progress: python experiments/pretrain/export_checkpoint.py /work/runs/pretrain_base
-# (see its docstring); a finished run writes OUT/gr_jax_base.{msgpack,json} itself.
+#   start:  nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base
+#   resume: nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base --resume
+#      or:  gr-jax pretrain --out /work/runs/pretrain_base --resume --name gr_jax_base
+# (--steps N on resume stretches the cosine schedule to N steps.) Export the latest checkpoint
+# of a run in progress: python experiments/pretrain/export_checkpoint.py /work/runs/pretrain_base
+# (a finished run writes OUT/gr_jax_base.{msgpack,json} itself).
 net:
   arch: resnet_convex
   height: 192
