@@ -95,8 +95,39 @@ def _check_reduce(value: str) -> None:
         raise ValueError("expected 'min' or 'mean'")
 
 
+def _at_least(low: float, strict: bool = False):
+    def check(value: float) -> None:
+        if value < low or (strict and value == low):
+            raise ValueError(f"expected {'>' if strict else '>='} {low}")
+    return check
+
+
+def _check_offsets(offsets: tuple[int, ...]) -> None:
+    if 0 in offsets:
+        raise ValueError("0 would be the target itself; offsets are relative to it")
+
+
+def _check_fraction(value: float) -> None:
+    if not 0.0 < value <= 1.0:
+        raise ValueError("expected a fraction in (0, 1]")
+
+
 FIELD_CHECKS[(LossConfig, "weights")] = _check_loss_terms
 FIELD_CHECKS[(LossConfig, "consistency_reduce")] = _check_reduce
+FIELD_CHECKS[(RefineConfig, "keyframe_offsets")] = _check_offsets
+FIELD_CHECKS[(OracleConfig, "point_fraction")] = _check_fraction
+# Values that could only fail later, mid-run, with a message far from the cause.
+for _cls, _names, _check in (
+        (RefineConfig, ("keyframe_queue_len", "frame_queue_len", "lr"), _at_least(0, True)),
+        (RefineConfig, ("keyframe_translation", "frame_translation", "keyframe_steps",
+                        "frame_steps", "frame_keyframes", "max_map_points", "min_sources"),
+         _at_least(0)),
+        (OracleConfig, ("depth_noise",), _at_least(0)),
+        (TSDFConfig, ("voxel_size", "truncation_voxels", "depth_max", "tau", "frame_stride"),
+         _at_least(0, True)),
+        (EvalConfig, ("min_depth", "max_depth"), _at_least(0, True))):
+    for _name in _names:
+        FIELD_CHECKS[(_cls, _name)] = _check
 
 
 def load_config(path: str | Path | None = None,

@@ -176,7 +176,8 @@ def _replace(obj: Any, changes: dict[str, Any], prefix: str) -> Any:
             try:
                 check(value)
             except ValueError as e:
-                raise ConfigError(f"{prefix}{name}: {e}") from None
+                shown = "" if isinstance(value, tuple) else f"={value!r}"
+                raise ConfigError(f"{prefix}{name}{shown}: {e}") from None
     try:
         return dataclasses.replace(obj, **changes)
     except (ValueError, TypeError) as e:
