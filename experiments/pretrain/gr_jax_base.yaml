@@ -1,5 +1,5 @@
 # The recipe of gr_jax/assets/models/gr_jax_base: the ResNet + convex-upsampling network at
-# 192x256 (gr_jax.models.base_network) on 256 domain-randomised rooms x 16 views
+# 192x256 (gr_jax.models.base_network) on 160 domain-randomised rooms x 16 views
 # (gr_jax.data.synthetic.randomize), SILog + L1 log-depth (metric) + 4-scale gradient matching.
 #   start:  nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base
 #   resume: nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base --resume
@@ -27,7 +27,7 @@ augment:
   gamma: 0.2
   noise: 0.02
   flip_prob: 0.5
-steps: 5000
+steps: 3000
 batch_size: 8
 lr: 1.0e-3
 end_lr_ratio: 0.02
@@ -40,7 +40,7 @@ grad_weight: 1.0
 silog_lambda: 0.85
 grad_scales: 4
 train_data: randomized
-train_sequences: 256  # rooms
+train_sequences: 160  # rooms
 train_frames: 16  # views per room
 val_stride: 5
 test_stride: 5

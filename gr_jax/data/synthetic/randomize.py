@@ -211,6 +211,7 @@ def load_room(name: str, width: int, height: int, views: int,
     """The views of one randomised room as a sequence (rgb float32 [0, 1], depth), cached."""
     folder = room_folder(name, width, height, views)
     info = {"version": RANDOMIZED_VERSION, "params": dataclasses.asdict(room_params(_index(name)))}
+    info = json.loads(json.dumps(info))  # as read back (tuples become lists)
     try:
         if cache and json.loads((folder / "meta.json").read_text()) == info:
             rgb, depth = np.load(folder / "rgb.npy"), np.load(folder / "depth.npy")

@@ -1,0 +1,67 @@
+"""Export the latest checkpoint of a pretraining run (finished or still running) as a model.
+
+    python experiments/pretrain/export_checkpoint.py /work/runs/pretrain_base \
+        [--name gr_jax_base] [--to gr_jax/assets/models] [--no-test]
+
+Reads RUN/progress.json (config, step) and RUN/state.msgpack (written every checkpoint_every
+steps), evaluates on val (and test) like a finished run does, and writes RUN/<name>.{msgpack,
+json}; --to also copies both files there. The manifest's `training` gains `status`
+("finished" or "snapshot at step S of N"), `resume` (the command that continues the run) and
+the run's validation history. The run itself is not touched; it may keep training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+from gr_jax.models import checkpoint
+from gr_jax.models.pretrain import (
+    PretrainConfig,
+    _default_source,
+    export_model,
+    init_state,
+    training_functions,
+)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run")
+    p.add_argument("--name", default="gr_jax_base")
+    p.add_argument("--to", help="folder to copy <name>.msgpack / .json into")
+    p.add_argument("--no-test", action="store_true")
+    args = p.parse_args()
+    run = Path(args.run)
+    saved = json.loads((run / "progress.json").read_text())
+    cfg = PretrainConfig.from_dict(saved["config"])
+    network, optimizer, _, _ = training_functions(cfg)
+    # progress.json is written right after state.msgpack; a checkpoint in between is stale
+    # by at most one interval, and state.step says which step it holds.
+    state = checkpoint.load(run / "state.msgpack", init_state(cfg, network, optimizer))
+    source = _default_source(cfg)
+    names = list(source.list_sequences("train"))[:cfg.train_sequences or None]
+    step = int(state.step)
+    stem = run / args.name
+    model = export_model(run, args.name, cfg, source, state, names, saved["train_frames"],
+                         float(saved["wall_s"]), not args.no_test)
+    history = [json.loads(r) for r in (run / "history.jsonl").read_text().splitlines()]
+    training = dict(model.manifest["training"])
+    training.update(
+        status="finished" if step >= cfg.steps else f"snapshot at step {step} of {cfg.steps}",
+        resume=f"nice -n 19 python experiments/pretrain/train_base.py --out {run} --resume "
+               f"(or: gr-jax pretrain --out {run} --resume --name {args.name})",
+        history=[r for r in history if r["step"] <= step])
+    model.save(stem, training=training)
+    if args.to:
+        for suffix in (".msgpack", ".json"):
+            shutil.copy2(stem.with_suffix(suffix), Path(args.to) / f"{args.name}{suffix}")
+    print(json.dumps({"step": step, "of": cfg.steps, "wall_s": saved["wall_s"],
+                      "model": str(stem)}))
+
+
+if __name__ == "__main__":
+    main()
