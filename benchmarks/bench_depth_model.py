@@ -1,20 +1,26 @@
-"""Depth network at its default input resolution: forward (batch 1) and forward + backward
-w.r.t. all parameters for a 5-frame snippet (the refinement's per-step network cost)."""
+"""Depth networks at their input resolution: forward (batch 1) and forward + backward w.r.t.
+all parameters for a 5-frame snippet (the refinement's per-step network cost), for the
+gr_jax_small U-Net (96x128) and the gr_jax_base ResNet + convex-upsampling net (192x256).
+Target of gr_jax_base: fwd_bwd_snippet_s <= 0.3 s on 2 cores. The load average is printed
+with each line: a number measured while load > 1 per core is an upper bound."""
 
 from __future__ import annotations
+
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from _common import emit, parser, timed
 
+from gr_jax.models.base_network import BaseNetConfig
 from gr_jax.models.depth_model import FlaxDepthNetwork
+from gr_jax.models.network import DepthNetConfig
+
+NETWORKS = {"gr_jax_small": DepthNetConfig(), "gr_jax_base": BaseNetConfig()}
 
 
-def main() -> None:
-    args = parser(__doc__).parse_args()
-    repeats = 3 if args.quick else 20
-    net = FlaxDepthNetwork()
+def bench(name: str, net: FlaxDepthNetwork, repeats: int) -> None:
     H, W = net.input_size
     params = net.init(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
@@ -26,13 +32,22 @@ def main() -> None:
 
     fwd = jax.jit(net.apply)
     fwd_bwd = jax.jit(jax.value_and_grad(loss))
-    case = f"{H}x{W}"
+    case = f"{name} {H}x{W}"
     n_params = sum(int(np.prod(a.shape)) for a in jax.tree.leaves(params))
     _, fwd_s = timed(fwd, params, snippet[:1], repeats=repeats)
-    emit("depth_model", case, "fwd_s", round(fwd_s, 5), "s", params=n_params)
+    emit("depth_model", case, "fwd_s", round(fwd_s, 5), "s", params=n_params,
+         loadavg=os.getloadavg())
     compile_s, step_s = timed(fwd_bwd, params, snippet, repeats=repeats)
     emit("depth_model", f"{case}x5", "compile_s", round(compile_s, 3), "s")
-    emit("depth_model", f"{case}x5", "fwd_bwd_snippet_s", round(step_s, 5), "s")
+    emit("depth_model", f"{case}x5", "fwd_bwd_snippet_s", round(step_s, 5), "s",
+         loadavg=os.getloadavg())
+
+
+def main() -> None:
+    args = parser(__doc__).parse_args()
+    repeats = 3 if args.quick else 20
+    for name, cfg in NETWORKS.items():
+        bench(name, FlaxDepthNetwork(cfg), repeats)
 
 
 if __name__ == "__main__":
