@@ -19,6 +19,8 @@ from gr_jax.geometry.camera import Intrinsics
 from gr_jax.slam import tracking as trk
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import OrbExtractor, to_gray
+from gr_jax.slam.initializer import Initializer
+from gr_jax.slam.local_mapping import BundleAdjuster
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
 
@@ -65,6 +67,8 @@ class Slam:
         self.flow = flow or make_flow(self.cfg.flow, self.cfg.flow_preset)
         self.orb = OrbExtractor(self.cfg)
         self.opt = PoseOptimizer(self.K, self.cfg, 2 * self.cfg.n_features)
+        self.ba = BundleAdjuster(self.K, self.cfg)
+        self.initializer = Initializer(self.K, self.cfg)
         self.map = Map()
         self.state = TrackingState.NOT_INITIALIZED
         cv2.setRNGSeed(self.cfg.seed)
@@ -114,7 +118,9 @@ class Slam:
         if self.cfg.flow_prior and self._prev_gray is not None:
             flow = checked_flow(self.flow, self._prev_gray, gray, self.cfg.flow_fb_max_error)
         n = 0
-        if self.state == TrackingState.OK:
+        if self.state == TrackingState.NOT_INITIALIZED:
+            n = self._initialize(frame, flow)
+        elif self.state == TrackingState.OK:
             n = self._track(frame, flow)
             self.state = TrackingState.OK if n >= self.cfg.min_tracked else TrackingState.LOST
         self._finish(frame, gray, t)
@@ -146,6 +152,49 @@ class Slam:
         self.state = TrackingState.OK
         self._finish(frame, gray, t)
         return self._result(frame, int(good.size))
+
+    # -- initialisation ----------------------------------------------------------------------
+    def _initialize(self, frame: Frame, flow) -> int:
+        """Two-frame initialisation; on success the map holds two keyframes, scaled to a median
+        scene depth of 1 in the first, and the state turns OK."""
+        init = self.initializer
+        out = init.step(frame.features, frame.index, frame.timestamp, flow)
+        frame.sync()
+        if out is None:
+            return 0
+        res, m = out
+        ref = init.ref
+        good = np.flatnonzero(res.good)
+        mp = Map()
+        kf0 = mp.add_keyframe(init.ref_index, init.ref_timestamp, np.eye(4), ref,
+                              np.full(len(ref), -1, np.int64))
+        kf1 = mp.add_keyframe(frame.index, frame.timestamp, np.linalg.inv(res.T_21),
+                              frame.features, np.full(len(frame.features), -1, np.int64))
+        ids = mp.add_points(res.points[good], kf0, good)
+        for pid, r in zip(ids, good, strict=True):
+            mp.add_observation(int(pid), kf1, int(m[r]))
+        self.ba(mp, [kf1.id], [kf0.id])
+        ids, X = mp.all_points()
+        z = X[:, 2]
+        if ids.size < self.cfg.init_min_triangulated or np.median(z) <= 0:
+            init.reset(frame.features, frame.index, frame.timestamp)
+            return 0
+        s = 1.0 / np.median(z)
+        mp.xyz[ids] *= s
+        kf1.T_wc[:3, 3] *= s
+        for pid in ids:
+            mp.update_descriptor(int(pid))
+        self.map = mp
+        frame.point_ids = kf1.point_ids.copy()
+        frame.T_wc = kf1.T_wc.copy()
+        self._ref_kf = kf1
+        self._velocity = None
+        self.state = TrackingState.OK
+        # the reference frame is now posed too: it is the first keyframe
+        for i, (t, _, _, _) in enumerate(self._frames):
+            if t == init.ref_timestamp:
+                self._frames[i] = (t, TrackingState.OK, kf0.id, np.eye(4))
+        return int(ids.size)
 
     # -- tracking ----------------------------------------------------------------------------
     def _track(self, frame: Frame, flow) -> int:

@@ -1,0 +1,199 @@
+"""Monocular two-frame initialisation (ORB-SLAM's Initializer, re-derived, not copied).
+
+A reference frame is kept while its features can be followed into later frames (through flow,
+or by descriptor search around their last position without it). Once enough correspondences
+exist, a homography and an essential matrix are fitted by RANSAC and scored by their
+symmetric transfer errors; R_H = S_H / (S_H + S_F) picks the model. Each pose the model
+admits is checked by triangulation (points in front of both cameras, reprojection within
+bound, enough parallax); the winner must be unambiguous.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+
+from gr_jax.slam.config import SlamConfig
+from gr_jax.slam.frontend import Features, flow_associate
+from gr_jax.slam.matching import search_window
+from gr_jax.slam.triangulation import checked_points
+
+CHI2_1DOF = 3.841
+CHI2_2DOF = 5.991
+
+
+def _se3(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, np.ravel(t)
+    return T
+
+
+def score_homography(H: np.ndarray, x1: np.ndarray, x2: np.ndarray, sigma: float
+                     ) -> tuple[float, np.ndarray]:
+    """(score, inlier [N]) of H (x2 ~ H x1) from transfer errors in both images."""
+    inv = 1.0 / sigma ** 2
+
+    def transfer(M, a, b):
+        h = np.concatenate([a, np.ones((len(a), 1))], 1) @ M.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = h[:, :2] / h[:, 2:]
+        return np.nan_to_num(np.sum((p - b) ** 2, 1) * inv, nan=1e9, posinf=1e9)
+
+    e21, e12 = transfer(H, x1, x2), transfer(np.linalg.inv(H), x2, x1)
+    ok = (e21 < CHI2_2DOF) & (e12 < CHI2_2DOF)
+    score = np.where(e21 < CHI2_2DOF, CHI2_2DOF - e21, 0) + np.where(e12 < CHI2_2DOF,
+                                                                       CHI2_2DOF - e12, 0)
+    return float(np.sum(np.where(ok, score, 0))), ok
+
+
+def score_fundamental(F: np.ndarray, x1: np.ndarray, x2: np.ndarray, sigma: float
+                      ) -> tuple[float, np.ndarray]:
+    """(score, inlier [N]) of F (x2^T F x1 = 0) from point-to-epipolar-line distances; scored
+    against the 2-dof threshold as ORB-SLAM does, so it compares with the homography's."""
+    inv = 1.0 / sigma ** 2
+    h1 = np.concatenate([x1, np.ones((len(x1), 1))], 1)
+    h2 = np.concatenate([x2, np.ones((len(x2), 1))], 1)
+    l2, l1 = h1 @ F.T, h2 @ F
+    num = np.sum(h2 * l2, 1) ** 2
+    e2 = num / np.maximum(l2[:, 0] ** 2 + l2[:, 1] ** 2, 1e-12) * inv
+    e1 = num / np.maximum(l1[:, 0] ** 2 + l1[:, 1] ** 2, 1e-12) * inv
+    ok = (e1 < CHI2_1DOF) & (e2 < CHI2_1DOF)
+    score = np.where(e1 < CHI2_1DOF, CHI2_2DOF - e1, 0) + np.where(e2 < CHI2_1DOF,
+                                                                     CHI2_2DOF - e2, 0)
+    return float(np.sum(np.where(ok, score, 0))), ok
+
+
+@dataclasses.dataclass
+class TwoViewResult:
+    """T_21 [4, 4] (reference camera -> current camera), points [N, 3] in the reference
+    camera, good [N] (the matches that triangulated), model ("H" or "E")."""
+
+    T_21: np.ndarray
+    points: np.ndarray
+    good: np.ndarray
+    model: str
+
+
+def _best_motion(candidates, K, x1, x2, inlier, cfg: SlamConfig, ambiguity: float
+                 ) -> TwoViewResult | None:
+    """The candidate (R, t) with most good triangulations, if no other comes within
+    `ambiguity` of its count and it has parallax."""
+    n_in = int(inlier.sum())
+    scored = []
+    for R, t in candidates:
+        T2 = _se3(R, t / max(np.linalg.norm(t), 1e-12))
+        X, good, cos = checked_points(np.eye(4), T2, K, x1, x2, 4.0, cfg.init_sigma ** 2,
+                                      cfg.init_sigma ** 2)
+        front = good & inlier
+        good = front & (cos < 0.99998)  # near-zero parallax gives no depth
+        # ORB-SLAM's parallax: the 50th largest angle of the good points
+        par = np.sort(np.degrees(np.arccos(np.clip(cos[good], -1, 1))))[::-1]
+        parallax = par[min(50, par.size - 1)] if par.size else 0.0
+        scored.append((int(front.sum()), parallax, T2, X, good))
+    scored.sort(key=lambda s: -s[0])
+    n, parallax, T2, X, good = scored[0]
+    second = scored[1][0] if len(scored) > 1 else 0
+    if n < max(int(0.9 * n_in), cfg.init_min_triangulated) or second > ambiguity * n \
+            or parallax < cfg.init_min_parallax_deg or good.sum() < cfg.init_min_triangulated:
+        return None
+    return TwoViewResult(T2, X, good, "")
+
+
+def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
+                ) -> TwoViewResult | None:
+    """Relative motion and points from pixel correspondences x1 -> x2 [N, 2], or None."""
+    if len(x1) < 8:
+        return None
+    # USAC_ACCURATE (local optimisation on the inliers) is ~50x more accurate than RANSAC here
+    H, _ = cv2.findHomography(x1, x2, cv2.USAC_ACCURATE, np.sqrt(CHI2_2DOF) * cfg.init_sigma,
+                              maxIters=200, confidence=0.999)
+    E, _ = cv2.findEssentialMat(x1, x2, K, cv2.USAC_ACCURATE, 0.999, np.sqrt(CHI2_1DOF) *
+                                cfg.init_sigma)
+    sH, inH = (0.0, None) if H is None else score_homography(H, x1, x2, cfg.init_sigma)
+    best = None
+    if E is not None and E.shape == (3, 3):
+        Kinv = np.linalg.inv(K)
+        sF, inF = score_fundamental(Kinv.T @ E @ Kinv, x1, x2, cfg.init_sigma)
+    else:
+        sF, inF = 0.0, None
+    if sH + sF <= 0:
+        return None
+    if sH / (sH + sF) > cfg.init_homography_ratio and inH is not None:
+        _, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
+        best = _best_motion(list(zip(Rs, ts, strict=True)), K, x1, x2, inH, cfg, 0.75)
+        model = "H"
+    elif inF is not None:
+        R1, R2, t = cv2.decomposeEssentialMat(E)
+        best = _best_motion([(R1, t), (R1, -t), (R2, t), (R2, -t)], K, x1, x2, inF, cfg,
+                            0.7)
+        model = "E"
+    if best is not None:
+        best.model = model
+    return best
+
+
+class Initializer:
+    """Follows a reference frame's features until two-view reconstruction succeeds."""
+
+    def __init__(self, K: np.ndarray, cfg: SlamConfig):
+        self.K, self.cfg = K, cfg
+        self.ref: Features | None = None
+        self.ref_index = -1
+        self.ref_timestamp = 0.0
+        self.frames = 0
+        self.last_uv: np.ndarray | None = None  # [R, 2] where each reference feature was last
+        self.alive: np.ndarray | None = None  # [R] still followed
+
+    def reset(self, features: Features, index: int, timestamp: float) -> None:
+        """Take `features` (a frame's detected keypoints) as the new reference, if enough."""
+        if len(features) >= self.cfg.init_min_features:
+            self.ref = Features(features.uv.copy(), features.octave.copy(),
+                                features.desc.copy())
+            self.ref_index, self.ref_timestamp, self.frames = index, timestamp, 0
+            self.last_uv, self.alive = self.ref.uv.copy(), np.ones(len(features), bool)
+        else:
+            self.ref = None
+
+    def follow(self, cur: Features, flow) -> np.ndarray:
+        """[R] index into cur of each reference feature (-1: lost); updates last positions."""
+        R = len(self.ref)
+        m = np.full(R, -1, np.int64)
+        a = np.flatnonzero(self.alive)
+        if flow is not None:
+            assoc = flow_associate(self.last_uv[a], self.ref.desc[a], self.ref.octave[a],
+                                   flow[0], flow[1], cur, self.cfg)
+            m[a] = np.where(assoc.valid, assoc.cur, -1)
+        else:
+            # ORB-SLAM's search for initialisation: a wide window, a strict threshold
+            m[a] = search_window(self.last_uv[a], self.ref.desc[a], np.full(a.size, 100.0),
+                                 cur.uv, cur.desc, 50, self.cfg.match_ratio)
+        self.alive = m >= 0
+        self.last_uv[self.alive] = cur.uv[m[self.alive]]
+        return m
+
+    def step(self, cur: Features, index: int, timestamp: float, flow
+             ) -> tuple[TwoViewResult, np.ndarray] | None:
+        """(reconstruction, matches [R] into cur) once initialisation succeeds, else None;
+        carried flow features are appended to cur."""
+        detected = Features(cur.uv.copy(), cur.octave.copy(), cur.desc.copy())
+        if self.ref is None:
+            self.reset(detected, index, timestamp)
+            return None
+        m = self.follow(cur, flow)
+        self.frames += 1
+        n = int((m >= 0).sum())
+        if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
+            self.reset(detected, index, timestamp)
+            return None
+        ok = np.flatnonzero(m >= 0)
+        res = reconstruct(self.ref.uv[ok].astype(np.float64), cur.uv[m[ok]].astype(np.float64),
+                          self.K, self.cfg)
+        if res is None:
+            return None
+        good = np.full(len(self.ref), False)
+        good[ok[res.good]] = True
+        pts = np.zeros((len(self.ref), 3))
+        pts[ok] = res.points
+        return TwoViewResult(res.T_21, pts, good, res.model), m
