@@ -203,6 +203,14 @@ def update(obj: Any, tree: Any, prefix: str = "") -> Any:
     return _replace(obj, changes, prefix)
 
 
+def _yaml_problem(e: Exception) -> str:
+    """One line: 'line L, column C: problem' (PyYAML's own text spans several lines)."""
+    mark, problem = getattr(e, "problem_mark", None), getattr(e, "problem", None)
+    if mark is not None and problem:
+        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    return " ".join(str(e).split())
+
+
 def _parse_value(text: str, hint: Any, key: str) -> Any:
     """An override's text as YAML; a str field takes the text itself if YAML reads no string."""
     strings = hint is str or (_NONE in typing.get_args(hint) and str in typing.get_args(hint))
@@ -211,7 +219,7 @@ def _parse_value(text: str, hint: Any, key: str) -> Any:
     except yaml.YAMLError as e:
         if strings:
             return text
-        raise ConfigError(f"{key}: value {text!r} is not valid YAML ({' '.join(str(e).split())})"
+        raise ConfigError(f"{key}: value {text!r} is not valid YAML ({_yaml_problem(e)})"
                           ) from None
     if strings and value is not None and not isinstance(value, str):
         return text.strip()
@@ -261,7 +269,7 @@ def read_yaml(path: str | Path) -> Any:
     try:
         return yaml.safe_load(p.read_text()) or {}
     except (yaml.YAMLError, UnicodeDecodeError) as e:
-        raise ConfigError(f"config file {p}: invalid YAML ({' '.join(str(e).split())})") from None
+        raise ConfigError(f"config file {p}: invalid YAML ({_yaml_problem(e)})") from None
 
 
 def load(root: Any, path: str | Path | None = None, overrides: Iterable[str] = ()) -> Any:

@@ -136,7 +136,7 @@ def test_bad_override_is_one_clear_error(item, needles):
     ("losses:\n  weights: {shiny: 1}\n", ["unknown terms", "shiny", "photometric"]),
     ("refine:\n  bogus: 1\n", ["unknown key refine.bogus", "keyframe_steps"]),
     ("- 1\n- 2\n", ["expects a mapping"]),
-    ("refine: [1\n", ["invalid YAML"]),
+    ("refine: [1\n", ["invalid YAML (line 2, column 1: expected"]),
 ])
 def test_bad_file_names_the_file(tmp_path, text, needles):
     f = tmp_path / "bad.yaml"
