@@ -131,6 +131,6 @@ for _cls, _names, _check in (
 
 
 def load_config(path: str | Path | None = None,
-                overrides: Iterable[str] = ()) -> Config:
+                overrides: Iterable[str] | None = ()) -> Config:
     """Config defaults <- YAML file <- `a.b=value` overrides (values parsed as YAML)."""
     return load(Config(), path, overrides)

@@ -272,16 +272,18 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError(f"config file {p}: invalid YAML ({_yaml_problem(e)})") from None
 
 
-def load(root: Any, path: str | Path | None = None, overrides: Iterable[str] = ()) -> Any:
+def load(root: Any, path: str | Path | None = None,
+         overrides: Iterable[str] | None = ()) -> Any:
     """Defaults `root` (a dataclass instance) <- YAML file <- `a.b=value` overrides, validated."""
     cfg = root
+    overrides = [overrides] if isinstance(overrides, str) else overrides
     if path is not None:
         tree = read_yaml(path)
         try:
             cfg = update(cfg, tree)
         except ConfigError as e:
             raise ConfigError(f"config file {path}: {e}") from None
-    for item in overrides:
+    for item in overrides or ():
         try:
             cfg = override(cfg, item)
         except ConfigError as e:

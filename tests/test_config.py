@@ -39,7 +39,8 @@ def test_round_trip_through_to_dict():
     assert d["refine"]["freeze"] == ["encoder", "decoder"]
     assert d["losses"]["weights"] == PAPER_WEIGHTS
     assert update(Config(), d) == cfg
-    assert load_config(overrides=[]) == Config()
+    assert load_config(overrides=[]) == load_config(overrides=None) == Config()
+    assert load_config(overrides="refine.lr=1e-4") == load_config(overrides=["refine.lr=1e-4"])
 
 
 def test_overrides_apply_in_order_and_keep_types(tmp_path):
