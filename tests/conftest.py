@@ -1,9 +1,20 @@
-"""Shared fixtures: analytic views of a textured plane with exact depth and pose."""
+"""Shared fixtures: analytic views of a textured plane with exact depth and pose.
+
+Hypothesis runs derandomized (the same examples on every machine and every run) unless
+GR_JAX_HYPOTHESIS_PROFILE=explore asks for fresh random examples.
+"""
+
+import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from gr_jax.geometry.camera import Intrinsics
+
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True, database=None)
+settings.register_profile("explore", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("GR_JAX_HYPOTHESIS_PROFILE", "ci"))
 
 
 def look_pose(position, yaw=0.0, pitch=0.0) -> np.ndarray:

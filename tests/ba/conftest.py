@@ -1,27 +1,9 @@
 """Synthetic BA problems shared by the solver tests (same sizes, so jit compiles once)."""
 
-import dataclasses
-
-import numpy as np
 import pytest
+from ba_problems import SIZE
 
-from gr_jax.ba.problem import make_problem
 from gr_jax.ba.synthetic import make_synthetic
-
-
-def to_problem(s, dtype=np.float32, **kw):
-    """BAProblem from a SyntheticBA at its perturbed initialisation; kw overrides uv, K,
-    T_wc_init, points_init or passes make_problem arguments."""
-    fields = {"uv", "K", "T_wc_init", "points_init"}
-    s = dataclasses.replace(s, **{k: v for k, v in kw.items() if k in fields})
-    args = dict(fixed_cam=s.fixed_cam)
-    args.update({k: v for k, v in kw.items() if k not in fields})
-    return make_problem(s.T_wc_init.astype(dtype), s.points_init.astype(dtype), s.cam_idx,
-                        s.pt_idx, s.uv.astype(dtype), s.K.astype(dtype), **args)
-
-
-# 12 cameras see all 100 points: every solver test shares one jit bucket.
-SIZE = dict(num_cams=12, num_points=100, obs_per_point=0)
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 from gr_jax.ba import BAConfig, motion_chi2, motion_only, pad_observations
 from gr_jax.ba.synthetic import K_DEFAULT, look_at, project_np
 
-CFG = BAConfig(function_tolerance=1e-10, max_iterations=40)
+# float32: the default function_tolerance (1e-6) is resolvable; 1e-10 is below float32 resolution
+CFG = BAConfig(max_iterations=40)
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +68,7 @@ def test_degenerate_no_valid_observation(frame):
     assert np.all(np.isfinite(np.asarray(out)))
     assert int(info.num_valid) < 400 and np.isfinite(float(info.final_cost))
     out, info = _run(T0, X, uv, mask=jnp.zeros(400, bool))
+    # zero gradient: no step is ever accepted, so the input pose comes back untouched
     np.testing.assert_array_equal(np.asarray(out), np.asarray(T0, np.float32))
     assert int(info.num_valid) == 0 and float(info.final_rmse_px) == 0.0
 

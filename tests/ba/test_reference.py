@@ -3,7 +3,7 @@
 import jax
 import numpy as np
 import pytest
-from conftest import to_problem
+from ba_problems import to_problem
 
 from gr_jax.ba import BAConfig, solve
 from gr_jax.ba.reference import reference_cost, scipy_solve

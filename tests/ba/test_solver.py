@@ -3,12 +3,15 @@
 import jax
 import numpy as np
 import pytest
-from conftest import SIZE, to_problem
+from ba_problems import SIZE, to_problem
 
 from gr_jax.ba import BAConfig, make_problem, observation_chi2, solve, solve_points
 from gr_jax.ba.synthetic import make_synthetic, project_np
 
-CFG = BAConfig(function_tolerance=1e-10, max_iterations=60)
+# float32 solves: the default function_tolerance (1e-6, ~16 ulps of the cost) is the smallest
+# relative decrease a float32 cost of ~2400 terms resolves; 1e-10 could never trigger and left
+# each stop to a cascade of rejected steps (parameter tolerance vs damping limit).
+CFG = BAConfig(max_iterations=60)
 CONVERGED = {"function_tolerance", "parameter_tolerance", "gradient_tolerance"}
 
 
@@ -60,6 +63,7 @@ def test_fixed_cameras_and_points_bit_identical(noisy):
     out, info = solve(p, CFG)
     assert info.summary()["reason"] in CONVERGED
     C, P = fixed_cam.size, fixed_pt.size
+    # bit equality is the contract: the solver selects the input for fixed blocks (jnp.where)
     np.testing.assert_array_equal(np.asarray(out.T_wc[:C][fixed_cam]),
                                   np.asarray(p.T_wc[:C][fixed_cam]))
     np.testing.assert_array_equal(np.asarray(out.points[:P][fixed_pt]),
@@ -110,6 +114,8 @@ def test_degenerate_input_neither_crashes_nor_nans(noisy):
     summary = info.summary()
     assert summary["num_valid"] == mask.sum() - behind.sum() and behind.sum() >= 1
     assert summary["final_rmse_px"] < 1.5
+    # no observation: its Schur block is an identity with a zero right-hand side, so the step is
+    # exactly 0 and T exp(0) = T @ I reproduces T bit for bit
     np.testing.assert_array_equal(np.asarray(out.T_wc[empty_cam]), np.asarray(p.T_wc[empty_cam]))
 
 
@@ -131,7 +137,7 @@ def test_depth_prior_fixes_scale():
 @pytest.mark.slow
 def test_depth_weight_zero_switches_the_prior_off(noisy):
     p = to_problem(noisy, depth=noisy.depth * 1.1, bf=40.0)
-    off, _ = solve(p, BAConfig(depth_weight=0.0, function_tolerance=1e-10, max_iterations=60))
+    off, _ = solve(p, BAConfig(depth_weight=0.0, max_iterations=60))
     plain, _ = solve(to_problem(noisy), CFG)
     np.testing.assert_allclose(np.asarray(off.points), np.asarray(plain.points), atol=1e-5)
 
@@ -154,7 +160,7 @@ def test_points_only_keeps_cameras(noiseless):
     p = p.replace(T_wc=p.T_wc.at[:12].set(noiseless.T_wc_gt.astype(np.float32)))
     out, info = solve_points(p, CFG)
     assert info.summary()["reason"] in CONVERGED
-    np.testing.assert_array_equal(np.asarray(out.T_wc), np.asarray(p.T_wc))
+    np.testing.assert_array_equal(np.asarray(out.T_wc), np.asarray(p.T_wc))  # passed through
     assert _errors(noiseless, out)[2] < 1e-3
 
 
@@ -162,7 +168,7 @@ def test_points_only_keeps_cameras(noiseless):
 def test_autodiff_jacobians_give_the_same_solution(noisy):
     p = to_problem(noisy)
     a, ia = solve(p, CFG)
-    b, ib = solve(p, BAConfig(jacobian="autodiff", function_tolerance=1e-10, max_iterations=60))
+    b, ib = solve(p, BAConfig(jacobian="autodiff", max_iterations=60))
     np.testing.assert_allclose(float(ia.final_cost), float(ib.final_cost), rtol=1e-4)
     np.testing.assert_allclose(np.asarray(a.points), np.asarray(b.points), atol=1e-3)
 
@@ -180,6 +186,5 @@ def test_one_compile_per_bucket():
 
 @pytest.mark.slow
 def test_cauchy_recovers_ground_truth(noiseless):
-    out, info = solve(to_problem(noiseless), BAConfig(loss="cauchy", loss_scale=1.0,
-                                                      function_tolerance=1e-10))
+    out, info = solve(to_problem(noiseless), BAConfig(loss="cauchy", loss_scale=1.0))
     assert _errors(noiseless, out)[2] < 1e-3

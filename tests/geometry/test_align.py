@@ -44,8 +44,10 @@ def test_ls_scale_recovers_known_scale():
     d_cnn = 2.7 * d_slam
     d_slam_bad = d_slam.copy()
     d_slam_bad[:10] = 0.0  # invalid SLAM depth is ignored
+    # float32 inputs are each within half an ulp of the exact ratio; the two sums of n = 490
+    # positive products are each within n eps (any summation order)
     np.testing.assert_allclose(ls_scale(jnp.asarray(d_cnn), jnp.asarray(d_slam_bad)), 2.7,
-                               rtol=1e-5)
+                               rtol=(2 * 490 + 2) * np.finfo(np.float32).eps)
     noisy = d_cnn + rng.normal(scale=0.01, size=500)
     np.testing.assert_allclose(ls_scale(jnp.asarray(noisy), jnp.asarray(d_slam)), 2.7, rtol=1e-2)
 

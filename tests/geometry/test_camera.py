@@ -46,7 +46,9 @@ def test_project_behind_camera_is_finite_with_finite_gradient(intr):
 
 def test_intrinsics_is_a_pytree_through_jit(intr):
     f = jax.jit(lambda i: rescale(i, (32, 24)).K)
-    np.testing.assert_allclose(f(intr), rescale(intr, (32, 24)).K)
+    # jitted vs eager: XLA may fuse (cx + 0.5) s - 0.5 into one FMA, a rounding apart
+    np.testing.assert_allclose(f(intr), rescale(intr, (32, 24)).K,
+                               rtol=2 * np.finfo(np.float32).eps)
 
 
 def test_bad_shapes_raise():
