@@ -28,7 +28,6 @@ USER_ERRORS = (ValueError, OSError)
 DEBUG_HELP = "on an error, also print the Python traceback"
 # Compiles shorter than this are not worth a cache entry (the refinement step takes ~12 s).
 CACHE_MIN_COMPILE_S = 0.5
-CACHE_MAX_BYTES = 1 << 30  # least recently used entries go beyond this (~0.5 MB an entry)
 
 
 class UsageError(Exception):
@@ -71,7 +70,8 @@ def enable_compilation_cache() -> None:
         return
     jax.config.update("jax_compilation_cache_dir", str(cache_dir() / "jax"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
-    jax.config.update("jax_compilation_cache_max_size", CACHE_MAX_BYTES)
+    # No jax_compilation_cache_max_size: its LRU needs the undeclared `filelock` and fails on
+    # every write once the folder holds entries written without a limit (no -atime files).
 
 
 def _message(e: BaseException) -> str:

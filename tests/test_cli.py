@@ -168,8 +168,7 @@ def test_pretrain_takes_set(monkeypatch, tmp_path, capsys):
 
 
 def test_compilation_cache_goes_under_the_gr_jax_cache(monkeypatch, tmp_path):
-    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
-             "jax_compilation_cache_max_size")
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
     before = [getattr(jax.config, n) for n in names]
     monkeypatch.setenv("GR_JAX_CACHE", str(tmp_path))
     try:
@@ -180,7 +179,6 @@ def test_compilation_cache_goes_under_the_gr_jax_cache(monkeypatch, tmp_path):
         cli.enable_compilation_cache()
         assert jax.config.jax_compilation_cache_dir == str(tmp_path / "jax")
         assert jax.config.jax_persistent_cache_min_compile_time_secs == cli.CACHE_MIN_COMPILE_S
-        assert jax.config.jax_compilation_cache_max_size == cli.CACHE_MAX_BYTES
         jax.config.update("jax_compilation_cache_dir", "/elsewhere")
         cli.enable_compilation_cache()  # a folder set by the caller (JAX_COMPILATION_CACHE_DIR)
         assert jax.config.jax_compilation_cache_dir == "/elsewhere"
