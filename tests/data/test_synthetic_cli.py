@@ -47,7 +47,9 @@ def test_tum_and_euroc_exports_read_back(cache):
     tum = read_tum(cache / "tum" / "handheld")
     assert len(tum) == 3
     np.testing.assert_allclose(tum.gt_poses, seq.gt_poses, atol=1e-6)
-    np.testing.assert_allclose(tum[1].depth, seq[1].depth, atol=0.5 / 5000 + 1e-6)
+    # half a 16-bit step (1 / 5000 m) plus float32 rounding of the metres on both ends
+    slack = 4 * np.spacing(np.float32(seq[1].depth.max()))
+    np.testing.assert_allclose(tum[1].depth, seq[1].depth, atol=0.5 / 5000 + slack)
     assert np.abs(tum[1].rgb - seq[1].rgb).max() <= 1 / 255 + 1e-6
 
     assert main(["make-synthetic", *ARGS, "--format", "euroc", "--out",

@@ -169,6 +169,8 @@ def test_render_is_deterministic_and_batches(scene, intr):
     a = render(scene, intr, T)
     b = render(make_scene(7, texture_group="test"), intr, T[1])
     assert a["rgb"].shape == (2, H, W, 3)
+    # bit equality holds by construction: a batch is rendered frame by frame by the same
+    # jitted kernel, on the same inputs (make_scene is seeded)
     assert np.array_equal(np.asarray(a["rgb"][1]), np.asarray(b["rgb"]))
     assert not np.array_equal(np.asarray(make_scene(8).texels), np.asarray(scene.texels))
 

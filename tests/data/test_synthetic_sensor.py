@@ -15,6 +15,7 @@ def test_vignette_falls_off_to_the_corners():
 def test_sensor_noise_level_and_determinism():
     rgb = np.full((120, 160, 3), 0.5, np.float32)
     key = jax.random.PRNGKey(0)
+    # a and b: the same jitted program on the same inputs and key, so equal bit for bit
     a = np.asarray(apply_sensor(rgb, key, 0.0, 1.0, 0.01, 0.0))
     b = np.asarray(apply_sensor(rgb, key, 0.0, 1.0, 0.01, 0.0))
     c = np.asarray(apply_sensor(rgb, jax.random.PRNGKey(1), 0.0, 1.0, 0.01, 0.0))

@@ -53,6 +53,8 @@ def test_load_sequence_renders_caches_and_reads_back(cache):
     assert f.imu.shape[1] == 7 and np.all(f.imu[:, 0] <= f.timestamp)
     np.testing.assert_allclose(np.diff(seq.imu[:, 0]), 1 / 200.0)
     assert seq.T_cam_imu.shape == (4, 4) and isinstance(seq.gt_mesh, trimesh.Trimesh)
+    # bit equality below: the cache stores the rendered arrays, and a fresh render runs the
+    # same per-frame jitted kernel on the same poses
     again = load_sequence("test", "degenerate_static", width=64, height=48, num_frames=6)
     assert np.array_equal(np.asarray(again.images), np.asarray(seq.images))
     assert np.array_equal(again.gt_poses, seq.gt_poses)

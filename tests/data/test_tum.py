@@ -68,7 +68,9 @@ def test_round_trip_exact(tmp_path, make_seq):
         a, b = seq[i], back[i]
         np.testing.assert_allclose(b.rgb, a.rgb, atol=0.5 / 255 + 1e-6)
         valid = np.isfinite(a.depth) & (a.depth > 0)
-        np.testing.assert_allclose(b.depth[valid], a.depth[valid], atol=0.5 / 5000 + 1e-6)
+        # half a 16-bit step (1 / 5000 m) plus float32 rounding of the metres on both ends
+        slack = 4 * np.spacing(np.float32(a.depth[valid].max()))
+        np.testing.assert_allclose(b.depth[valid], a.depth[valid], atol=0.5 / 5000 + slack)
         assert np.all(b.depth[~valid] == 0)
         np.testing.assert_allclose(b.T_wc, a.T_wc, atol=1e-6)
     assert type(open_sequence(out)) is type(back)

@@ -48,7 +48,8 @@ def test_rpe_known_drift():
     est[:, 0, 3] = np.arange(5) * 1.1
     r = rpe(est, gt, delta=1)
     assert r["trans_rmse"] == pytest.approx(0.1)
-    assert r["rot_rmse_deg"] == pytest.approx(0.0, abs=1e-6)
+    # the angle is arccos((trace - 1) / 2): an ulp of the trace near 1 is already sqrt(eps) rad
+    assert r["rot_rmse_deg"] == pytest.approx(0.0, abs=np.degrees(np.sqrt(8 * np.finfo(float).eps)))
     est[:, :3, :3] = Rotation.from_rotvec(np.outer(np.arange(5), [0, 0, np.radians(2)])).as_matrix()
     assert rpe(est, gt, delta=2)["rot_rmse_deg"] == pytest.approx(4.0, rel=1e-6)
 

@@ -56,7 +56,9 @@ def test_tum_known_pose():
 def test_group_laws(seed):
     A, B, C = random_T(seed, 3)
     I = np.eye(4)
-    np.testing.assert_allclose(A @ np.asarray(invert(A)), I, atol=1e-5)
+    # the translation column cancels R (-R^T t) + t: a few float32 ulps of |t| (up to ~15 here)
+    atol = 16 * np.finfo(np.float32).eps * (1 + np.linalg.norm(A[:3, 3]))
+    np.testing.assert_allclose(A @ np.asarray(invert(A)), I, atol=atol)
     np.testing.assert_allclose(np.asarray(invert(jnp.asarray(A @ B))),
                                np.asarray(invert(B)) @ np.asarray(invert(A)), atol=1e-4)
     np.testing.assert_allclose((A @ B) @ C, A @ (B @ C), atol=1e-4)

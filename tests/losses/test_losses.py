@@ -15,6 +15,8 @@ from gr_jax.losses import depth_consistency_loss as _consistency
 from gr_jax.losses import photometric_loss as _photometric
 from gr_jax.losses import total_loss as _total_loss
 
+EPS = float(np.finfo(np.float32).eps)
+
 # jitted once per shape: eager evaluation compiles every primitive separately (slow on CI)
 total_loss = jax.jit(_total_loss, static_argnums=1)
 depth_consistency_loss = jax.jit(_consistency, static_argnums=4)
@@ -86,11 +88,20 @@ def test_registry_toggle_changes_total_by_weighted_term(intr, plane_snippet):
     x = _inputs(intr, plane_snippet, depth_scale=1.2)
     full = LossConfig()
     total, terms = total_loss(x, full)
-    for name, w in full.weights:
+    # Within one program the total is the weighted sum of the terms it reports (a few ulps).
+    # Across the two programs (one per config) a term is the same mean over the H x W pixels,
+    # equal up to summation order: n eps relative. (Differencing the two float32 totals would
+    # leave small weighted terms below the totals' rounding.)
+    n_eps = x.depth[0].size * EPS
+    weighted = lambda cfg, t: sum(w * t[k] for k, w in cfg.weights if w != 0.0)
+    np.testing.assert_allclose(total, weighted(full, terms), rtol=16 * EPS)
+    for name, _ in full.weights:
         dropped = LossConfig.from_dict({"weights": {k: v for k, v in full.weights if k != name}})
-        total_wo, _ = total_loss(x, dropped)
-        np.testing.assert_allclose(float(total - total_wo), w * float(terms[name]), rtol=1e-4,
-                                   atol=1e-7)
+        total_wo, terms_wo = total_loss(x, dropped)
+        assert set(terms_wo) == set(terms) - {name}
+        for k in terms_wo:
+            np.testing.assert_allclose(terms_wo[k], terms[k], rtol=n_eps, err_msg=k)
+        np.testing.assert_allclose(total_wo, weighted(dropped, terms_wo), rtol=16 * EPS)
     zeroed = dataclasses.replace(full, weights=tuple((k, 0.0) for k, _ in full.weights))
     assert float(total_loss(x, zeroed)[0]) == 0.0
 
@@ -138,4 +149,6 @@ def test_padding_sources_are_ignored(intr, plane_snippet):
     cfg = LossConfig(automask=True)
     a, ta = total_loss(one, cfg)
     b, tb = total_loss(padded, cfg)
-    np.testing.assert_allclose(float(a), float(b), rtol=1e-5)
+    # two programs (different shapes): the same per-pixel values, possibly summed in another
+    # order over the H x W pixels, n eps relative
+    np.testing.assert_allclose(float(a), float(b), rtol=x.depth[0].size * EPS)

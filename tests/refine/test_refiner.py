@@ -50,6 +50,7 @@ def test_train_step_lowers_loss_and_keeps_frozen_group(net, intr48, plane_tools)
         losses.append(float(m["loss"]))
         assert all(np.isfinite(float(v)) for v in m.values())
     assert losses[-1] < 0.8 * losses[0], losses
+    # bit equality: the frozen group's updates are masked to zero, its leaves never change
     same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), params["decoder"],
                         state.params["decoder"])
     assert all(jax.tree.leaves(same))
@@ -77,6 +78,7 @@ def test_degenerate_motion_never_steps(net, intr48, plane_tools, motion):
     poses = [look_pose([0.0, 0.0, 0.0], yaw=yaw(i)) for i in range(8)]
     params, r = _run(net, intr48, render_plane, poses)
     assert r.stats["keyframe_steps"] == 0 and r.stats["frame_steps"] == 0
+    # bit equality: no step ran, so the parameters are the initial arrays untouched
     same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), params, r.params)
     assert all(jax.tree.leaves(same))
 
