@@ -1,13 +1,13 @@
 """Global mapping: block-sparse TSDF fusion in JAX, marching-cubes mesh extraction, export.
 
 The two verbs: `integrate(volume, depth, rgb, T_wc, K) -> volume` and `extract_mesh(volume)`;
-`TSDFFusion` is the stateful driver that keeps the block map and updates the pool in place.
+`TSDFFusion` is the stateful driver that updates the pool in place, evicts far blocks when it
+is full and extracts the mesh incrementally.
 """
 
-from gr_jax.mapping.blocks import BlockMap, allocate, touched_blocks
 from gr_jax.mapping.extract import extract_mesh, save_mesh
 from gr_jax.mapping.fusion import TSDFFusion
-from gr_jax.mapping.integration import integrate, integrate_blocks
+from gr_jax.mapping.integration import integrate, integrate_step
 from gr_jax.mapping.volume import (
     DenseTSDF,
     TSDFVolume,
@@ -17,17 +17,14 @@ from gr_jax.mapping.volume import (
 )
 
 __all__ = [
-    "BlockMap",
     "DenseTSDF",
     "TSDFFusion",
     "TSDFVolume",
-    "allocate",
     "bounds_from_frames",
     "create_dense",
     "create_volume",
     "extract_mesh",
     "integrate",
-    "integrate_blocks",
+    "integrate_step",
     "save_mesh",
-    "touched_blocks",
 ]

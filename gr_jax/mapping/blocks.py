@@ -1,174 +1,181 @@
-"""Block allocation for the block-sparse TSDF: which blocks a frame touches, and where they live.
+"""Block allocation inside the jitted step: which blocks a frame touches, and their pool slots.
 
 Touched blocks are found as in voxel hashing (Niessner et al. 2013): every valid pixel's ray is
 sampled inside the truncation band [d - truncation, d + truncation] (samples at most half a
-block apart) and the block under each sample is touched. A jitted kernel computes the samples'
-block keys (packed relative to the camera's block) and drops most repeats; the host finishes the
-dedupe and assigns pool slots through `BlockMap`, a dict from block coordinate to slot.
+block apart) and the block under each sample is touched. Sample keys pack the block coordinate
+relative to the camera's block (10 bits per axis). Repeats are removed without a sort: keys
+scatter-min into a hash table, a key that lost its position to a smaller key tries again in the
+next, smaller table; what is left after the last round is counted (`lost_touches`). The unique
+keys are compacted to `frame_blocks` entries, looked up in the volume's hash table, and unseen
+blocks take slots from the free stack (none left: counted as `overflow_blocks`).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
-from gr_jax.mapping.volume import TSDFVolume, grow
+from gr_jax.mapping import hashing
+from gr_jax.mapping.volume import STATS, TSDFVolume
 
 _BITS = 10
 _HALF = 1 << (_BITS - 1)
+_INT_MAX = np.iinfo(np.int32).max
+_GOLDEN = (0x9E3779B1, 0x85EBCA77, 0xC2B2AE3D, 0x27D4EB2F)  # odd multipliers, one per round
 
 
-def _ray_samples(truncation: float, block_extent: float) -> int:
+def ray_samples(truncation: float, block_extent: float) -> int:
     """Samples per ray so consecutive samples are at most half a block apart (>= 3)."""
     return max(3, math.ceil(2 * truncation / (0.5 * block_extent)) + 1)
 
 
-@functools.partial(jax.jit, static_argnames=("origin", "voxel_size", "block_size",
-                                             "truncation", "depth_min", "depth_max", "stride"))
-def _touch_kernel(depth, T_wc, K, cam_block, *, origin, voxel_size, block_size, truncation,
-                  depth_min, depth_max, stride):
-    """[H', W', n] int32 block keys of the ray samples (-1 = none).
+def camera_block(T_wc: jax.Array, origin, voxel_size: float, block_size: int) -> jax.Array:
+    """[3] int32 block coordinate holding the camera centre."""
+    c = (T_wc[:3, 3] - jnp.asarray(origin, jnp.float32)) / voxel_size
+    return jnp.floor(jnp.floor(c + 0.5) / block_size).astype(jnp.int32)
 
-    Keys pack the block coordinate relative to cam_block in 10 bits per axis.
-    """
+
+def check_reach(volume: TSDFVolume) -> None:
+    """Raise ValueError if depth_max is beyond what camera-relative keys can address."""
+    reach = (_HALF - 1) * volume.voxel_size * volume.block_size
+    if volume.depth_max + volume.truncation > reach:
+        raise ValueError(f"depth_max: {volume.depth_max} m is beyond the {reach:.1f} m that block "
+                         "keys reach from the camera at this voxel and block size")
+
+
+def sample_keys(volume: TSDFVolume, depth, T_wc, K, cam, stride: int) -> jax.Array:
+    """[H', W', n] int32 keys of the ray samples' blocks relative to cam [3] (-1 = none)."""
     depth = depth[::stride, ::stride]
     H, W = depth.shape
-    ok = jnp.isfinite(depth) & (depth >= depth_min) & (depth <= depth_max)
+    ok = jnp.isfinite(depth) & (depth >= volume.depth_min) & (depth <= volume.depth_max)
     d = jnp.where(ok, depth, 0.0)
     v = jnp.arange(H, dtype=jnp.float32)[:, None, None] * stride
     u = jnp.arange(W, dtype=jnp.float32)[None, :, None] * stride
     xr = (u - K[0, 2]) / K[0, 0]
     yr = (v - K[1, 2]) / K[1, 1]
-    z = d[..., None] + jnp.linspace(-truncation, truncation,
-                                    _ray_samples(truncation, voxel_size * block_size))
+    extent = volume.voxel_size * volume.block_size
+    z = d[..., None] + jnp.linspace(-volume.truncation, volume.truncation,
+                                    ray_samples(volume.truncation, extent))
     # Block b holds voxel centres b*B .. b*B+B-1, i.e. world [(b*B - 0.5), (b*B + B - 0.5)) * vs.
-    extent = voxel_size * block_size
     R = T_wc[:3, :3] / extent
-    t = (T_wc[:3, 3] - jnp.asarray(origin, jnp.float32)) / extent + 0.5 / block_size
+    t = (T_wc[:3, 3] - jnp.asarray(volume.origin, jnp.float32)) / extent \
+        + 0.5 / volume.block_size
     valid = ok[..., None] & (z > 0)
     key = jnp.zeros(z.shape, jnp.int32)
     for i in range(3):
         b = jnp.floor((R[i, 0] * xr + R[i, 1] * yr + R[i, 2]) * z + t[i]).astype(jnp.int32)
-        rel = b - cam_block[i] + _HALF
+        rel = b - cam[i] + _HALF
         valid &= (rel >= 0) & (rel < (1 << _BITS))
         key = key | (rel << ((2 - i) * _BITS))
     return jnp.where(valid, key, -1)
 
 
-@jax.jit
-def _drop_repeats(key):
-    """Keys [H, W, n] with those equal to the key left, above or one sample nearer set to -1.
+def drop_repeats(key: jax.Array) -> jax.Array:
+    """Keys [H, W, n] with those equal to the key left, above or one sample nearer set to -1."""
+    # Slices, not pads: XLA fused the padded form into a pathologically slow loop (~50x).
+    rep = jnp.zeros(key.shape, bool)
+    rep = rep.at[:, 1:].set(key[:, 1:] == key[:, :-1])
+    rep = rep.at[1:].set(rep[1:] | (key[1:] == key[:-1]))
+    rep = rep.at[..., 1:].set(rep[..., 1:] | (key[..., 1:] == key[..., :-1]))
+    return jnp.where(rep, -1, key)
 
-    A separate jit so XLA materialises the keys instead of recomputing them per neighbour.
+
+def _round_sizes(frame_blocks: int) -> tuple[int, ...]:
+    """Hash table sizes of the dedupe rounds: 4x the frame's blocks, then shrinking."""
+    top = 1 << max(6, int(np.ceil(np.log2(4 * frame_blocks))))
+    return tuple(max(64, top >> s) for s in (0, 2, 4, 6))
+
+
+def unique_keys(keys: jax.Array, frame_blocks: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(unique [frame_blocks] int32 (INT_MAX = none), count [], lost []) of keys [M] (-1 = none).
+
+    count is the number of distinct keys found (may exceed frame_blocks); lost counts samples
+    whose key no round could place.
     """
-    left = jnp.pad(key, ((0, 0), (1, 0), (0, 0)), constant_values=-2)[:, :-1]
-    up = jnp.pad(key, ((1, 0), (0, 0), (0, 0)), constant_values=-2)[:-1]
-    near = jnp.pad(key, ((0, 0), (0, 0), (1, 0)), constant_values=-2)[..., :-1]
-    return jnp.where((key != left) & (key != up) & (key != near), key, -1)
+    live = keys >= 0
+    u32 = keys.astype(jnp.uint32)
+    tables = []
+    for size, mult in zip(_round_sizes(frame_blocks), _GOLDEN, strict=True):
+        shift = 32 - int(np.log2(size))
+        h = ((u32 * jnp.uint32(mult)) >> shift).astype(jnp.int32)
+        t = jnp.full(size, _INT_MAX, jnp.int32).at[jnp.where(live, h, size)].min(
+            keys, mode="drop")
+        tables.append(t)
+        live = live & (t[h] != keys)
+    found = jnp.concatenate(tables)
+    has = found != _INT_MAX
+    rank = jnp.cumsum(has) - 1
+    out = jnp.full(frame_blocks, _INT_MAX, jnp.int32).at[
+        jnp.where(has & (rank < frame_blocks), rank, frame_blocks)].set(found, mode="drop")
+    return out, jnp.sum(has), jnp.sum(live)
 
 
-def camera_block(T_wc, origin, voxel_size: float, block_size: int) -> np.ndarray:
-    """[3] int64 block coordinate holding the camera centre."""
-    c = (np.asarray(T_wc, np.float64)[:3, 3] - np.asarray(origin, np.float64)) / voxel_size
-    return np.floor(np.floor(c + 0.5) / block_size).astype(np.int64)
-
-
-def touched_blocks(volume: TSDFVolume, depth, T_wc, K, stride: int = 1) -> np.ndarray:
-    """Unique block coordinates [M, 3] int64 touched by depth [H, W] (every stride-th pixel)."""
-    reach = (_HALF - 1) * volume.voxel_size * volume.block_size
-    if volume.depth_max + volume.truncation > reach:
-        raise ValueError(f"depth_max: {volume.depth_max} m is beyond the {reach:.1f} m that block "
-                         "keys reach from the camera at this voxel and block size")
-    cam = camera_block(T_wc, volume.origin, volume.voxel_size, volume.block_size)
-    keys = np.asarray(_drop_repeats(_touch_kernel(
-        jnp.asarray(depth, jnp.float32), jnp.asarray(T_wc, jnp.float32),
-        jnp.asarray(K, jnp.float32), jnp.asarray(cam, jnp.int32), origin=volume.origin,
-        voxel_size=volume.voxel_size, block_size=volume.block_size,
-        truncation=volume.truncation, depth_min=volume.depth_min, depth_max=volume.depth_max,
-        stride=stride)))
-    keys = np.unique(keys[keys >= 0]).astype(np.int64)
+def unpack(keys: jax.Array, cam: jax.Array) -> jax.Array:
+    """Block coordinates [N, 3] int32 of camera-relative keys [N]."""
     mask = (1 << _BITS) - 1
-    rel = np.stack([keys >> (2 * _BITS), (keys >> _BITS) & mask, keys & mask], -1)
-    coords = rel - _HALF + cam
-    if volume.bounds is not None:
-        coords = coords[_in_bounds(coords, volume)]
-    return coords
+    rel = jnp.stack([keys >> (2 * _BITS), (keys >> _BITS) & mask, keys & mask], -1)
+    return rel - _HALF + cam
 
 
-def _in_bounds(coords: np.ndarray, volume: TSDFVolume) -> np.ndarray:
-    """[M] bool: block's voxel centres overlap the volume's bounds box."""
-    lo, hi = (np.asarray(b, np.float64) for b in volume.bounds)
-    origin = np.asarray(volume.origin, np.float64)
+def in_bounds(coords: jax.Array, volume: TSDFVolume) -> jax.Array:
+    """[N] bool: block's voxel centres overlap the volume's bounds box (all True if unbounded)."""
+    if volume.bounds is None:
+        return jnp.ones(coords.shape[0], bool)
+    lo, hi = (np.asarray(b, np.float32) for b in volume.bounds)
     B, vs = volume.block_size, volume.voxel_size
-    first = origin + coords * B * vs
+    first = jnp.asarray(volume.origin, jnp.float32) + coords.astype(jnp.float32) * (B * vs)
     last = first + (B - 1) * vs
-    return np.all((last >= lo) & (first <= hi), -1)
+    return jnp.all((last >= lo) & (first <= hi), -1)
 
 
-@dataclasses.dataclass
-class BlockMap:
-    """Host-side map from block coordinate (packed int64) to pool slot."""
-
-    slots: dict[int, int] = dataclasses.field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.slots)
-
-    @classmethod
-    def from_volume(cls, volume: TSDFVolume) -> BlockMap:
-        """Rebuild the map from a volume's block_coords[:num_blocks]."""
-        n = int(volume.num_blocks)
-        keys = pack(np.asarray(volume.block_coords[:n], np.int64))
-        return cls(dict(zip(keys.tolist(), range(n), strict=True)))
-
-    def assign(self, coords: np.ndarray) -> np.ndarray:
-        """Slots [M] int32 for block coordinates [M, 3], appending unseen blocks."""
-        slots = self.slots
-        out = []
-        for k in pack(coords).tolist():
-            s = slots.get(k)
-            if s is None:
-                s = slots[k] = len(slots)
-            out.append(s)
-        return np.asarray(out, np.int32)
+def _bump(stats: jax.Array, name: str, n: jax.Array) -> jax.Array:
+    return stats.at[STATS.index(name)].add(n.astype(jnp.int32))
 
 
-def pack(coords: np.ndarray) -> np.ndarray:
-    """Block coordinates [M, 3] (|c| < 2^20) -> int64 keys [M]."""
-    c = np.asarray(coords, np.int64) + (1 << 20)
-    return (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+def allocate(volume: TSDFVolume, depth, T_wc, K, stride: int = 1):
+    """(volume, slots [P], coords [P, 3], count []) for the blocks one frame touches.
 
-
-def bucket(n: int, minimum: int = 256) -> int:
-    """Padded size >= n on a quarter-octave ladder (multiples of 16): kernels compile rarely."""
-    size = minimum
-    while size < n:
-        size = int(math.ceil(size * 2**0.25 / 16) * 16)
-    return size
-
-
-def allocate(volume: TSDFVolume, block_map: BlockMap, depth, T_wc, K, stride: int = 1):
-    """Blocks for one frame -> (volume (grown if needed), slots [P], coords [P, 3], count []).
-
-    slots are padded to a bucket size with `capacity` (dropped by the kernel); coords [P, 3]
-    int32; count = blocks in use after allocation.
+    P = frame_blocks; slots of entries past count or not allocated are C (the scratch row).
+    New blocks are registered in the hash table and marked used; the stats count what could
+    not be done. Pure and jittable.
     """
-    coords = touched_blocks(volume, depth, T_wc, K, stride)
-    if np.abs(coords).max(initial=0) >= (1 << 20):
-        raise ValueError("T_wc/depth: block coordinates beyond the packable range (+-2^20)")
-    slots = block_map.assign(coords)
-    if len(block_map) > volume.capacity:
-        cap = volume.capacity
-        while cap < len(block_map):
-            cap *= 2
-        volume = grow(volume, cap)
-    P = bucket(len(slots))
-    pad = P - len(slots)
-    slots = np.concatenate([slots, np.full(pad, volume.capacity, np.int32)])
-    coords = np.concatenate([coords, np.zeros((pad, 3), np.int64)]).astype(np.int32)
-    return volume, jnp.asarray(slots), jnp.asarray(coords), jnp.asarray(len(block_map), jnp.int32)
+    C, P = volume.capacity, volume.frame_blocks
+    cam = camera_block(T_wc, volume.origin, volume.voxel_size, volume.block_size)
+    keys = drop_repeats(lax.optimization_barrier(sample_keys(volume, depth, T_wc, K, cam,
+                                                             stride)))
+    uniq, count, lost = unique_keys(keys.reshape(-1), P)
+    coords = unpack(uniq, cam)
+    valid = (uniq != _INT_MAX) & in_bounds(coords, volume)
+    slot = hashing.lookup(volume.table, volume.block_coords, coords, valid)
+    new = valid & (slot < 0)
+    rank = jnp.cumsum(new) - 1
+    take = new & (rank < volume.n_free)
+    new_slot = volume.free[jnp.clip(volume.n_free - 1 - rank, 0, C - 1)]
+    table, placed = hashing.insert(volume.table, coords, new_slot, take)
+    slot = jnp.where(slot >= 0, slot, jnp.where(placed, new_slot, C))
+    n_take = jnp.sum(take)
+    at_new = jnp.where(placed, new_slot, C)
+    stats = _bump(volume.stats, "overflow_blocks", jnp.sum(new) - n_take)
+    stats = _bump(stats, "frame_overflow_blocks", jnp.maximum(count - P, 0))
+    stats = _bump(stats, "lost_touches", lost)
+    stats = _bump(stats, "hash_failures", n_take - jnp.sum(placed))
+    volume = volume.__class__(
+        voxels=volume.voxels,
+        block_coords=volume.block_coords.at[at_new].set(coords, mode="drop"),
+        used=volume.used.at[at_new].set(True, mode="drop"),
+        dirty=volume.dirty.at[slot].set(True, mode="drop"),
+        table=table, free=volume.free, n_free=volume.n_free - n_take, stats=stats,
+        **static_fields(volume))
+    return volume, slot, coords, jnp.minimum(count, P)
+
+
+def static_fields(volume: TSDFVolume) -> dict:
+    """The static (non-array) fields of a volume, for rebuilding it."""
+    return dict(origin=volume.origin, voxel_size=volume.voxel_size, truncation=volume.truncation,
+                max_weight=volume.max_weight, depth_min=volume.depth_min,
+                depth_max=volume.depth_max, block_size=volume.block_size,
+                frame_blocks=volume.frame_blocks, bounds=volume.bounds)

@@ -1,169 +1,180 @@
-"""Mesh extraction (scikit-image marching cubes on the TSDF zero level) and mesh export.
+"""Mesh extraction: vectorised marching cubes on the TSDF zero level, per block, and export.
 
-A cube is meshed only if all eight corner voxels were observed (weight > 0). Block-sparse
-volumes are meshed in chunks of `chunk_blocks^3` blocks; each chunk also reads the first voxel
-layer of its upper neighbours, so every cube is meshed exactly once and the vertices on chunk
-faces coincide and are merged: no cracks.
+A cube is meshed only if all eight corner voxels were observed (weight > 0). Block b owns the
+cubes whose lowest corner is one of its voxels; they read the first voxel layer of b's upper
+neighbours. A jitted kernel gathers each block's (B+1)^3 corners (neighbours found in the
+device hash table) and classifies its cubes; the host turns the crossing cubes into triangles
+with one table lookup. Vertices are named by their lattice edge (voxel, axis): the same edge
+seen from two blocks gives the same key and bitwise the same position, so welding is exact.
+Meshing a set of blocks (the dirty ones, incrementally) gives each block's triangles, and a
+mesh is the union of blocks' triangles: incremental and full extraction agree.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import trimesh
-from skimage.measure import marching_cubes
 
+from gr_jax.mapping import hashing
+from gr_jax.mapping.mc_tables import CORNERS, EDGE_AXIS, EDGES, triangle_table
 from gr_jax.mapping.volume import DenseTSDF, TSDFVolume
 
-_MERGE_SCALE = 1 << 12
+_KEY_BITS = 20  # per axis, for edge keys: voxel indices within +-2^19
 
 
-def _cube_mask(observed: np.ndarray) -> np.ndarray:
-    """Mask in skimage's convention: entry (x, y, z) enables the cube with upper corner there."""
-    m = np.zeros_like(observed)
-    c = observed[1:, 1:, 1:] & observed[:-1, 1:, 1:] & observed[1:, :-1, 1:]
-    c &= observed[1:, 1:, :-1] & observed[:-1, :-1, 1:] & observed[:-1, 1:, :-1]
-    c &= observed[1:, :-1, :-1] & observed[:-1, :-1, :-1]
-    m[1:, 1:, 1:] = c
-    return m
+def _bucket(n: int) -> int:
+    """Padded batch size >= n (powers of two from 64): the kernel compiles rarely."""
+    return max(64, 1 << int(np.ceil(np.log2(max(n, 1)))))
 
 
-def _march(tsdf: np.ndarray, observed: np.ndarray, colour_at, start: np.ndarray):
-    """(vertices [V, 3] in global voxel units, faces [F, 3], colours [V, 3]) or None.
+@functools.lru_cache(maxsize=8)
+def _corner_index(B: int) -> tuple[np.ndarray, np.ndarray]:
+    """(neighbour [(B+1)^3] in 0..7, voxel [(B+1)^3]) of each corner of a block's cube grid."""
+    r = np.arange(B + 1)
+    g = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    nb = (g // B) @ np.array([1, 2, 4])
+    v = g % B
+    return nb, (v[:, 0] * B + v[:, 1]) * B + v[:, 2]
 
-    colour_at(idx [V, 3] int) -> [V, 3] reads voxel colours by index into this array.
+
+@functools.partial(jax.jit, static_argnames=("block_size",))
+def _block_cubes(voxels, table, block_coords, coords, valid, *, block_size: int):
+    """Per block [N]: (config [N, B^3] uint8, 0 = nothing to mesh; corner slots [N, 8]).
+
+    corner slots: the pool slots of the block and its seven upper neighbours (-1 = none).
     """
-    if min(tsdf.shape) < 2:
-        return None
-    mask = _cube_mask(observed)
-    vol = np.where(observed, tsdf, 1.0).astype(np.float32)
-    if not mask.any() or vol.min() > 0.0 or vol.max() < 0.0:
-        return None
-    try:
-        verts, faces, _, _ = marching_cubes(vol, 0.0, mask=mask, allow_degenerate=False)
-    except RuntimeError:  # no crossing inside the mask
-        return None
-    pos, cols = _on_edges(verts, vol, colour_at)
-    return pos + start, faces, cols
+    B = block_size
+    N = coords.shape[0]
+    nbc = coords[:, None, :] + jnp.asarray(CORNERS, jnp.int32)
+    nslot = hashing.lookup(table, block_coords, nbc.reshape(-1, 3),
+                           jnp.repeat(valid, 8)).reshape(N, 8)
+    nb, vox = _corner_index(B)
+    s = nslot[:, nb]
+    V = B**3
+    # Flat gathers of the two channels needed: one index per element, no window.
+    flat = voxels.reshape(-1)
+    at = jnp.maximum(s, 0) * (5 * V) + vox
+    tsdf = flat[at].reshape(N, B + 1, B + 1, B + 1)
+    seen = ((s >= 0) & (flat[at + V] > 0)).reshape(N, B + 1, B + 1, B + 1)
+    config = jnp.zeros((N, B, B, B), jnp.int32)
+    ok = jnp.ones((N, B, B, B), bool)
+    for i, (dx, dy, dz) in enumerate(CORNERS.tolist()):
+        sl = (slice(None), slice(dx, dx + B), slice(dy, dy + B), slice(dz, dz + B))
+        config = config | ((tsdf[sl] < 0).astype(jnp.int32) << i)
+        ok = ok & seen[sl]
+    config = jnp.where(ok & (config != 0) & (config != 255), config, 0).astype(jnp.uint8)
+    return config.reshape(N, -1), nslot
 
 
-def _on_edges(verts: np.ndarray, vol: np.ndarray, colour_at):
-    """(positions [V, 3] float64, colours [V, 3]) recomputed on each vertex's lattice edge.
+def _triangles(f: np.ndarray, col: np.ndarray, base: np.ndarray, config: np.ndarray):
+    """Triangle soup of crossing cubes: (keys [T, 3] int64, pos [T, 3, 3], colour [T, 3, 3],
+    cube [T] index of the triangle's cube).
 
-    skimage's float32 positions depend on the chunk offset in their last bits; recomputed from
-    the two edge voxels they are bitwise equal in both chunks of a seam, so seams merge exactly.
+    f [K, 8] corner TSDF, col [K, 8, 3] corner colours, base [K, 3] global voxel index of the
+    cube's corner 0, config [K] in 1..254. Positions are in voxel units.
     """
-    rows = np.arange(len(verts))
-    r = np.round(verts)
-    axis = np.argmax(np.abs(verts - r), axis=1)
-    i0 = r.astype(np.int64)
-    i0[rows, axis] = np.floor(verts[rows, axis])
-    i1 = i0.copy()
-    i1[rows, axis] += 1
-    i1 = np.minimum(i1, np.array(vol.shape) - 1)
-    f0 = vol[i0[:, 0], i0[:, 1], i0[:, 2]].astype(np.float64)
-    f1 = vol[i1[:, 0], i1[:, 1], i1[:, 2]].astype(np.float64)
+    table, count = triangle_table()
+    cube = np.repeat(np.arange(len(config)), count[config])
+    slot = np.arange(len(cube)) - np.repeat(np.cumsum(count[config]) - count[config],
+                                            count[config])
+    edges = table[config[cube], slot]  # [T, 3]
+    a, b = EDGES[edges, 0], EDGES[edges, 1]
+    rows = cube[:, None]
+    f0, f1 = f[rows, a].astype(np.float64), f[rows, b].astype(np.float64)
     den = f0 - f1
     t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
-    pos = i0.astype(np.float64)
-    pos[rows, axis] += t
-    return pos, (1.0 - t)[:, None] * colour_at(i0) + t[:, None] * colour_at(i1)
+    start = base[rows] + CORNERS[a]
+    axis = EDGE_AXIS[edges]
+    pos = start.astype(np.float64)
+    np.put_along_axis(pos, axis[..., None], np.take_along_axis(pos, axis[..., None], -1)
+                      + t[..., None], -1)
+    colour = (1.0 - t)[..., None] * col[rows, a] + t[..., None] * col[rows, b]
+    off = 1 << (_KEY_BITS - 1)
+    k = start + off
+    keys = ((((k[..., 0] << _KEY_BITS) | k[..., 1]) << _KEY_BITS | k[..., 2]) << 2) | axis
+    return keys, pos, colour, cube
 
 
-def _merge_seams(verts: np.ndarray, faces: np.ndarray, seam: int | None):
-    """Merge the duplicate vertices chunks emit on their shared faces (planes x = k * seam).
+def mesh_blocks(volume: TSDFVolume, slots: np.ndarray):
+    """Triangle soups of the blocks at pool slots [M]: (keys, pos, colour, block [T] in 0..M-1)."""
+    M = len(slots)
+    N = _bucket(M)
+    coords = np.zeros((N, 3), np.int32)
+    coords[:M] = np.asarray(volume.block_coords)[slots]
+    valid = np.arange(N) < M
+    config, nslot = _block_cubes(volume.voxels, volume.table, volume.block_coords,
+                                 jnp.asarray(coords), jnp.asarray(valid),
+                                 block_size=volume.block_size)
+    config = np.asarray(config)[:M]
+    nslot = np.asarray(nslot)
+    idx = np.flatnonzero(config)
+    B = volume.block_size
+    blk, cell = np.divmod(idx, B**3)
+    local = np.stack([cell // (B * B), cell // B % B, cell % B], -1)
+    # Each corner: which of the 8 blocks holds it, and the voxel inside that block.
+    g = local[:, None, :] + CORNERS
+    which = (g // B) @ np.array([1, 2, 4])
+    v = g % B
+    vox = (v[..., 0] * B + v[..., 1]) * B + v[..., 2]
+    slot = nslot[blk[:, None], which]
+    pool = np.asarray(volume.voxels)
+    f = pool[slot, 0, vox]
+    col = np.stack([pool[slot, 2 + k, vox] for k in range(3)], -1)
+    base = coords[blk].astype(np.int64) * B + local
+    keys, pos, colour, cube = _triangles(f, col, base, config.reshape(-1)[idx].astype(np.int64))
+    return keys, pos, colour, blk[cube]
 
-    Positions agree bitwise except next to lattice points, where rounding to 1/4096 voxel
-    (lattice points lie on that grid) still merges them.
-    """
-    if seam is None:
-        return np.arange(len(verts)), faces
-    on_seam = np.flatnonzero(np.any(np.mod(verts, seam) == 0, axis=1))
-    key = np.round(verts[on_seam] * _MERGE_SCALE).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    rep = np.arange(len(verts))
-    rep[on_seam] = on_seam[first[inverse.reshape(-1)]]
-    keep = rep == np.arange(len(verts))
-    new_index = np.cumsum(keep) - 1
-    return np.flatnonzero(keep), new_index[rep[faces]]
 
-
-def _to_mesh(parts, origin, voxel_size: float, seam: int | None) -> trimesh.Trimesh:
-    """Concatenate chunk meshes, merge seam vertices, drop degenerate faces, to world units."""
-    parts = [p for p in parts if p is not None]
-    if not parts:
+def weld(keys: np.ndarray, pos: np.ndarray, colour: np.ndarray, origin, voxel_size: float):
+    """Mesh from a triangle soup keyed by lattice edge (keys [T, 3]); positions to world."""
+    if len(keys) == 0:
         return trimesh.Trimesh()
-    verts = np.concatenate([p[0] for p in parts])
-    cols = np.concatenate([p[2] for p in parts])
-    offsets = np.cumsum([0] + [len(p[0]) for p in parts[:-1]])
-    faces = np.concatenate([p[1] + o for p, o in zip(parts, offsets, strict=True)])
-    kept, faces = _merge_seams(verts, faces, seam)
-    # A vertex exactly on a voxel (TSDF == 0) is shared by several edges; merging makes the
-    # triangles around it degenerate, as skimage itself drops them within one chunk.
-    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
-                  & (faces[:, 0] != faces[:, 2])]
-    verts, cols = verts[kept], cols[kept]
+    uniq, first, faces = np.unique(keys.reshape(-1), return_index=True, return_inverse=True)
+    verts = pos.reshape(-1, 3)[first]
+    cols = colour.reshape(-1, 3)[first]
     rgba = np.concatenate([np.clip(cols * 255.0 + 0.5, 0, 255), np.full((len(cols), 1), 255)], 1)
     world = np.asarray(origin, np.float64) + verts * voxel_size
-    return trimesh.Trimesh(world, faces, vertex_colors=rgba.astype(np.uint8), process=False)
+    return trimesh.Trimesh(world, faces.reshape(-1, 3), vertex_colors=rgba.astype(np.uint8),
+                           process=False)
 
 
-def _assemble(blocks: np.ndarray, local: np.ndarray, n: int, B: int, fill: float) -> np.ndarray:
-    """Dense [n*B, n*B, n*B, ...] array from blocks [M, B^3, ...] at local block coords [M, 3]."""
-    tail = blocks.shape[2:]
-    grid = np.full((n, n, n, B, B, B) + tail, fill, blocks.dtype)
-    grid[local[:, 0], local[:, 1], local[:, 2]] = blocks.reshape((-1, B, B, B) + tail)
-    axes = (0, 3, 1, 4, 2, 5) + tuple(range(6, 6 + len(tail)))
-    return grid.transpose(axes).reshape((n * B,) * 3 + tail)
+def _dense_soup(volume: DenseTSDF):
+    tsdf = np.asarray(volume.tsdf)
+    seen = np.asarray(volume.weight) > 0
+    colour = np.asarray(volume.colour)
+    if min(tsdf.shape) < 2:
+        return None
+    X, Y, Z = (n - 1 for n in tsdf.shape)
+    config = np.zeros((X, Y, Z), np.int64)
+    ok = np.ones((X, Y, Z), bool)
+    for i, (dx, dy, dz) in enumerate(CORNERS.tolist()):
+        sl = (slice(dx, dx + X), slice(dy, dy + Y), slice(dz, dz + Z))
+        config |= (tsdf[sl] < 0).astype(np.int64) << i
+        ok &= seen[sl]
+    idx = np.flatnonzero(ok & (config != 0) & (config != 255))
+    base = np.stack(np.unravel_index(idx, (X, Y, Z)), -1)
+    g = base[:, None, :] + CORNERS
+    f = tsdf[g[..., 0], g[..., 1], g[..., 2]]
+    col = colour[g[..., 0], g[..., 1], g[..., 2]]
+    return _triangles(f, col, base, config.reshape(-1)[idx])[:3]
 
 
-def _chunks_sparse(volume: TSDFVolume, chunk_blocks: int):
-    n = int(volume.num_blocks)
-    if n == 0:
-        return
-    B = volume.block_size
-    coords = np.asarray(volume.block_coords[:n], np.int64)
-    tsdf = np.asarray(volume.tsdf[:n])
-    observed = np.asarray(volume.weight[:n]) > 0
-    colour = np.asarray(volume.colour[:n])
-    for c in np.unique(np.floor_divide(coords, chunk_blocks), axis=0):
-        # The chunk's own blocks plus the first voxel layer of the blocks just above it.
-        lo = c * chunk_blocks
-        sel = np.flatnonzero(np.all((coords >= lo) & (coords <= lo + chunk_blocks), axis=1))
-        local = coords[sel] - lo
-        b0, b1 = local.min(0), local.max(0) + 1
-        local = local - b0
-        m = int((b1 - b0).max())
-        crop = tuple(slice(0, min(int(e) * B, (chunk_blocks - int(s)) * B + 1))
-                     for s, e in zip(b0, b1 - b0, strict=True))
-        t = _assemble(tsdf[sel], local, m, B, 1.0)[crop]
-        seen = _assemble(observed[sel], local, m, B, False)[crop]
-        slot = np.zeros((m, m, m), np.int64)
-        slot[local[:, 0], local[:, 1], local[:, 2]] = sel
-
-        def colour_at(idx, slot=slot):
-            b = slot[idx[:, 0] // B, idx[:, 1] // B, idx[:, 2] // B]
-            v = idx % B
-            return colour[b, (v[:, 0] * B + v[:, 1]) * B + v[:, 2]]
-
-        yield _march(t, seen, colour_at, (lo + b0) * B)
-
-
-def extract_mesh(volume: TSDFVolume | DenseTSDF, *, chunk_blocks: int = 16) -> trimesh.Trimesh:
+def extract_mesh(volume: TSDFVolume | DenseTSDF) -> trimesh.Trimesh:
     """Zero-level mesh of the volume with vertex colours; an empty volume gives an empty mesh."""
-    if not isinstance(volume, TSDFVolume | DenseTSDF):
-        raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
-    origin = np.asarray(volume.origin, np.float64)
     if isinstance(volume, DenseTSDF):
-        colour = np.asarray(volume.colour)
-        part = _march(np.asarray(volume.tsdf), np.asarray(volume.weight) > 0,
-                      lambda i: colour[i[:, 0], i[:, 1], i[:, 2]], np.zeros(3))
-        return _to_mesh([part], origin, volume.voxel_size, None)
-    if chunk_blocks < 1:
-        raise ValueError(f"chunk_blocks: must be >= 1, got {chunk_blocks}")
-    return _to_mesh(_chunks_sparse(volume, chunk_blocks), origin, volume.voxel_size,
-                    chunk_blocks * volume.block_size)
+        soup = _dense_soup(volume)
+    elif isinstance(volume, TSDFVolume):
+        soup = mesh_blocks(volume, np.flatnonzero(np.asarray(volume.used)))[:3]
+    else:
+        raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
+    if soup is None:
+        return trimesh.Trimesh()
+    return weld(*soup, volume.origin, volume.voxel_size)
 
 
 def save_mesh(mesh: trimesh.Trimesh, path) -> Path:

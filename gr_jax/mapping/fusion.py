@@ -1,46 +1,177 @@
-"""`TSDFFusion`: the small stateful driver holding a block-sparse volume and its block map."""
+"""`TSDFFusion`: the small stateful driver: a fixed device pool, eviction, incremental meshing."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
 import trimesh
 
-from gr_jax.mapping.blocks import BlockMap, allocate
-from gr_jax.mapping.extract import extract_mesh
-from gr_jax.mapping.integration import as_frame, integrate_blocks
-from gr_jax.mapping.volume import TSDFVolume, create_volume
+from gr_jax.mapping import eviction
+from gr_jax.mapping.blocks import check_reach
+from gr_jax.mapping.extract import mesh_blocks, weld
+from gr_jax.mapping.integration import as_frame, step_donated
+from gr_jax.mapping.mc_tables import CORNERS
+from gr_jax.mapping.volume import STATS, TSDFVolume, create_volume, from_blocks
+
+EVICT = ("host", "drop", None)
+
+
+@functools.partial(jax.jit, donate_argnums=0)
+def _clean(volume: TSDFVolume) -> TSDFVolume:
+    return dataclasses.replace(volume, dirty=jnp.zeros_like(volume.dirty))
 
 
 class TSDFFusion:
     """Fuse frames with `.integrate(depth, rgb, T_wc, K)`, mesh with `.extract_mesh()`.
 
-    Keyword arguments are those of `create_volume` plus `touch_stride` (allocate blocks from
-    every n-th pixel). The pool is updated in place (donated), so `.volume` is the only live
-    handle to the map; copy it (`jax.tree.map(jnp.copy, f.volume)`) to keep a snapshot.
+    capacity_blocks: device pool slots (memory is fixed: capacity * block_size^3 * 20 bytes).
+    When fewer than `headroom` slots are free, the blocks farthest from the camera leave the
+    pool until `evict_fraction` of it is free: evict="host" keeps them in host memory (merged
+    back for meshing), "drop" discards them (counted in `.stats["evicted_dropped"]`), None never
+    evicts: blocks that find no slot are counted in `.stats["overflow_blocks"]` and warned about.
+    Other keyword arguments go to `create_volume`; touch_stride allocates blocks from every
+    n-th pixel. The pool is updated in place (donated): `.volume` is the only live handle.
     """
 
     def __init__(self, voxel_size: float = 0.02, truncation: float | None = None, *,
+                 capacity_blocks: int | None = None, evict: str | None = "host",
+                 evict_fraction: float = 0.25, headroom: int | None = None,
                  touch_stride: int = 1, **volume_kwargs) -> None:
         if touch_stride < 1:
             raise ValueError(f"touch_stride: must be >= 1, got {touch_stride}")
+        if evict not in EVICT:
+            raise ValueError(f"evict: expected one of {EVICT}, got {evict!r}")
+        if not 0 < evict_fraction <= 1:
+            raise ValueError(f"evict_fraction: must be in (0, 1], got {evict_fraction}")
+        if capacity_blocks is not None:
+            if "capacity" in volume_kwargs:
+                raise ValueError("capacity_blocks/capacity: give one of them")
+            volume_kwargs["capacity"] = capacity_blocks
         self.volume: TSDFVolume = create_volume(voxel_size, truncation, **volume_kwargs)
-        self.block_map = BlockMap()
+        check_reach(self.volume)
         self.touch_stride = int(touch_stride)
+        self.evict, self.evict_fraction = evict, float(evict_fraction)
+        C = self.volume.capacity
+        self.headroom = min(C // 2, 1024) if headroom is None else int(headroom)
+        self.store = eviction.HostStore(max_weight=self.volume.max_weight)
         self.frames = 0
+        self.evictions = 0
+        self.evicted_dropped = 0
+        self._lagged = None  # (n_free, stats) of the previous frame, copied to host async
+        self._reported = np.zeros(len(STATS), np.int64)
+        self._mesh: dict[tuple[int, int, int], tuple] = {}
+        self._pending: set[tuple[int, int, int]] = set()
 
     def integrate(self, depth, rgb, T_wc, K) -> None:
         """Fuse depth [H, W] and rgb [H, W, 3] seen from T_wc [4, 4] with K [3, 3] / Intrinsics."""
         depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
-        self.volume, slots, coords, count = allocate(self.volume, self.block_map, depth, T_wc, K,
-                                                     self.touch_stride)
-        self.volume = integrate_blocks(self.volume, depth, rgb, T_wc, K, slots, coords, count,
-                                       donate=True)
+        lagged = self._lagged
+        self.volume = step_donated(self.volume, depth, rgb, T_wc, K, stride=self.touch_stride)
+        # Scalars of the volume just made, read one frame late: no stall between frames.
+        self._lagged = (jnp.copy(self.volume.n_free), jnp.copy(self.volume.stats))
+        for a in self._lagged:
+            a.copy_to_host_async()
         self.frames += 1
+        if lagged is not None:
+            self._check(int(lagged[0]), np.asarray(lagged[1]), T_wc)
 
-    def extract_mesh(self, **kwargs) -> trimesh.Trimesh:
-        """Mesh of the fused surface (see `gr_jax.mapping.extract_mesh`)."""
-        return extract_mesh(self.volume, **kwargs)
+    def _check(self, n_free: int, stats: np.ndarray, T_wc) -> None:
+        """Report new overflow counts; evict when the pool is nearly full."""
+        new = stats - self._reported
+        if np.any(new > 0):
+            what = ", ".join(f"{STATS[i]} +{int(n)}" for i, n in enumerate(new) if n > 0)
+            warnings.warn(f"TSDFFusion: blocks not fused ({what}); see .stats", stacklevel=3)
+            self._reported = stats.astype(np.int64)
+        # n_free is one frame old: leave room for two frames of new blocks.
+        if self.evict is not None and n_free < self.headroom:
+            self.evict_farthest(T_wc)
+
+    def evict_farthest(self, T_wc, n: int | None = None) -> int:
+        """Move the n blocks farthest from camera T_wc out of the pool; returns how many."""
+        C = self.volume.capacity
+        if n is None:
+            n = int(self.volume.num_blocks) - int(C * (1 - self.evict_fraction))
+        slots = eviction.farthest(self.volume, T_wc, n)
+        if len(slots) == 0:
+            return 0
+        self.volume, coords, voxels = eviction.remove(self.volume, slots)
+        self._lagged = None
+        self.evictions += 1
+        keys = list(map(tuple, coords.tolist()))
+        if self.evict == "host":
+            self.store.add(coords, voxels)
+        else:
+            self.evicted_dropped += len(slots)
+            for k in keys:  # their surface goes too, so incremental meshing stays == full
+                self._mesh.pop(k, None)
+        self._pending.update(keys)
+        return len(slots)
+
+    def _source(self) -> tuple[TSDFVolume, dict]:
+        """(volume holding every block, key -> slot in it): the pool merged with the store."""
+        v = self.volume
+        used = np.flatnonzero(np.asarray(v.used))
+        coords = np.asarray(v.block_coords)[used]
+        if not len(self.store):
+            return v, dict(zip(map(tuple, coords.tolist()), used.tolist(), strict=True))
+        blocks = dict(self.store.blocks)
+        dev = np.asarray(v.voxels)[used]
+        for c, vox in zip(map(tuple, coords.tolist()), dev, strict=True):
+            old = blocks.get(c)
+            blocks[c] = vox if old is None else eviction.merge(old, vox, v.max_weight)
+        keys = list(blocks)
+        cap = 1 << int(np.ceil(np.log2(max(len(keys), 64))))
+        src = from_blocks(v, np.array(keys), np.stack([blocks[k] for k in keys]), cap)
+        return src, {k: i for i, k in enumerate(keys)}
+
+    def extract_mesh(self, *, full: bool = False) -> trimesh.Trimesh:
+        """Mesh of the fused surface. Remeshes only blocks changed since the last call (and
+        the blocks below them, whose cubes read them) unless full=True; same mesh either way."""
+        src, slot_of = self._source()
+        dirty = np.asarray(self.volume.dirty)
+        coords = np.asarray(self.volume.block_coords)
+        changed = set(map(tuple, coords[np.flatnonzero(dirty)].tolist())) | self._pending
+        if full:
+            self._mesh.clear()
+            todo = set(slot_of)
+        else:
+            below = {(x - dx, y - dy, z - dz) for (x, y, z) in changed
+                     for dx, dy, dz in CORNERS.tolist()}
+            todo = below & set(slot_of)
+            for k in below - todo:
+                self._mesh.pop(k, None)
+        todo = sorted(todo)
+        if todo:
+            keys, pos, col, blk = mesh_blocks(src, np.array([slot_of[k] for k in todo]))
+            for k in todo:
+                self._mesh.pop(k, None)
+            order = np.argsort(blk, kind="stable")
+            bounds = np.searchsorted(blk[order], np.arange(len(todo) + 1))
+            for i in np.flatnonzero(np.diff(bounds)):
+                sel = order[bounds[i]:bounds[i + 1]]
+                self._mesh[todo[i]] = (keys[sel], pos[sel], col[sel])
+        self.volume = _clean(self.volume)
+        self._lagged = None
+        self._pending.clear()
+        if not self._mesh:
+            return trimesh.Trimesh()
+        parts = list(self._mesh.values())
+        return weld(*(np.concatenate([p[i] for p in parts]) for i in range(3)),
+                    self.volume.origin, self.volume.voxel_size)
 
     @property
     def num_blocks(self) -> int:
-        """Blocks allocated so far."""
-        return len(self.block_map)
+        """Blocks in the device pool."""
+        return int(self.volume.num_blocks)
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Counters of what could not be fused, and of evictions."""
+        out = dict(zip(STATS, np.asarray(self.volume.stats).tolist(), strict=True))
+        return {**out, "evictions": self.evictions, "evicted_dropped": self.evicted_dropped,
+                "host_blocks": len(self.store), "device_blocks": self.num_blocks}

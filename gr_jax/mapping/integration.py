@@ -14,11 +14,12 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from gr_jax._checks import check_same, check_trailing
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses import invert
-from gr_jax.mapping.blocks import BlockMap, allocate
+from gr_jax.mapping.blocks import allocate, check_reach
 from gr_jax.mapping.volume import DenseTSDF, TSDFVolume
 
 EPS_Z = 1e-6
@@ -36,19 +37,26 @@ def _frame_table(depth, rgb, depth_min: float, depth_max: float) -> jax.Array:
     return jnp.concatenate([rows, jnp.zeros((1, 4), rows.dtype)])
 
 
-def _project(g, origin, voxel_size: float, T_wc, K, shape):
-    """(pix [...] int32 nearest pixel or H*W when unseen, z [...]) of voxel indices g [..., 3]."""
-    H, W = shape
+def _camera_xyz(g, origin, voxel_size: float, T_wc, rows=(0, 1, 2)):
+    """Camera coordinates (one [...] array per row) of voxel indices g = (gx, gy, gz) [...]."""
     T_cw = invert(T_wc)
     R, t = T_cw[:3, :3], T_cw[:3, 3]
     A = R * voxel_size
     c = R @ jnp.asarray(origin, jnp.float32) + t
-    p = g[..., 0:1] * A[:, 0] + g[..., 1:2] * A[:, 1] + g[..., 2:3] * A[:, 2] + c
-    z = p[..., 2]
+    return [A[r, 0] * g[0] + A[r, 1] * g[1] + A[r, 2] * g[2] + c[r] for r in rows]
+
+
+def _project(g, origin, voxel_size: float, T_wc, K, shape):
+    """(pix [...] int32 nearest pixel or H*W when unseen, z [...]) of voxel indices g.
+
+    g = (gx, gy, gz), each [...] float32: one array per axis keeps the arithmetic vectorised.
+    """
+    H, W = shape
+    x, y, z = _camera_xyz(g, origin, voxel_size, T_wc)
     in_front = z > EPS_Z
     z_safe = jnp.where(in_front, z, 1.0)
-    u = jnp.floor(K[0, 0] * p[..., 0] / z_safe + K[0, 2] + 0.5)
-    v = jnp.floor(K[1, 1] * p[..., 1] / z_safe + K[1, 2] + 0.5)
+    u = jnp.floor(K[0, 0] * x / z_safe + K[0, 2] + 0.5)
+    v = jnp.floor(K[1, 1] * y / z_safe + K[1, 2] + 0.5)
     inside = in_front & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
     pix = jnp.where(inside, v.astype(jnp.int32) * W + u.astype(jnp.int32), H * W)
     return pix, z
@@ -74,7 +82,7 @@ def _update(tsdf, weight, colour, table, pix, z, truncation: float, max_weight: 
 @functools.partial(jax.jit, static_argnames=("origin", "voxel_size", "depth_min", "depth_max"))
 def _project_dense(depth, rgb, T_wc, K, dims_like, *, origin, voxel_size, depth_min, depth_max):
     axes = [jnp.arange(n, dtype=jnp.float32) for n in dims_like.shape]
-    g = jnp.stack(jnp.meshgrid(*axes, indexing="ij"), -1)
+    g = jnp.meshgrid(*axes, indexing="ij")
     pix, z = _project(g, origin, voxel_size, T_wc, K, depth.shape)
     return _frame_table(depth, rgb, depth_min, depth_max), pix, z
 
@@ -93,42 +101,86 @@ def _local_offsets(block_size: int) -> np.ndarray:
     return g.reshape(-1, 3)
 
 
-@functools.partial(jax.jit, static_argnames=("origin", "voxel_size", "block_size", "depth_min",
-                                             "depth_max"))
-def _project_blocks(depth, rgb, T_wc, K, coords, *, origin, voxel_size, block_size, depth_min,
-                    depth_max):
-    g = coords.astype(jnp.float32)[:, None, :] * block_size + _local_offsets(block_size)
-    pix, z = _project(g, origin, voxel_size, T_wc, K, depth.shape)
-    return _frame_table(depth, rgb, depth_min, depth_max), pix, z
+_CHUNK = 128  # blocks per update iteration (64k voxels)
 
 
-def _fuse_blocks_impl(volume: TSDFVolume, table, pix, z, slots, coords, count) -> TSDFVolume:
-    take = lambda a: a.at[slots].get(mode="fill", fill_value=0)
-    tsdf, weight, colour = _update(take(volume.tsdf), take(volume.weight), take(volume.colour),
-                                   table, pix, z, volume.truncation, volume.max_weight)
-    put = lambda a, x: a.at[slots].set(x, mode="drop")
-    return dataclasses.replace(
-        volume, tsdf=put(volume.tsdf, tsdf), weight=put(volume.weight, weight),
-        colour=put(volume.colour, colour), block_coords=put(volume.block_coords, coords),
-        num_blocks=jnp.maximum(volume.num_blocks, count))
+def _materialise(pred, f, *args):
+    """f(*args), computed once into buffers: XLA does not fuse across a conditional.
 
-
-_fuse_blocks = jax.jit(_fuse_blocks_impl)
-_fuse_blocks_donated = jax.jit(_fuse_blocks_impl, donate_argnums=0)
-
-
-def integrate_blocks(volume: TSDFVolume, depth, rgb, T_wc, K, slots, coords, count, *,
-                     donate: bool = False) -> TSDFVolume:
-    """Update the blocks slots [P] (pad = capacity, dropped) at coords [P, 3] from one frame.
-
-    count: blocks in use after allocation. Two jitted kernels; with donate=True the pool is
-    updated in place and the input volume is consumed.
+    Fused into their consumers, the projection and the frame gathers were recomputed for each
+    of the five channels (and once per consumer), ~4x the work. pred must be true at run time;
+    it is a traced value so that XLA cannot fold the conditional away.
     """
-    table, pix, z = _project_blocks(depth, rgb, T_wc, K, coords, origin=volume.origin,
-                                    voxel_size=volume.voxel_size, block_size=volume.block_size,
-                                    depth_min=volume.depth_min, depth_max=volume.depth_max)
-    fuse = _fuse_blocks_donated if donate else _fuse_blocks
-    return fuse(volume, table, pix, z, slots, coords, count)
+    out = jax.eval_shape(f, *args)
+    zeros = lambda *_: jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), out)
+    return lax.cond(pred, f, zeros, *args)
+
+
+def update_blocks(volume: TSDFVolume, depth, rgb, T_wc, K, slots, coords, count) -> jax.Array:
+    """voxels after fusing the frame into blocks slots [P] at coords [P, 3] (first count).
+
+    A loop over chunks of the touched blocks, each gathered, updated and written back in place,
+    so the work follows the blocks touched, not the padded P.
+    """
+    table = _frame_table(depth, rgb, volume.depth_min, volume.depth_max)
+    channels = [table[:, k] for k in range(4)]
+    C, P = volume.capacity, slots.shape[0]
+    pad = -P % _CHUNK
+    slots = jnp.concatenate([slots, jnp.full(pad, C, jnp.int32)])
+    coords = jnp.concatenate([coords, jnp.zeros((pad, 3), jnp.int32)])
+    offsets = _local_offsets(volume.block_size)
+
+    def body(i, voxels):
+        s = lax.dynamic_slice_in_dim(slots, i * _CHUNK, _CHUNK)
+        c = lax.dynamic_slice_in_dim(coords, i * _CHUNK, _CHUNK) * volume.block_size
+        g = [c[:, k:k + 1].astype(jnp.float32) + offsets[:, k] for k in range(3)]
+        live = s[0] >= 0  # always true; opaque to XLA
+        pix = _materialise(live, lambda g: _project(g, volume.origin, volume.voxel_size, T_wc,
+                                                    K, depth.shape)[0], g)
+        obs = _materialise(live, lambda p: [ch.at[p].get(mode="promise_in_bounds")
+                                            for ch in channels], pix)
+        z = _camera_xyz(g, volume.origin, volume.voxel_size, T_wc, rows=(2,))[0]
+        obs = _materialise(live, lambda o, z: _observations(o, z, volume.truncation), obs, z)
+        return voxels.at[s].set(_running_average(voxels[s], obs, volume.max_weight))
+
+    n = (count + _CHUNK - 1) // _CHUNK
+    return lax.fori_loop(0, n, body, volume.voxels)
+
+
+def _observations(obs, z, truncation: float) -> jax.Array:
+    """[Q, 5, V] per-voxel observation (tsdf, 1 if it updates else 0, r, g, b).
+
+    obs: (depth, r, g, b) [Q, V] each at the voxels' pixels; z [Q, V] voxel camera depth.
+    """
+    sdf = obs[0] - z
+    upd = (obs[0] > 0) & (sdf >= -truncation)
+    return jnp.stack([jnp.minimum(sdf / truncation, 1.0), upd.astype(jnp.float32), *obs[1:]], 1)
+
+
+def _running_average(old, obs, max_weight: float) -> jax.Array:
+    """Blocks old [Q, 5, V] updated by observations obs [Q, 5, V] (see _observations).
+
+    The same arithmetic as `_update`: (value * w + obs) / (w + 1) and min(w + 1, max_weight)
+    where the voxel updates, unchanged elsewhere; as one expression over the five channels so
+    XLA emits one vectorised loop (per-channel expressions stacked were ~4x slower).
+    """
+    w = old[:, 1:2]
+    hit = obs[:, 1:2]
+    w1 = w + hit
+    weight = (jnp.arange(old.shape[1]) == 1)[None, :, None]
+    return jnp.where(weight, jnp.minimum(w1, max_weight),
+                     jnp.where(hit > 0, (old * w + obs) / w1, old))
+
+
+def integrate_step(volume: TSDFVolume, depth, rgb, T_wc, K, stride: int = 1) -> TSDFVolume:
+    """One frame into a block-sparse volume: allocation, lookup and voxel update (jittable)."""
+    volume, slots, coords, count = allocate(volume, depth, T_wc, K, stride)
+    voxels = update_blocks(volume, depth, rgb, T_wc, K, slots, coords, count)
+    return dataclasses.replace(volume, voxels=voxels)
+
+
+step = jax.jit(integrate_step, static_argnames=("stride",))
+step_donated = jax.jit(integrate_step, static_argnames=("stride",), donate_argnums=0)
 
 
 def check_frame(depth, rgb, T_wc, K) -> tuple[int, int]:
@@ -166,9 +218,9 @@ def integrate(volume: TSDFVolume | DenseTSDF, depth, rgb, T_wc, K) -> TSDFVolume
     """Fuse depth [H, W] + rgb [H, W, 3] seen from T_wc [4, 4] with K [3, 3] -> new volume.
 
     K may be an Intrinsics. Pure: the input volume is left intact. Dense volumes take the
-    jitted projection and update of every voxel; block-sparse volumes first allocate the touched
-    blocks on the host (rebuilding the block map from the volume), then update those blocks.
-    `TSDFFusion` keeps the map between frames and updates the pool in place.
+    jitted projection and update of every voxel; block-sparse volumes one jitted step that
+    allocates the touched blocks on device and updates them. `TSDFFusion` updates the pool in
+    place and handles a full pool.
     """
     depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
     if isinstance(volume, DenseTSDF):
@@ -178,6 +230,5 @@ def integrate(volume: TSDFVolume | DenseTSDF, depth, rgb, T_wc, K) -> TSDFVolume
         return _fuse_dense(volume, table, pix, z)
     if not isinstance(volume, TSDFVolume):
         raise ValueError(f"volume: expected TSDFVolume or DenseTSDF, got {type(volume).__name__}")
-    block_map = BlockMap.from_volume(volume)
-    volume, slots, coords, count = allocate(volume, block_map, depth, T_wc, K)
-    return integrate_blocks(volume, depth, rgb, T_wc, K, slots, coords, count)
+    check_reach(volume)
+    return step(volume, depth, rgb, T_wc, K, stride=1)

@@ -2,11 +2,11 @@
 
 Voxel (i, j, k) (integer, global) has its centre at `origin + (i, j, k) * voxel_size`. The
 block-sparse volume stores fixed-size blocks of `block_size^3` voxels in a pool of `capacity`
-slots on device; block b covers global voxels `b * block_size + [0, block_size)`. Which slot
-holds which block is the host-side `BlockMap` (blocks.py); on device each slot carries its
-block coordinate and `num_blocks` counts the slots in use (slots `[0, num_blocks)`).
-TSDF values are truncated signed distances divided by `truncation`, in [-1, 1], positive in
-front of the surface; weight 0 marks a voxel never observed.
+slots on device; block b covers global voxels `b * block_size + [0, block_size)`. Everything
+that says which slot holds which block lives on device too (a hash table from block coordinate
+to slot, a stack of free slots), so a frame is fused by one jitted step without a host round
+trip. TSDF values are truncated signed distances divided by `truncation`, in [-1, 1], positive
+in front of the surface; weight 0 marks a voxel never observed.
 """
 
 from __future__ import annotations
@@ -21,23 +21,33 @@ Bounds = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 _static = dict(static=True)
 
+# Counters in TSDFVolume.stats: what a frame could not do, so that it is reported, never silent.
+STATS = ("overflow_blocks", "frame_overflow_blocks", "lost_touches", "hash_failures")
+CHANNELS = 5  # tsdf, weight, r, g, b
+
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class TSDFVolume:
-    """Block-sparse TSDF: a pool of blocks, each `block_size^3` voxels flattened x-major.
+    """Block-sparse TSDF: a fixed pool of blocks, each `block_size^3` voxels flattened x-major.
 
-    tsdf, weight: [C, B^3]; colour: [C, B^3, 3] in [0, 1]; block_coords: [C, 3] int32;
-    num_blocks: [] int32. Static: origin (x, y, z), voxel_size, truncation (metres),
-    max_weight, depth_min/depth_max (metres), block_size, bounds (None = unbounded, else world
-    (min, max)). Static origin keeps the host-side allocation free of device round trips.
+    voxels: [C + 1, 5, B^3] float32 channels (tsdf, weight, r, g, b) per slot; row C is scratch
+    that padded work writes to. block_coords: [C, 3] int32; used, dirty: [C] bool (dirty =
+    changed since the last extraction); table: [T] int32 hash table (hashing.py); free: [C]
+    int32 stack of free slots, its top at n_free - 1; stats: [len(STATS)] int32 counters.
+    Static: origin (x, y, z), voxel_size, truncation (metres), max_weight, depth_min/depth_max
+    (metres), block_size, frame_blocks (most blocks one frame may touch), bounds (None =
+    unbounded, else world (min, max)).
     """
 
-    tsdf: jax.Array
-    weight: jax.Array
-    colour: jax.Array
+    voxels: jax.Array
     block_coords: jax.Array
-    num_blocks: jax.Array
+    used: jax.Array
+    dirty: jax.Array
+    table: jax.Array
+    free: jax.Array
+    n_free: jax.Array
+    stats: jax.Array
     origin: tuple[float, float, float] = dataclasses.field(metadata=_static)
     voxel_size: float = dataclasses.field(metadata=_static)
     truncation: float = dataclasses.field(metadata=_static)
@@ -45,12 +55,33 @@ class TSDFVolume:
     depth_min: float = dataclasses.field(metadata=_static)
     depth_max: float = dataclasses.field(metadata=_static)
     block_size: int = dataclasses.field(metadata=_static)
+    frame_blocks: int = dataclasses.field(metadata=_static)
     bounds: Bounds | None = dataclasses.field(default=None, metadata=_static)
 
     @property
     def capacity(self) -> int:
         """Number of block slots in the pool."""
-        return int(self.tsdf.shape[0])
+        return int(self.block_coords.shape[0])
+
+    @property
+    def num_blocks(self) -> jax.Array:
+        """[] int32 slots in use."""
+        return self.capacity - self.n_free
+
+    @property
+    def tsdf(self) -> jax.Array:
+        """[C, B^3] truncated SDF / truncation."""
+        return self.voxels[:-1, 0]
+
+    @property
+    def weight(self) -> jax.Array:
+        """[C, B^3] fusion weight (0 = never observed)."""
+        return self.voxels[:-1, 1]
+
+    @property
+    def colour(self) -> jax.Array:
+        """[C, B^3, 3] mean colour."""
+        return jnp.moveaxis(self.voxels[:-1, 2:], 1, 2)
 
 
 @jax.tree_util.register_dataclass
@@ -97,37 +128,44 @@ def _check_bounds(bounds) -> Bounds:
     return lo, hi
 
 
+def table_size(capacity: int) -> int:
+    """Hash table positions for a pool of `capacity` slots: a power of two >= 4 * capacity.
+
+    At a load of 1/4 a key is almost never more than a few probes from its hash.
+    """
+    return 1 << max(4, int(np.ceil(np.log2(4 * capacity))))
+
+
 def create_volume(voxel_size: float = 0.02, truncation: float | None = None, *,
-                  capacity: int = 4096, block_size: int = 8, max_weight: float = 64.0,
+                  capacity: int = 16384, block_size: int = 8, max_weight: float = 64.0,
                   depth_min: float = 0.1, depth_max: float = 10.0, origin=(0.0, 0.0, 0.0),
-                  bounds=None) -> TSDFVolume:
-    """Empty block-sparse volume; truncation defaults to 3 voxels; bounds optional (min, max)."""
+                  bounds=None, frame_blocks: int = 4096) -> TSDFVolume:
+    """Empty block-sparse volume; truncation defaults to 3 voxels; bounds optional (min, max).
+
+    capacity: block slots on device (fixed: memory is capacity * block_size^3 * 20 bytes);
+    frame_blocks: the most blocks one frame may touch (more are counted, not fused).
+    """
     trunc = _check_params(voxel_size, truncation, max_weight, depth_min, depth_max)
-    if capacity < 1 or block_size < 2:
-        raise ValueError(f"capacity/block_size: need >= 1 / >= 2, got {capacity}, {block_size}")
+    if capacity < 1 or block_size < 2 or frame_blocks < 1:
+        raise ValueError("capacity/block_size/frame_blocks: need >= 1 / >= 2 / >= 1, got "
+                         f"{capacity}, {block_size}, {frame_blocks}")
     nv = block_size**3
+    voxels = jnp.zeros((capacity + 1, CHANNELS, nv), jnp.float32).at[:, 0].set(1.0)
     return TSDFVolume(
-        tsdf=jnp.ones((capacity, nv), jnp.float32),
-        weight=jnp.zeros((capacity, nv), jnp.float32),
-        colour=jnp.zeros((capacity, nv, 3), jnp.float32),
+        voxels=voxels,
         block_coords=jnp.zeros((capacity, 3), jnp.int32),
-        num_blocks=jnp.zeros((), jnp.int32),
+        used=jnp.zeros(capacity, bool),
+        dirty=jnp.zeros(capacity, bool),
+        table=jnp.full(table_size(capacity), -1, jnp.int32),
+        free=jnp.arange(capacity - 1, -1, -1, dtype=jnp.int32),
+        n_free=jnp.asarray(capacity, jnp.int32),
+        stats=jnp.zeros(len(STATS), jnp.int32),
         origin=_as_origin(origin),
         voxel_size=float(voxel_size), truncation=trunc, max_weight=float(max_weight),
         depth_min=float(depth_min), depth_max=float(depth_max), block_size=int(block_size),
+        frame_blocks=int(frame_blocks),
         bounds=None if bounds is None else _check_bounds(bounds),
     )
-
-
-def grow(volume: TSDFVolume, capacity: int) -> TSDFVolume:
-    """The same volume with a pool of `capacity` >= current slots (new slots empty)."""
-    extra = capacity - volume.capacity
-    if extra < 0:
-        raise ValueError(f"capacity: {capacity} is below the current {volume.capacity}")
-    pad = lambda a, fill: jnp.concatenate([a, jnp.full((extra,) + a.shape[1:], fill, a.dtype)])
-    return dataclasses.replace(
-        volume, tsdf=pad(volume.tsdf, 1.0), weight=pad(volume.weight, 0.0),
-        colour=pad(volume.colour, 0.0), block_coords=pad(volume.block_coords, 0))
 
 
 def create_dense(bounds, voxel_size: float = 0.02, truncation: float | None = None, *,
@@ -163,3 +201,27 @@ def bounds_from_frames(depths, T_wcs, K, *, depth_max: float = 10.0, margin: flo
         pts.append(pc @ T[:3, :3].T + T[:3, 3])
     pts = np.concatenate(pts)
     return tuple(pts.min(0) - margin), tuple(pts.max(0) + margin)
+
+
+def from_blocks(like: TSDFVolume, coords, voxels, capacity: int | None = None) -> TSDFVolume:
+    """A volume with `like`'s settings holding blocks coords [M, 3] with voxels [M, 5, B^3]."""
+    from gr_jax.mapping import hashing
+
+    coords = np.asarray(coords, np.int32).reshape(-1, 3)
+    M = len(coords)
+    C = max(M, 1) if capacity is None else int(capacity)
+    if M > C:
+        raise ValueError(f"capacity: {C} slots cannot hold {M} blocks")
+    empty = create_volume(like.voxel_size, like.truncation, capacity=C,
+                          block_size=like.block_size, max_weight=like.max_weight,
+                          depth_min=like.depth_min, depth_max=like.depth_max, origin=like.origin,
+                          bounds=like.bounds, frame_blocks=like.frame_blocks)
+    block_coords = empty.block_coords.at[:M].set(jnp.asarray(coords))
+    used = jnp.arange(C) < M
+    table, _ = hashing.build(block_coords, used, empty.table.shape[0])
+    return dataclasses.replace(
+        empty, voxels=empty.voxels.at[:M].set(jnp.asarray(voxels, jnp.float32)),
+        block_coords=block_coords, used=used, dirty=used, table=table,
+        free=jnp.concatenate([jnp.arange(C - 1, M - 1, -1, dtype=jnp.int32),
+                              jnp.zeros(M, jnp.int32)]),
+        n_free=jnp.asarray(C - M, jnp.int32))

@@ -1,4 +1,4 @@
-"""Mesh extraction: analytic sphere, chunk seams, unobserved voxels, colours, empties, export."""
+"""Mesh extraction: analytic sphere, block seams, unobserved voxels, colours, empties, export."""
 
 import dataclasses
 
@@ -8,6 +8,8 @@ import pytest
 import trimesh
 
 from gr_jax.mapping import DenseTSDF, create_dense, create_volume, extract_mesh, save_mesh
+from gr_jax.mapping.mc_tables import triangle_table
+from gr_jax.mapping.volume import from_blocks
 
 VS = 0.05
 N = 32  # voxels per axis; four 8^3 blocks
@@ -39,11 +41,10 @@ def as_blocks(dense: DenseTSDF, B=8):
         a = a.reshape((nb, nb, nb, B**3) + tail)
         return jnp.asarray(a[coords[:, 0], coords[:, 1], coords[:, 2]])
 
-    vol = create_volume(VS, dense.truncation, capacity=len(coords), block_size=B)
-    return dataclasses.replace(vol, tsdf=blocks(dense.tsdf), weight=blocks(dense.weight),
-                               colour=blocks(dense.colour),
-                               block_coords=jnp.asarray(coords, jnp.int32),
-                               num_blocks=jnp.asarray(len(coords), jnp.int32))
+    vox = jnp.stack([blocks(dense.tsdf), blocks(dense.weight),
+                     *[blocks(dense.colour[..., k]) for k in range(3)]], 1)
+    like = create_volume(VS, dense.truncation, capacity=1, block_size=B)
+    return from_blocks(like, coords, vox, capacity=len(coords) + 3)
 
 
 def test_sphere_is_watertight_and_accurate():
@@ -56,15 +57,29 @@ def test_sphere_is_watertight_and_accurate():
     assert np.mean(np.sum(n * (mesh.vertices - [0.8, 0.75, 0.8]), 1) > 0) > 0.99
 
 
-@pytest.mark.parametrize("chunk_blocks", [1, 2, 16])
-def test_block_sparse_chunks_have_no_cracks(chunk_blocks):
+def test_block_sparse_has_no_cracks_and_equals_dense():
     dense = sphere_grid()
     ref = extract_mesh(dense)
-    mesh = extract_mesh(as_blocks(dense), chunk_blocks=chunk_blocks)
+    mesh = extract_mesh(as_blocks(dense))
     assert mesh.is_watertight
     assert len(mesh.faces) == len(ref.faces) and len(mesh.vertices) == len(ref.vertices)
-    np.testing.assert_allclose(np.sort(mesh.vertices, axis=0), np.sort(ref.vertices, axis=0),
-                               atol=1e-6)
+    # Same lattice edges, same float64 arithmetic: the same vertices.
+    np.testing.assert_array_equal(np.sort(mesh.vertices, axis=0), np.sort(ref.vertices, axis=0))
+
+
+def test_table_meshes_every_configuration_watertight():
+    """A lone cube of each configuration, closed by an outside layer, gives a closed surface."""
+    table, count = triangle_table()
+    assert count[0] == count[255] == 0 and np.all(count[1:255] > 0)
+    for config in range(1, 255):
+        vol = create_dense(((0, 0, 0), (3 * VS, 3 * VS, 3 * VS)), VS)
+        t = np.ones((4, 4, 4), np.float32)
+        for i in range(8):
+            if config >> i & 1:
+                t[1 + (i & 1), 1 + (i >> 1 & 1), 1 + (i >> 2 & 1)] = -0.5
+        vol = dataclasses.replace(vol, tsdf=jnp.asarray(t), weight=jnp.ones((4, 4, 4)))
+        mesh = extract_mesh(vol)
+        assert mesh.is_watertight, config
 
 
 def test_unobserved_voxels_make_no_faces():
@@ -103,7 +118,5 @@ def test_save_mesh_round_trip(tmp_path, suffix):
 def test_bad_arguments_raise(tmp_path):
     with pytest.raises(ValueError, match="path"):
         save_mesh(trimesh.Trimesh(), tmp_path / "m.stl")
-    with pytest.raises(ValueError, match="chunk_blocks"):
-        extract_mesh(create_volume(VS, capacity=8), chunk_blocks=0)
     with pytest.raises(ValueError, match="volume"):
         extract_mesh(np.zeros((4, 4, 4)))

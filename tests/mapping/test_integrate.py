@@ -15,10 +15,8 @@ from gr_jax.mapping import (
     create_volume,
     extract_mesh,
     integrate,
-    touched_blocks,
 )
-from gr_jax.mapping.blocks import BlockMap, bucket, pack
-from gr_jax.mapping.volume import grow
+from gr_jax.mapping import blocks as bl
 
 VS = 0.05
 ORIGIN = (-0.4, -0.4, -0.4)
@@ -114,13 +112,13 @@ def test_out_of_volume_depth_is_ignored():
 
 def _sparse_as_dense(sparse, dims):
     """(global voxel indices [M, 3], tsdf [M], weight [M], colour [M, 3]) of allocated voxels."""
-    n = int(sparse.num_blocks)
+    used = np.flatnonzero(np.asarray(sparse.used))
     B = sparse.block_size
     r = np.arange(B)
     local = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
-    g = (np.asarray(sparse.block_coords[:n])[:, None] * B + local).reshape(-1, 3)
+    g = (np.asarray(sparse.block_coords)[used][:, None] * B + local).reshape(-1, 3)
     ok = np.all((g >= 0) & (g < dims), axis=1)
-    take = lambda a, k: np.asarray(a[:n]).reshape((-1,) + k)[ok]
+    take = lambda a, k: np.asarray(a)[used].reshape((-1,) + k)[ok]
     return g[ok], take(sparse.tsdf, ()), take(sparse.weight, ()), take(sparse.colour, (3,))
 
 
@@ -168,17 +166,21 @@ def test_functional_integrate_leaves_input_intact(box_clip):
     assert int(out.num_blocks) > 0
 
 
-def test_pool_grows_and_keeps_content(box_clip):
+def test_full_pool_counts_what_it_could_not_fuse(box_clip):
     d, c, T, K = box_clip["depths"][0], box_clip["rgbs"][0], box_clip["poses"][0], box_clip["K"]
     big = integrate(create_volume(VS, origin=ORIGIN, capacity=1024), d, c, T, K)
     small = integrate(create_volume(VS, origin=ORIGIN, capacity=8), d, c, T, K)
     n = int(big.num_blocks)
-    assert small.capacity >= n > 8 and int(small.num_blocks) == n
-    for a in ("tsdf", "weight", "colour", "block_coords"):
-        np.testing.assert_array_equal(np.asarray(getattr(small, a))[:n],
-                                      np.asarray(getattr(big, a))[:n])
-    grown = grow(big, 2048)
-    assert grown.capacity == 2048 and float(grown.weight[1024:].max()) == 0
+    assert n > 8 and int(small.num_blocks) == 8
+    assert small.stats.tolist() == [n - 8, 0, 0, 0] and big.stats.tolist() == [0, 0, 0, 0]
+    # the eight blocks it kept were fused as in the big pool
+    for slot in range(8):
+        other = int(np.flatnonzero(np.all(np.asarray(big.block_coords) ==
+                                          np.asarray(small.block_coords)[slot], 1))[0])
+        np.testing.assert_allclose(np.asarray(small.voxels[slot]), np.asarray(big.voxels[other]),
+                                   rtol=1e-6, atol=1e-7)
+    few = integrate(create_volume(VS, origin=ORIGIN, capacity=1024, frame_blocks=16), d, c, T, K)
+    assert int(few.num_blocks) == 16 and int(few.stats[1]) == n - 16
 
 
 def test_fusion_driver_matches_functional(box_clip):
@@ -189,10 +191,14 @@ def test_fusion_driver_matches_functional(box_clip):
                        strict=True):
         vol = integrate(vol, d, c, T, K)
         fusion.integrate(d, c, T, K)
-    assert fusion.num_blocks == int(vol.num_blocks) == int(fusion.volume.num_blocks)
+    assert fusion.num_blocks == int(vol.num_blocks) > 0
     snap = jax.tree.map(jnp.copy, fusion.volume)
-    for a in ("tsdf", "weight", "colour", "block_coords"):
+    for a in ("block_coords", "used", "table", "free", "n_free", "weight"):
         np.testing.assert_array_equal(np.asarray(getattr(snap, a)), np.asarray(getattr(vol, a)))
+    # Separately compiled (donated or not): equal up to float32 rounding.
+    for a in ("tsdf", "colour"):
+        np.testing.assert_allclose(np.asarray(getattr(snap, a)), np.asarray(getattr(vol, a)),
+                                   rtol=1e-6, atol=1e-7)
 
 
 def test_uint8_rgb_is_scaled():
@@ -232,25 +238,36 @@ def test_bad_volume_parameters_raise(kwargs):
         create_volume(**{"voxel_size": 0.05, **kwargs})
 
 
+def _touched(vol, d, T, K, stride=1):
+    """Set of block coordinates a frame allocates."""
+    out, *_ = jax.jit(bl.allocate, static_argnames="stride")(
+        vol, jnp.asarray(d), jnp.asarray(T, jnp.float32), jnp.asarray(K, jnp.float32), stride)
+    return {tuple(c) for c in np.asarray(out.block_coords)[np.asarray(out.used)].tolist()}
+
+
+def test_touched_blocks_match_a_host_reference(box_clip):
+    d, T, K = box_clip["depths"][0], box_clip["poses"][0], box_clip["K"]
+    vol = create_volume(VS, origin=ORIGIN, capacity=1024)
+    # Host reference: the same ray samples, deduplicated by np.unique.
+    keys = np.asarray(jax.jit(lambda d, T: bl.sample_keys(
+        vol, d, T, jnp.asarray(K, jnp.float32),
+        bl.camera_block(T, vol.origin, vol.voxel_size, vol.block_size), 1))(
+            jnp.asarray(d), jnp.asarray(T, jnp.float32)))
+    cam = np.asarray(bl.camera_block(jnp.asarray(T, jnp.float32), vol.origin, VS, 8))
+    keys = np.unique(keys[keys >= 0])
+    ref = {tuple(c) for c in (np.stack([keys >> 20, keys >> 10 & 1023, keys & 1023], -1)
+                              - 512 + cam).tolist()}
+    assert len(ref) > 50 and _touched(vol, d, T, K) == ref
+
+
 def test_touch_stride_allocates_a_subset(box_clip):
     d, T, K = box_clip["depths"][0], box_clip["poses"][0], box_clip["K"]
-    vol = create_volume(VS, origin=ORIGIN, capacity=8)
-    full = {tuple(c) for c in touched_blocks(vol, d, T, K)}
-    half = {tuple(c) for c in touched_blocks(vol, d, T, K, stride=2)}
+    vol = create_volume(VS, origin=ORIGIN, capacity=1024)
+    full = _touched(vol, d, T, K)
+    half = _touched(vol, d, T, K, stride=2)
     assert half <= full and len(half) >= 0.9 * len(full) > 50
     with pytest.raises(ValueError, match="depth_max"):
-        touched_blocks(create_volume(0.001, block_size=4, depth_max=10.0), d, T, K)
-
-
-def test_block_map_and_buckets():
-    bm = BlockMap()
-    c = np.array([[0, 0, 0], [-1, 2, 3], [0, 0, 0]])
-    assert list(bm.assign(c)) == [0, 1, 0] and len(bm) == 2
-    assert list(bm.assign(np.array([[5, -5, 5], [-1, 2, 3]]))) == [2, 1]
-    assert len(set(pack(np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0]])))) == 4
-    sizes = [bucket(n) for n in range(1, 5000, 7)]
-    assert all(s >= n for s, n in zip(sizes, range(1, 5000, 7), strict=True))
-    assert len(set(sizes)) < 20 and all(s % 16 == 0 for s in sizes)
+        TSDFFusion(0.001, block_size=4, depth_max=10.0)
 
 
 def test_bounds_from_frames(box_clip):

@@ -1,0 +1,68 @@
+"""Block hash table on device: block coordinate -> pool slot, looked up and filled in jitted code.
+
+Open addressing with linear probing over a power-of-two table of slot ids (-1 = empty). A key
+lives within `PROBES` positions of its hash, so a lookup reads all of them at once (no loop).
+Insertion places every pending key in rounds: each round, keys whose probe position is empty
+bid for it with a scatter-min of their index; the winner takes the position, the rest move on
+one probe. There are no deletions: eviction rebuilds the table from the slots still in use.
+Keys that find no place within `PROBES` positions (a table far above half full) are reported.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+PROBES = 16
+_PRIMES = (73856093, 19349663, 83492791)  # Teschner et al. 2003, spatial hashing
+_INT_MAX = jnp.iinfo(jnp.int32).max
+
+
+def hash_coords(coords: jax.Array, size: int) -> jax.Array:
+    """[...] int32 table position of block coordinates [..., 3] int32 (size a power of two)."""
+    c = coords.astype(jnp.uint32)
+    h = (c[..., 0] * jnp.uint32(_PRIMES[0])) ^ (c[..., 1] * jnp.uint32(_PRIMES[1])) \
+        ^ (c[..., 2] * jnp.uint32(_PRIMES[2]))
+    # Fold the high bits in: the primes' products differ most there.
+    h = h ^ (h >> 15)
+    return (h & jnp.uint32(size - 1)).astype(jnp.int32)
+
+
+def lookup(table: jax.Array, block_coords: jax.Array, coords: jax.Array,
+           valid: jax.Array) -> jax.Array:
+    """Slots [N] int32 of coords [N, 3] (-1 = absent or not valid [N])."""
+    size = table.shape[0]
+    pos = (hash_coords(coords, size)[:, None] + jnp.arange(PROBES)) & (size - 1)
+    slot = table[pos]
+    held = block_coords[jnp.maximum(slot, 0)]
+    match = (slot >= 0) & jnp.all(held == coords[:, None, :], -1) & valid[:, None]
+    return jnp.max(jnp.where(match, slot, -1), axis=1)
+
+
+def insert(table: jax.Array, coords: jax.Array, slots: jax.Array,
+           pending: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(table, placed [N] bool) after inserting coords [N, 3] -> slots [N] where pending [N].
+
+    The pending keys must be distinct and absent from the table.
+    """
+    size = table.shape[0]
+    n = coords.shape[0]
+    base = hash_coords(coords, size)
+    ids = jnp.arange(n, dtype=jnp.int32)
+    placed = jnp.zeros(n, bool)
+    for r in range(PROBES):
+        pos = (base + r) & (size - 1)
+        bid = pending & ~placed & (table[pos] < 0)
+        won = jnp.full(size, _INT_MAX, jnp.int32).at[jnp.where(bid, pos, size)].min(
+            ids, mode="drop")
+        win = bid & (won[pos] == ids)
+        table = table.at[jnp.where(win, pos, size)].set(slots, mode="drop")
+        placed = placed | win
+    return table, placed
+
+
+def build(block_coords: jax.Array, used: jax.Array, size: int) -> tuple[jax.Array, jax.Array]:
+    """(table [size], placed [C]) holding every used slot of block_coords [C, 3]."""
+    table = jnp.full(size, -1, jnp.int32)
+    slots = jnp.arange(block_coords.shape[0], dtype=jnp.int32)
+    return insert(table, block_coords, slots, used)
