@@ -62,6 +62,10 @@ class TSDFConfig:
     frame_stride: int = 1  # fuse every n-th frame
     depth_max: float = 6.0
     tau: float = 0.05  # F-score threshold (m)
+    # Which depth is fused: "online", each frame's refined depth as it was saved (Alg. 1), or
+    # "final", every frame re-predicted by the model at the end of the sequence, so frames seen
+    # before refinement had fixed the scale do not leave surfaces later ones cannot carve away.
+    depth: str = "online"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,9 +94,11 @@ def _check_loss_terms(weights: tuple[tuple[str, float], ...]) -> None:
         raise ValueError(f"unknown terms {unknown}; registered: {', '.join(sorted(LOSSES))}")
 
 
-def _check_reduce(value: str) -> None:
-    if value not in ("min", "mean"):
-        raise ValueError("expected 'min' or 'mean'")
+def _one_of(*choices: str):
+    def check(value: str) -> None:
+        if value not in choices:
+            raise ValueError(f"expected one of {', '.join(map(repr, choices))}")
+    return check
 
 
 def _at_least(low: float, strict: bool = False):
@@ -113,7 +119,8 @@ def _check_fraction(value: float) -> None:
 
 
 FIELD_CHECKS[(LossConfig, "weights")] = _check_loss_terms
-FIELD_CHECKS[(LossConfig, "consistency_reduce")] = _check_reduce
+FIELD_CHECKS[(LossConfig, "consistency_reduce")] = _one_of("min", "mean")
+FIELD_CHECKS[(TSDFConfig, "depth")] = _one_of("online", "final")
 FIELD_CHECKS[(RefineConfig, "keyframe_offsets")] = _check_offsets
 FIELD_CHECKS[(OracleConfig, "point_fraction")] = _check_fraction
 # Values that could only fail later, mid-run, with a message far from the cause.

@@ -76,16 +76,29 @@ class PoseSource:
                                  cfg.refine.max_map_points, observations=self.observations)
 
 
-def fuse(seq: Sequence, result: dict, poses: np.ndarray, cfg: Config,
+def fused_depth(seq: Sequence, model, result: dict, cfg: Config, batch: int = 8):
+    """(result indices k, depth [H, W] per k) of the frames to fuse: every frame_stride-th with
+    a pose; the online refined depth, or (tsdf.depth = final) the final model's prediction."""
+    ks = [k for k in range(0, len(result["index"]), cfg.tsdf.frame_stride)
+          if np.isfinite(result["poses"][k]).all()]
+    if cfg.tsdf.depth == "online":
+        return ks, [result["refined"][k] for k in ks]
+    depths = []
+    for a in range(0, len(ks), batch):
+        rgb = np.stack([seq[int(result["index"][k])].rgb for k in ks[a:a + batch]])
+        depths += list(np.asarray(model.predict(rgb, params=result["params"])))
+    return ks, depths
+
+
+def fuse(seq: Sequence, result: dict, poses: np.ndarray, cfg: Config, ks, depths,
          progress: bool = True) -> TSDFFusion:
-    """TSDF fusion of the refined depth with the poses refinement used (lost frames skipped)."""
+    """TSDF fusion of depths [H, W] of result frames ks with the poses refinement used."""
     t = cfg.tsdf
     fusion = TSDFFusion(t.voxel_size, t.voxel_size * t.truncation_voxels, depth_max=t.depth_max)
     K = np.asarray(seq.intrinsics.K, np.float32)
-    ks = range(0, len(result["index"]), t.frame_stride)
-    for k in tqdm(ks, desc="fuse TSDF", disable=not progress, leave=False):
-        if np.isfinite(poses[k]).all():
-            fusion.integrate(result["refined"][k], seq[int(result["index"][k])].rgb, poses[k], K)
+    for k, d in tqdm(zip(ks, depths, strict=True), total=len(ks), desc="fuse TSDF",
+                     disable=not progress, leave=False):
+        fusion.integrate(d, seq[int(result["index"][k])].rgb, poses[k], K)
     return fusion
 
 
@@ -172,7 +185,8 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
     mesh_block = None
     if mesh:
         t1 = time.perf_counter()
-        fusion = fuse(seq, result, poses, cfg, progress)
+        ks, depths = fused_depth(seq, model, result, cfg)
+        fusion = fuse(seq, result, poses, cfg, ks, depths, progress)
         runtime["fuse_s"] = time.perf_counter() - t1
         t1 = time.perf_counter()
         _stage("extract mesh", progress)
