@@ -39,6 +39,7 @@ class SlamConfig:
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 30  # frames after the reference before a new reference is taken
     # keyframes and local mapping
+    keyframe_min_frames: int = 3
     keyframe_max_frames: int = 10
     keyframe_min_ratio: float = 0.9  # tracked / reference keyframe's tracked below: keyframe
     triangulation_keyframes: int = 10  # covisible keyframes searched for new points

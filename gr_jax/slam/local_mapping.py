@@ -1,4 +1,5 @@
-"""Local mapping: bundle adjustment over keyframes through `gr_jax.ba.solve`.
+"""Local mapping: new keyframes' points (triangulation against covisible keyframes), culling
+of recent points, and bundle adjustment over the covisible window through `gr_jax.ba.solve`.
 
 `bundle_adjust` gathers the points of the free keyframes and every observation of them; the
 keyframes outside the window that see those points are held fixed (the gauge), and
@@ -11,9 +12,14 @@ import numpy as np
 
 from gr_jax.ba import BAConfig, make_problem, observation_chi2, problem_sizes, solve
 from gr_jax.slam.config import SlamConfig
-from gr_jax.slam.map import Map
+from gr_jax.slam.map import KeyFrame, Map
+from gr_jax.slam.matching import best_per_row, hamming_matrix
+from gr_jax.slam.triangulation import checked_points
 
-INITIAL_SIZES = {"cameras": 16, "points": 2048, "observations": 8192, "pairs": 24576}
+CHI2_1DOF, CHI2_2DOF = 3.841, 5.991
+TH_LOW = 50  # ORB-SLAM's strict descriptor threshold for new matches
+
+INITIAL_SIZES = {"cameras": 24, "points": 3072, "observations": 16384, "pairs": 65536}
 
 
 class BundleAdjuster:
@@ -28,12 +34,15 @@ class BundleAdjuster:
         self.last: dict | None = None  # summary of the latest solve
 
     def __call__(self, mp: Map, free: list[int], fixed: list[int] | None = None) -> dict:
-        """Optimise free keyframes and their points; keyframes in `fixed` (default: every other
-        keyframe observing those points) are held. Returns the solve summary."""
+        """Optimise free keyframes and their points; keyframes in `fixed` (default: the
+        keyframes outside the window that share the most of those points, at most as many as
+        the window) are held, and observations from keyframes in neither are left out.
+        Returns the solve summary."""
         pts = np.unique(np.concatenate([mp.keyframe_points(mp.keyframes[k])[1] for k in free]))
         if fixed is None:
-            seen = {k for p in pts for k in mp.obs[p]}
-            fixed = sorted(seen - set(free))
+            counts = mp.shared_counts(pts)
+            outside = sorted((k for k in counts if k not in free), key=lambda k: (-counts[k], k))
+            fixed = outside[: max(len(free), 1)]
         cams = list(free) + [k for k in fixed if k not in free]
         col = {k: i for i, k in enumerate(cams)}
         ci, pi, uv, w, obs = [], [], [], [], []
@@ -61,8 +70,8 @@ class BundleAdjuster:
                             min_sizes=self.sizes)
         self.sizes = {k: max(v, self.sizes.get(k, 0)) for k, v in problem_sizes(prob).items()}
         out, info = solve(prob, self.ba)
-        T_new = np.asarray(out.T_wc[: len(cams)], np.float64)
-        X_new = np.asarray(out.points[: len(pts)], np.float64)
+        T_new = np.asarray(out.T_wc, np.float64)[: len(cams)]  # numpy slices: no jit per size
+        X_new = np.asarray(out.points, np.float64)[: len(pts)]
         if not (np.all(np.isfinite(T_new)) and np.all(np.isfinite(X_new))):
             return {}
         for i, k in enumerate(cams):
@@ -78,3 +87,111 @@ class BundleAdjuster:
         self.last["outliers"] = int(bad.sum())
         return self.last
 
+
+
+def fundamental(T1_wc: np.ndarray, T2_wc: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """F_21 with x2^T F_21 x1 = 0 for pixels of camera 1 and camera 2 (poses T_wc)."""
+    T21 = np.linalg.inv(T2_wc) @ T1_wc
+    R, t = T21[:3, :3], T21[:3, 3]
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    Kinv = np.linalg.inv(K)
+    return Kinv.T @ tx @ R @ Kinv
+
+
+def epipolar_sq(F21: np.ndarray, uv1: np.ndarray, uv2: np.ndarray) -> np.ndarray:
+    """[A, B] squared distance of each uv2 [B, 2] to the epipolar line of each uv1 [A, 2]."""
+    l = np.concatenate([uv1, np.ones((len(uv1), 1))], 1) @ F21.T  # lines in image 2, [A, 3]
+    num = l[:, :2] @ uv2.T + l[:, 2:]
+    return num ** 2 / np.maximum(l[:, :1] ** 2 + l[:, 1:2] ** 2, 1e-12)
+
+
+def triangulate_pair(mp: Map, kf1: KeyFrame, kf2: KeyFrame, K: np.ndarray, cfg: SlamConfig
+                     ) -> int:
+    """New points from unmatched features of two keyframes: descriptor matches along the
+    epipolar line (ORB-SLAM's search for triangulation), then triangulation checks."""
+    f1 = np.flatnonzero(kf1.point_ids < 0)
+    f2 = np.flatnonzero(kf2.point_ids < 0)
+    if f1.size == 0 or f2.size == 0:
+        return 0
+    F1, F2 = kf1.features, kf2.features
+    s2_1 = cfg.scale_factor ** (2.0 * F1.octave[f1])
+    s2_2 = cfg.scale_factor ** (2.0 * F2.octave[f2])
+    cost = hamming_matrix(F1.desc[f1], F2.desc[f2])
+    on_line = epipolar_sq(fundamental(kf1.T_wc, kf2.T_wc, K), F1.uv[f1], F2.uv[f2]) \
+        < CHI2_1DOF * s2_2[None, :]
+    rows, cols = np.nonzero(on_line & (cost <= TH_LOW))
+    m = best_per_row(rows, cols, cost[rows, cols], f1.size, TH_LOW, 0.6)
+    a = np.flatnonzero(m >= 0)
+    if a.size == 0:
+        return 0
+    b = m[a]
+    T1, T2 = np.linalg.inv(kf1.T_wc), np.linalg.inv(kf2.T_wc)
+    X, good, cos = checked_points(T1, T2, K, F1.uv[f1[a]].astype(np.float64),
+                                  F2.uv[f2[b]].astype(np.float64), CHI2_2DOF, s2_1[a], s2_2[b])
+    good &= cos < np.cos(np.radians(cfg.min_parallax_deg))
+    if not good.any():
+        return 0
+    ids = mp.add_points(X[good], kf1, f1[a[good]])
+    for pid, f in zip(ids, f2[b[good]], strict=True):
+        mp.add_observation(int(pid), kf2, int(f))
+    return int(good.sum())
+
+
+class LocalMapper:
+    """Keyframe insertion, point culling, triangulation and local BA (ORB-SLAM's LocalMapping,
+    run synchronously after the tracking of a keyframe: deterministic for a given input)."""
+
+    def __init__(self, K: np.ndarray, cfg: SlamConfig, ba: BundleAdjuster):
+        self.K, self.cfg, self.ba = K, cfg, ba
+        self.recent: list[int] = []  # points still on probation
+        self.stats: list[dict] = []
+
+    def process(self, mp: Map, kf: KeyFrame) -> dict:
+        """Everything local mapping does for one new keyframe; returns counts and BA summary."""
+        cfg = self.cfg
+        for pid in mp.keyframe_points(kf)[1]:
+            mp.update_descriptor(int(pid))
+        culled = self._cull(mp, kf)
+        created = 0
+        for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
+            other = mp.keyframes[nb]
+            depth = self._median_depth(mp, other)
+            baseline = np.linalg.norm(kf.T_wc[:3, 3] - other.T_wc[:3, 3])
+            if depth > 0 and baseline / depth < 0.01:
+                continue  # too little baseline for depth (ORB-SLAM's ratio test)
+            before = mp.size
+            created += triangulate_pair(mp, kf, other, self.K, cfg)
+            self.recent.extend(range(before, mp.size))
+        free = [kf.id] + mp.covisible(kf.id, cfg.local_keyframes)
+        # the first keyframe is the gauge of the whole map; other keyframes that see the
+        # window's points are held too
+        free = [k for k in free if k != min(mp.keyframes)]
+        summary = self.ba(mp, free) if free else {}
+        out = dict(keyframe=kf.id, culled=culled, created=created,
+                   ba_rmse_px=summary.get("final_rmse_px"), ba_outliers=summary.get("outliers"))
+        self.stats.append(out)
+        return out
+
+    def _median_depth(self, mp: Map, kf: KeyFrame) -> float:
+        _, pid = mp.keyframe_points(kf)
+        if pid.size == 0:
+            return -1.0
+        z = (mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2]
+        return float(np.median(z))
+
+    def _cull(self, mp: Map, kf: KeyFrame) -> int:
+        """ORB-SLAM's recent-point test: found / visible >= ratio, and seen by enough keyframes
+        two keyframes after creation; a point surviving three keyframes leaves probation."""
+        keep, culled = [], 0
+        for pid in self.recent:
+            if not mp.valid[pid]:
+                continue
+            age = kf.id - mp.first_kf[pid]
+            if mp.n_found[pid] < self.cfg.cull_min_found_ratio * mp.n_visible[pid] or \
+                    (age >= 2 and len(mp.obs[pid]) < self.cfg.cull_min_keyframes):
+                mp.erase_point(pid)
+                culled += 1
+            elif age < 3:
+                keep.append(pid)
+        self.recent = keep
+        return culled

@@ -20,7 +20,7 @@ from gr_jax.slam import tracking as trk
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
-from gr_jax.slam.local_mapping import BundleAdjuster
+from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
 
@@ -68,6 +68,7 @@ class Slam:
         self.orb = OrbExtractor(self.cfg)
         self.opt = PoseOptimizer(self.K, self.cfg, 2 * self.cfg.n_features)
         self.ba = BundleAdjuster(self.K, self.cfg)
+        self.mapper = LocalMapper(self.K, self.cfg, self.ba)
         self.initializer = Initializer(self.K, self.cfg)
         self.map = Map()
         self.state = TrackingState.NOT_INITIALIZED
@@ -78,6 +79,7 @@ class Slam:
         self._last: Frame | None = None
         self._velocity: np.ndarray | None = None
         self._ref_kf: KeyFrame | None = None
+        self._last_kf_index = 0
         self._last_good_T = np.eye(4)
         # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
@@ -188,6 +190,7 @@ class Slam:
         frame.point_ids = kf1.point_ids.copy()
         frame.T_wc = kf1.T_wc.copy()
         self._ref_kf = kf1
+        self._last_kf_index = frame.index
         self._velocity = None
         self.state = TrackingState.OK
         # the reference frame is now posed too: it is the first keyframe
@@ -225,7 +228,30 @@ class Slam:
         self.map.n_found[tied] += 1
         if kfs:
             self._ref_kf = self.map.keyframes[kfs[0]]
+        if n >= cfg.min_tracked and self._need_keyframe(frame, n):
+            self._insert_keyframe(frame)
         return n
+
+    def _need_keyframe(self, frame: Frame, n: int) -> bool:
+        """ORB-SLAM's monocular rule: fewer tracked points than a fraction of the reference
+        keyframe's, once `keyframe_min_frames` passed (standing in for "mapping is idle"), or
+        `keyframe_max_frames` passed (flow keeps points tracked longer, so the map would
+        otherwise stop growing)."""
+        _, pid = self.map.keyframe_points(self._ref_kf)
+        ref_tracked = sum(len(self.map.obs[p]) >= 2 for p in pid)
+        since = frame.index - self._last_kf_index
+        weak = n < self.cfg.keyframe_min_ratio * ref_tracked and n > 15
+        return since >= self.cfg.keyframe_max_frames or \
+            (weak and since >= self.cfg.keyframe_min_frames)
+
+    def _insert_keyframe(self, frame: Frame) -> None:
+        kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
+                                   frame.point_ids)
+        self.mapper.process(self.map, kf)
+        frame.T_wc = kf.T_wc.copy()
+        frame.point_ids = kf.point_ids.copy()
+        self._ref_kf = kf
+        self._last_kf_index = frame.index
 
     def _finish(self, frame: Frame, gray: np.ndarray, t: float) -> None:
         """Velocity, reference-relative pose and the previous-frame state for the next call."""

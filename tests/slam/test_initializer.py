@@ -1,9 +1,7 @@
 """Two-frame initialisation: model scores and selection, reconstruction, the Slam state."""
 
 import numpy as np
-import pytest
 
-from gr_jax.eval.trajectory import ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.initializer import reconstruct, score_fundamental, score_homography
 
@@ -67,27 +65,6 @@ def test_pure_rotation_does_not_initialise():
                   rng.uniform(2, 6, 300)], 1)
     x1, x2 = _views(X, _motion(angle=0.08, t=(0, 0, 0)), noise=0.5)
     assert reconstruct(x1, x2, K, SlamConfig()) is None
-
-
-@pytest.mark.parametrize("flow_prior", [True, False])
-def test_slam_initialises_within_30_frames_and_tracks(handheld_clip, handheld_gray, flow_prior):
-    n = 40
-    slam = Slam(handheld_clip.intrinsics, SlamConfig(flow_prior=flow_prior))
-    states = []
-    for i in range(n):
-        r = slam.track(handheld_gray[i], handheld_clip.timestamps[i])
-        states.append(r.state)
-        assert np.all(np.isfinite(r.T_wc))
-    first = states.index(TrackingState.OK)
-    assert first < 30
-    assert states[0] == TrackingState.NOT_INITIALIZED
-    t, T, st = slam.trajectory()
-    ok = st == TrackingState.OK
-    assert ok[first:first + 15].all()
-    gt = np.asarray(handheld_clip.gt_poses[:n], np.float64)
-    e = ate(T[ok], gt[ok], "sim3")
-    path = np.linalg.norm(np.diff(gt[ok, :3, 3], axis=0), axis=1).sum()
-    assert e["rmse"] < 0.05 * path, (e, path)
 
 
 def test_textureless_clip_stays_not_initialised(handheld_clip):

@@ -1,0 +1,82 @@
+"""Local mapping kernels: triangulation against a keyframe pair, local BA with a fixed gauge."""
+
+import numpy as np
+
+from gr_jax.slam.config import SlamConfig
+from gr_jax.slam.frontend import Features
+from gr_jax.slam.local_mapping import BundleAdjuster, epipolar_sq, fundamental, triangulate_pair
+from gr_jax.slam.map import Map
+
+K = np.array([[256.0, 0, 160], [0, 256, 120], [0, 0, 1]])
+
+
+def _pose(x, yaw=0.0):
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    T[:3, 3] = [x, 0.0, 0.0]
+    return T
+
+
+def _scene(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3, 6, n)], 1)
+
+
+def _observe(T_wc, X, desc, noise=0.0, rng=None):
+    p = (X - T_wc[:3, 3]) @ T_wc[:3, :3]
+    uv = p[:, :2] / p[:, 2:] * 256 + [160, 120]
+    if noise:
+        uv = uv + noise * rng.standard_normal(uv.shape)
+    return Features(uv.astype(np.float32), np.zeros(len(X), np.int32), desc.copy())
+
+
+def test_epipolar_distance_is_zero_for_true_correspondences():
+    X = _scene(20)
+    T1, T2 = _pose(0.0), _pose(0.3, 0.05)
+    desc = np.zeros((20, 32), np.uint8)
+    a, b = _observe(T1, X, desc), _observe(T2, X, desc)
+    d = epipolar_sq(fundamental(T1, T2, K), a.uv.astype(np.float64), b.uv.astype(np.float64))
+    assert np.max(np.diag(d)) < 1e-6 and np.median(d) > 1.0
+
+
+def test_triangulate_pair_creates_the_right_points():
+    X = _scene()
+    rng = np.random.default_rng(1)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    mp = Map()
+    T1, T2 = _pose(0.0), _pose(0.4, 0.04)
+    kf1 = mp.add_keyframe(0, 0.0, T1, _observe(T1, X, desc), np.full(len(X), -1))
+    kf2 = mp.add_keyframe(1, 0.1, T2, _observe(T2, X, desc), np.full(len(X), -1))
+    n = triangulate_pair(mp, kf1, kf2, K, SlamConfig())
+    assert n > 0.9 * len(X)
+    ids, P = mp.all_points()
+    f = np.array([mp.obs[i][kf1.id] for i in ids])
+    assert np.array_equal(f, [mp.obs[i][kf2.id] for i in ids])  # same point in both views
+    np.testing.assert_allclose(P, X[f], atol=1e-4)
+
+
+def test_local_ba_lowers_the_error_and_holds_fixed_keyframes():
+    X = _scene(300)
+    rng = np.random.default_rng(2)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    poses = [_pose(0.15 * i, 0.02 * i) for i in range(5)]
+    mp = Map()
+    kfs = [mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc, 0.3, rng), np.full(len(X), -1))
+           for i, T in enumerate(poses)]
+    ids = mp.add_points(X + 0.02 * rng.standard_normal(X.shape), kfs[0], np.arange(len(X)))
+    for kf in kfs[1:]:
+        for pid, f in zip(ids, range(len(X)), strict=True):
+            mp.add_observation(int(pid), kf, f)
+    for kf in kfs[2:]:  # perturb the free ones
+        kf.T_wc = kf.T_wc.copy()
+        kf.T_wc[:3, 3] += 0.01 * rng.standard_normal(3)
+    fixed_before = [kf.T_wc.copy() for kf in kfs[:2]]
+    ba = BundleAdjuster(K, SlamConfig())
+    info = ba(mp, [2, 3, 4], [0, 1])
+    assert info["final_cost"] < 0.5 * info["initial_cost"]
+    assert info["final_rmse_px"] < 0.6
+    for kf, T in zip(kfs[:2], fixed_before, strict=True):
+        assert np.array_equal(kf.T_wc, T)  # bit-identical
+    for kf, T in zip(kfs[2:], poses[2:], strict=True):
+        assert np.linalg.norm(kf.T_wc[:3, 3] - T[:3, 3]) < 0.01

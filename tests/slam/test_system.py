@@ -1,0 +1,51 @@
+"""The whole monocular system on a rendered clip: initialisation, keyframes, accuracy."""
+
+import numpy as np
+import pytest
+
+from gr_jax.eval.trajectory import ate
+from gr_jax.slam import SlamConfig, TrackingState
+
+
+def _check_run(clip, slam, results, min_tracked_after_init, max_ate_fraction):
+    states = [r.state for r in results]
+    assert states[0] == TrackingState.NOT_INITIALIZED
+    assert TrackingState.OK in states[:30]  # initialised within the first 30 frames
+    t, T, st = slam.trajectory()
+    assert np.array_equal(t, clip.timestamps[: len(results)])
+    assert np.all(np.isfinite(T)) and all(np.all(np.isfinite(r.T_wc)) for r in results)
+    ok = st == TrackingState.OK
+    first = int(np.argmax(ok))
+    assert ok[first:].mean() >= min_tracked_after_init
+    assert len(slam.keyframes) > 2 and len(slam.map_points) > 500
+    gt = np.asarray(clip.gt_poses[: len(results)], np.float64)
+    e = ate(T[ok], gt[ok], "sim3")
+    path = np.linalg.norm(np.diff(gt[ok, :3, 3], axis=0), axis=1).sum()
+    assert e["rmse"] < max_ate_fraction * path, (e, path)
+
+
+def test_flow_prior_system_on_a_handheld_clip(handheld_clip, handheld_run):
+    slam, results = handheld_run
+    _check_run(handheld_clip, slam, results, 0.95, 0.03)
+
+
+def test_frame_points_are_the_frames_own_filtered_observations(handheld_run):
+    slam, results = handheld_run
+    cfg = slam.cfg
+    seen = 0
+    for r in results:
+        fp = r.frame_points
+        if r.state != TrackingState.OK or fp.point_ids.size == 0:
+            continue
+        seen += 1
+        n_kf = np.array([len(slam.map.obs[p]) for p in fp.point_ids])
+        assert np.all(n_kf >= cfg.refine_min_keyframes)
+        assert np.all(fp.depth > 0) and fp.uv.shape == (fp.point_ids.size, 2)
+        assert fp.point_ids.size <= r.n_tracked
+    assert seen > 10
+
+
+@pytest.mark.slow
+def test_plain_matching_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam):
+    slam, results = run_slam(handheld_clip, handheld_gray, SlamConfig(flow_prior=False))
+    _check_run(handheld_clip, slam, results, 0.9, 0.03)
