@@ -273,8 +273,8 @@ class EuRoCSequence(StampedSequence):
         W, H = self.intrinsics.size
         rgb = read_image(self._files[i], FMT)
         if rgb.shape[:2] != (H, W):
-            raise ValueError(f"{FMT}: {self._files[i]} is {rgb.shape[1]}x{rgb.shape[0]}, the "
-                             f"sequence is {W}x{H}")
+            raise ValueError(f"{FMT}: {self._files[i]} is {rgb.shape[1]}x{rgb.shape[0]}, "
+                             f"sensor.yaml says {W}x{H}; every image must have that size")
         if self._maps is not None:
             rgb = remap(rgb, self._maps)
         T = None

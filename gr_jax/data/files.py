@@ -40,19 +40,28 @@ def read_stamped_table(path: Path, fmt: str, ncols: int, what: str
                        ) -> tuple[np.ndarray, list[list[str]]]:
     """TUM-style `timestamp field...` file -> (stamps [N] sorted, fields per stamp).
 
-    Fields split on spaces, tabs or commas as `associate.py` reads them; a repeated timestamp
-    keeps its last line (a dict, as there). `ncols` counts the timestamp.
+    Fields split on spaces, tabs or commas as `associate.py` reads them; lines in any order
+    are sorted by stamp, as there. A repeated timestamp is an error unless the lines agree (two
+    images or poses at one instant: which one is meant cannot be told). `ncols` counts the
+    timestamp.
     """
     rows: dict[float, list[str]] = {}
+    line_of: dict[float, int] = {}
     for n, s in read_lines(path, fmt):
         parts = s.replace(",", " ").replace("\t", " ").split()
         try:
             if len(parts) < ncols:
                 raise ValueError
-            rows[float(parts[0])] = parts[1:ncols]
+            t = float(parts[0])
+            if not np.isfinite(t):
+                raise ValueError
         except ValueError:
-            raise ValueError(f"{fmt}: {Path(path).name} line {n}: expected '{what}', "
-                             f"got {s[:80]!r}") from None
+            raise ValueError(f"{fmt}: {path} line {n}: expected '{what}', got {s[:80]!r} "
+                             "(a truncated or hand-edited file?)") from None
+        if t in rows and rows[t] != parts[1:ncols]:
+            raise ValueError(f"{fmt}: {path} line {n} repeats timestamp {parts[0]} of line "
+                             f"{line_of[t]} with other values; keep one of the two lines")
+        rows[t], line_of[t] = parts[1:ncols], n
     stamps = np.array(sorted(rows), np.float64)
     return stamps, [rows[t] for t in stamps]
 

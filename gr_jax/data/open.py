@@ -21,12 +21,14 @@ def open_sequence(path, **kwargs) -> Sequence:
         return load_sequence(split, name, **kwargs)
     p = Path(path)
     if not p.is_dir():
-        raise FileNotFoundError(f"open_sequence: {p} is not a directory")
+        what = "not a folder" if p.exists() else "no such folder"
+        raise FileNotFoundError(f"sequence {p} is not a directory ({what}); pass a TUM, EuRoC "
+                                "or ScanNet folder, or synthetic:SPLIT/NAME")
     if (p / "rgb.txt").is_file():
         return read_tum(p, **kwargs)
     if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
         return read_euroc(p, **kwargs)
     if (p / "color").is_dir() and (p / "pose").is_dir():
         return read_scannet(p, **kwargs)
-    raise ValueError(f"open_sequence: {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
-                     "(color/ and pose/) folder")
+    raise ValueError(f"sequence {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
+                     "(color/ and pose/) folder; pass the folder that holds one of those")

@@ -76,7 +76,10 @@ def _read_calibration(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     except ValueError:
         vals = None
     if vals is None or len(vals) not in (4, 8, 9) or not np.all(np.isfinite(vals)):
-        raise ValueError(f"{FMT}: {path} must hold one line 'fx fy cx cy [k1 k2 p1 p2 [k3]]'")
+        got = repr(lines[0][1][:60]) if lines else "nothing"
+        raise ValueError(f"{FMT}: {path} must hold one line 'fx fy cx cy [k1 k2 p1 p2 [k3]]' "
+                         f"(4, 8 or 9 numbers), got {got}; fix it, or delete it to use the "
+                         "published Freiburg calibration")
     return vals[:4], (vals[4:] if len(vals) > 4 else None)
 
 
@@ -117,7 +120,8 @@ def read_trajectory(path: Path) -> tuple[np.ndarray, np.ndarray]:
     norms = np.linalg.norm(vals[:, 3:7], axis=1)
     if not np.all(np.isfinite(vals)) or np.any(norms < 1e-9):
         bad = int(np.flatnonzero(~np.isfinite(vals).all(1) | (norms < 1e-9))[0])
-        raise ValueError(f"{FMT}: {path}: invalid pose at t={t[bad]:.6f}")
+        raise ValueError(f"{FMT}: {path}: invalid pose at t={t[bad]:.6f} (a non-finite value "
+                         "or a zero quaternion); fix or delete that line")
     return t, pose_from_quat(vals[:, :3], vals[:, 3:7], "xyzw")
 
 
@@ -180,14 +184,16 @@ class TUMSequence(StampedSequence):
         W, H = self.intrinsics.size
         rgb = read_image(self.root / self._rgb[i], FMT)
         if rgb.shape[:2] != (H, W):
-            raise ValueError(f"{FMT}: {self._rgb[i]} is {rgb.shape[1]}x{rgb.shape[0]}, the "
-                             f"sequence is {W}x{H}")
+            raise ValueError(f"{FMT}: {self.root / self._rgb[i]} is {rgb.shape[1]}x"
+                             f"{rgb.shape[0]}, the sequence's first image is {W}x{H}; every "
+                             "image of a sequence must have one size")
         depth = None
         if self._depth is not None:
             depth = read_depth(self.root / self._depth[i], FMT, self.depth_scale)
             if depth.shape != (H, W):
-                raise ValueError(f"{FMT}: {self._depth[i]} is {depth.shape[1]}x"
-                                 f"{depth.shape[0]}, the sequence is {W}x{H}")
+                raise ValueError(f"{FMT}: {self.root / self._depth[i]} is {depth.shape[1]}x"
+                                 f"{depth.shape[0]}, the colour images are {W}x{H}; depth must "
+                                 "be registered to them at the same size")
         if self._maps is not None:
             rgb = remap(rgb, self._maps)
             depth = None if depth is None else remap(depth, self._maps, nearest=True)
