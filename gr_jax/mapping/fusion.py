@@ -30,8 +30,9 @@ class TSDFFusion:
     """Fuse frames with `.integrate(depth, rgb, T_wc, K)`, mesh with `.extract_mesh()`.
 
     capacity_blocks: device pool slots (memory is fixed: capacity * block_size^3 * 20 bytes).
-    When fewer than `headroom` slots are free, the blocks farthest from the camera leave the
-    pool until `evict_fraction` of it is free: evict="host" keeps them in host memory (merged
+    When fewer than `headroom` slots (or twice the most new blocks a frame has added) are
+    free, the blocks farthest from the camera leave the pool until `evict_fraction` of it (and
+    at least twice that trigger) is free: evict="host" keeps them in host memory (merged
     back for meshing), "drop" discards them (counted in `.stats["evicted_dropped"]`), None never
     evicts: blocks that find no slot are counted in `.stats["overflow_blocks"]` and warned about.
     Other keyword arguments go to `create_volume`; touch_stride allocates blocks from every
@@ -57,12 +58,13 @@ class TSDFFusion:
         self.touch_stride = int(touch_stride)
         self.evict, self.evict_fraction = evict, float(evict_fraction)
         C = self.volume.capacity
-        self.headroom = min(C // 2, 1024) if headroom is None else int(headroom)
+        self.headroom = min(C // 16, 1024) if headroom is None else int(headroom)
         self.store = eviction.HostStore(max_weight=self.volume.max_weight)
         self.frames = 0
         self.evictions = 0
         self.evicted_dropped = 0
         self._lagged = None  # (n_free, stats) of the previous frame, copied to host async
+        self._last_free, self._max_new = None, 0
         self._reported = np.zeros(len(STATS), np.int64)
         self._mesh: dict[tuple[int, int, int], tuple] = {}
         self._pending: set[tuple[int, int, int]] = set()
@@ -72,13 +74,16 @@ class TSDFFusion:
         depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
         lagged = self._lagged
         self.volume = step_donated(self.volume, depth, rgb, T_wc, K, stride=self.touch_stride)
-        # Scalars of the volume just made, read one frame late: no stall between frames.
-        self._lagged = (jnp.copy(self.volume.n_free), jnp.copy(self.volume.stats))
-        for a in self._lagged:
-            a.copy_to_host_async()
+        self._snapshot()
         self.frames += 1
         if lagged is not None:
             self._check(int(lagged[0]), np.asarray(lagged[1]), T_wc)
+
+    def _snapshot(self) -> None:
+        """Copy the pool's scalars to host, to be read one frame late: no stall per frame."""
+        self._lagged = (jnp.copy(self.volume.n_free), jnp.copy(self.volume.stats))
+        for a in self._lagged:
+            a.copy_to_host_async()
 
     def _check(self, n_free: int, stats: np.ndarray, T_wc) -> None:
         """Report new overflow counts; evict when the pool is nearly full."""
@@ -87,20 +92,24 @@ class TSDFFusion:
             what = ", ".join(f"{STATS[i]} +{int(n)}" for i, n in enumerate(new) if n > 0)
             warnings.warn(f"TSDFFusion: blocks not fused ({what}); see .stats", stacklevel=3)
             self._reported = stats.astype(np.int64)
-        # n_free is one frame old: leave room for two frames of new blocks.
-        if self.evict is not None and n_free < self.headroom:
-            self.evict_farthest(T_wc)
+        # n_free is one frame old: leave room for two frames of the most new blocks seen.
+        if self._last_free is not None:
+            self._max_new = max(self._max_new, self._last_free - n_free)
+        self._last_free = n_free
+        trigger = max(self.headroom, 2 * self._max_new)
+        if self.evict is not None and n_free < trigger:
+            C = self.volume.capacity
+            free = max(int(self.evict_fraction * C), 2 * trigger)
+            self.evict_farthest(T_wc, int(self.volume.num_blocks) - (C - free))
+            self._last_free = None
 
-    def evict_farthest(self, T_wc, n: int | None = None) -> int:
+    def evict_farthest(self, T_wc, n: int) -> int:
         """Move the n blocks farthest from camera T_wc out of the pool; returns how many."""
-        C = self.volume.capacity
-        if n is None:
-            n = int(self.volume.num_blocks) - int(C * (1 - self.evict_fraction))
         slots = eviction.farthest(self.volume, T_wc, n)
         if len(slots) == 0:
             return 0
         self.volume, coords, voxels = eviction.remove(self.volume, slots)
-        self._lagged = None
+        self._snapshot()
         self.evictions += 1
         keys = list(map(tuple, coords.tolist()))
         if self.evict == "host":
@@ -156,7 +165,6 @@ class TSDFFusion:
                 sel = order[bounds[i]:bounds[i + 1]]
                 self._mesh[todo[i]] = (keys[sel], pos[sel], col[sel])
         self.volume = _clean(self.volume)
-        self._lagged = None
         self._pending.clear()
         if not self._mesh:
             return trimesh.Trimesh()

@@ -137,7 +137,7 @@ def table_size(capacity: int) -> int:
 
 
 def create_volume(voxel_size: float = 0.02, truncation: float | None = None, *,
-                  capacity: int = 16384, block_size: int = 8, max_weight: float = 64.0,
+                  capacity: int = 8192, block_size: int = 8, max_weight: float = 64.0,
                   depth_min: float = 0.1, depth_max: float = 10.0, origin=(0.0, 0.0, 0.0),
                   bounds=None, frame_blocks: int = 4096) -> TSDFVolume:
     """Empty block-sparse volume; truncation defaults to 3 voxels; bounds optional (min, max).
