@@ -16,6 +16,7 @@ class SlamConfig:
     flow_fb_max_error: float = 1.0  # px, forward-backward check
     flow_radius: float = 1.0  # px around p + F(p) searched for an existing keypoint
     flow_pose_fraction: float = 0.1  # N_f / N_t: associations that feed the initial pose
+    carry_min_zncc: float = 0.8  # patch correlation a carried feature needs
     n_features: int = 1000  # N_t
     scale_factor: float = 1.2
     n_levels: int = 8
@@ -47,6 +48,11 @@ class SlamConfig:
     cull_min_found_ratio: float = 0.25
     cull_min_keyframes: int = 3  # a point seen by fewer, 2 keyframes after creation, goes
     local_ba_iterations: int = 10
+    # failure handling
+    relocalize_keyframes: int = 10  # recent keyframes searched for relocalisation
+    relocalize_min_inliers: int = 50
+    reinit_after_lost: int = 30  # frames lost before a new map is started (0: never)
+    reinit_max_keyframes: int = 5  # a map this small is dropped at once on loss (ORB-SLAM)
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0

@@ -96,6 +96,29 @@ class OrbExtractor:
         return Features(uv[keep], octave[keep], desc[keep])
 
 
+def patch_zncc(prev: np.ndarray, cur: np.ndarray, uv_prev: np.ndarray, uv_cur: np.ndarray,
+               half: int = 4, min_std: float = 2.0) -> np.ndarray:
+    """[N] zero-mean normalised cross-correlation of (2 half + 1)^2 patches of two [H, W] uint8
+    images around uv_prev / uv_cur [N, 2] (rounded); -1 where either patch is flat."""
+    N = len(uv_prev)
+    if N == 0:
+        return np.zeros(0)
+    o = np.arange(-half, half + 1)
+
+    def patches(img, uv):
+        H, W = img.shape
+        c = np.rint(uv).astype(int)
+        ys = np.clip(c[:, 1, None, None] + o[None, :, None], 0, H - 1)
+        xs = np.clip(c[:, 0, None, None] + o[None, None, :], 0, W - 1)
+        p = img[ys, xs].reshape(N, -1).astype(np.float32)
+        return p - p.mean(1, keepdims=True)
+
+    a, b = patches(prev, uv_prev), patches(cur, uv_cur)
+    sa, sb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+    flat = (sa < min_std * np.sqrt(a.shape[1])) | (sb < min_std * np.sqrt(a.shape[1]))
+    return np.where(flat, -1.0, np.sum(a * b, 1) / np.maximum(sa * sb, 1e-6))
+
+
 @dataclasses.dataclass
 class FlowAssociation:
     """Per source feature: cur [S] index into the current features (-1: none), distance [S]
@@ -110,11 +133,14 @@ class FlowAssociation:
 
 def flow_associate(src_uv: np.ndarray, src_desc: np.ndarray, src_octave: np.ndarray,
                    flow: np.ndarray, reliable: np.ndarray, cur: Features,
-                   cfg: SlamConfig, carry: bool = True) -> FlowAssociation:
+                   cfg: SlamConfig, carry: bool = True,
+                   images: tuple[np.ndarray, np.ndarray] | None = None) -> FlowAssociation:
     """Tie source features [S] to `cur` through flow [H, W, 2]; appends carried features to cur.
 
     A keypoint of cur is taken by at most one source feature (the one nearest in descriptor);
-    the others become carried features when `carry`, else stay unmatched.
+    the others become carried features when `carry`, else stay unmatched. With images
+    (prev, cur gray), a carried feature also needs its patch to correlate (ZNCC >=
+    cfg.carry_min_zncc) with the source's: flow is smooth everywhere, even over a black frame.
     """
     S = len(src_uv)
     H, W = flow.shape[:2]
@@ -146,6 +172,9 @@ def flow_associate(src_uv: np.ndarray, src_desc: np.ndarray, src_octave: np.ndar
                     taken_s[s], taken_c[c] = True, True
                     idx[s], dist[s] = c, h
     carried = valid & (idx < 0) & carry
+    if images is not None and carried.any():
+        c = np.flatnonzero(carried)
+        carried[c] = patch_zncc(images[0], images[1], src_uv[c], target[c]) >= cfg.carry_min_zncc
     if carried.any():
         idx[carried] = cur.append(target[carried], src_octave[carried], src_desc[carried])
     return FlowAssociation(idx, dist, carried, valid)

@@ -22,6 +22,7 @@ from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
 from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
 from gr_jax.slam.map import KeyFrame, Map
+from gr_jax.slam.relocalization import candidate_keyframes, relocalize
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
 
 
@@ -80,6 +81,7 @@ class Slam:
         self._velocity: np.ndarray | None = None
         self._ref_kf: KeyFrame | None = None
         self._last_kf_index = 0
+        self._lost_frames = 0
         self._last_good_T = np.eye(4)
         # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
@@ -118,13 +120,23 @@ class Slam:
         frame.sync()
         flow = None
         if self.cfg.flow_prior and self._prev_gray is not None:
-            flow = checked_flow(self.flow, self._prev_gray, gray, self.cfg.flow_fb_max_error)
+            flow = checked_flow(self.flow, self._prev_gray, gray, self.cfg.flow_fb_max_error) \
+                + ((self._prev_gray, gray),)
         n = 0
         if self.state == TrackingState.NOT_INITIALIZED:
             n = self._initialize(frame, flow)
         elif self.state == TrackingState.OK:
             n = self._track(frame, flow)
-            self.state = TrackingState.OK if n >= self.cfg.min_tracked else TrackingState.LOST
+            if n < self.cfg.min_tracked:
+                self._lose()
+        else:
+            n = self._relocalize(frame)
+            if n >= self.cfg.min_tracked:
+                self.state = TrackingState.OK
+            else:
+                self._lost_frames += 1
+                if 0 < self.cfg.reinit_after_lost <= self._lost_frames:
+                    self._reset_map()
         self._finish(frame, gray, t)
         return self._result(frame, n)
 
@@ -206,7 +218,7 @@ class Slam:
         frame.T_wc = T_pred.copy()
         ok = False
         if flow is not None:
-            subset = trk.track_flow(prev, frame, flow[0], flow[1], cfg)
+            subset = trk.track_flow(prev, frame, flow[0], flow[1], cfg, flow[2])
             ok = optimize_frame(frame, self.map, self.opt, pose_only=subset) >= 10
         if not ok and self._velocity is not None:
             frame.point_ids[:], frame.T_wc = -1, T_pred.copy()
@@ -221,16 +233,57 @@ class Slam:
         if not ok:
             frame.point_ids[:] = -1
             return 0
-        kfs = trk.local_keyframes(self.map, frame, cfg.local_keyframes)
-        trk.search_local_points(frame, self.map, kfs, self.K, cfg, self.width, self.height)
-        n = optimize_frame(frame, self.map, self.opt)
-        tied = frame.point_ids[frame.tied()]
-        self.map.n_found[tied] += 1
-        if kfs:
-            self._ref_kf = self.map.keyframes[kfs[0]]
+        n = self._track_local_map(frame)
         if n >= cfg.min_tracked and self._need_keyframe(frame, n):
             self._insert_keyframe(frame)
         return n
+
+    def _track_local_map(self, frame: Frame) -> int:
+        """Project the local map, match in windows, optimise; returns the inlier count."""
+        cfg = self.cfg
+        kfs = trk.local_keyframes(self.map, frame, cfg.local_keyframes)
+        trk.search_local_points(frame, self.map, kfs, self.K, cfg, self.width, self.height)
+        n = optimize_frame(frame, self.map, self.opt)
+        self.map.n_found[frame.point_ids[frame.tied()]] += 1
+        if kfs:
+            self._ref_kf = self.map.keyframes[kfs[0]]
+        return n
+
+    # -- failure -----------------------------------------------------------------------------
+    def _lose(self) -> None:
+        """Tracking failed: LOST; a map too small to relocalise against is dropped at once."""
+        self.state = TrackingState.LOST
+        self._lost_frames = 1
+        if len(self.map.keyframes) <= self.cfg.reinit_max_keyframes:
+            self._reset_map()
+
+    def _relocalize(self, frame: Frame) -> int:
+        last = None if self._ref_kf is None else self._ref_kf.id
+        cand = candidate_keyframes(self.map, last, self.cfg.relocalize_keyframes)
+        k = relocalize(frame, self.map, self.K, self.cfg, self.opt, cand)
+        if k is None:
+            frame.point_ids[:] = -1
+            return 0
+        self._ref_kf = self.map.keyframes[k]
+        n = self._track_local_map(frame)
+        self._last_kf_index = frame.index  # no keyframe right after relocalisation (ORB-SLAM)
+        return n
+
+    def _reset_map(self) -> None:
+        """Start over with a new map (NOT_INITIALIZED). Frames posed in the old map keep their
+        world poses, except in a map too small to trust, whose frames are marked LOST."""
+        small = len(self.map.keyframes) <= self.cfg.reinit_max_keyframes
+        for i, (t, st, kf, T_rc) in enumerate(self._frames):
+            if kf >= 0:
+                st = TrackingState.LOST if small else st
+                self._frames[i] = (t, st, -1, self._world_pose(kf, T_rc))
+        self.map = Map()
+        self.mapper.recent = []
+        self.initializer.ref = None
+        self._ref_kf = None
+        self._last = None
+        self._velocity = None
+        self.state = TrackingState.NOT_INITIALIZED
 
     def _need_keyframe(self, frame: Frame, n: int) -> bool:
         """ORB-SLAM's monocular rule: fewer tracked points than a fraction of the reference

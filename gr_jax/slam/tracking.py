@@ -131,12 +131,12 @@ def optimize_frame(frame: Frame, mp: Map, opt: PoseOptimizer, pose_only: np.ndar
 
 
 def track_flow(prev: Frame, cur: Frame, flow: np.ndarray, reliable: np.ndarray,
-               cfg: SlamConfig) -> np.ndarray:
+               cfg: SlamConfig, images: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """Tie cur to prev's map points through flow; returns the N_f feature indices of cur that
     feed the initial pose (detected matches with the smallest descriptor distance first)."""
     f = prev.tied()
     assoc = flow_associate(prev.features.uv[f], prev.features.desc[f], prev.features.octave[f],
-                           flow, reliable, cur.features, cfg)
+                           flow, reliable, cur.features, cfg, images=images)
     cur.sync()
     ok = assoc.valid & (assoc.cur >= 0)
     cur.point_ids[assoc.cur[ok]] = prev.point_ids[f[ok]]

@@ -15,8 +15,9 @@ def _check_run(clip, slam, results, min_tracked_after_init, max_ate_fraction):
     assert np.array_equal(t, clip.timestamps[: len(results)])
     assert np.all(np.isfinite(T)) and all(np.all(np.isfinite(r.T_wc)) for r in results)
     ok = st == TrackingState.OK
-    first = int(np.argmax(ok))
+    first = states.index(TrackingState.OK)  # the frame that completed initialisation
     assert ok[first:].mean() >= min_tracked_after_init
+    assert ok[:first].sum() == 1  # of the frames before, only the reference (keyframe 0) is posed
     assert len(slam.keyframes) > 2 and len(slam.map_points) > 500
     gt = np.asarray(clip.gt_poses[: len(results)], np.float64)
     e = ate(T[ok], gt[ok], "sim3")

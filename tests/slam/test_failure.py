@@ -1,0 +1,63 @@
+"""Failure handling: black / saturated frames give LOST and tracking resumes by
+relocalisation; bad input gives a one-line error, never a crash or a NaN pose."""
+
+import numpy as np
+import pytest
+
+from gr_jax.slam import Slam, SlamConfig, TrackingState
+
+
+@pytest.fixture(scope="module")
+def lost_run(handheld_clip, handheld_gray):
+    """Frames 0-44 of the clip with frame 36 black and 40 saturated."""
+    slam = Slam(handheld_clip.intrinsics, SlamConfig())
+    results = []
+    for i in range(45):
+        img = handheld_gray[i]
+        if i == 36:
+            img = np.zeros_like(img)
+        elif i == 40:
+            img = np.full_like(img, 255)
+        results.append(slam.track(img, handheld_clip.timestamps[i]))
+    return slam, results
+
+
+def test_black_and_saturated_frames_are_lost_then_tracking_resumes(lost_run):
+    slam, results = lost_run
+    states = [r.state for r in results]
+    assert states[35] == TrackingState.OK
+    for bad in (36, 40):
+        assert states[bad] == TrackingState.LOST
+        assert results[bad].n_tracked == 0
+        resumed = [i for i in range(bad + 1, bad + 4) if states[i] == TrackingState.OK]
+        assert resumed, states[bad:bad + 4]
+    assert all(np.all(np.isfinite(r.T_wc)) for r in results)
+    _, T, st = slam.trajectory()
+    assert np.all(np.isfinite(T)) and st[36] == TrackingState.LOST
+
+
+def test_relocalised_pose_agrees_with_the_ground_truth(lost_run, handheld_clip):
+    slam, results = lost_run
+    _, T, st = slam.trajectory()
+    gt = np.asarray(handheld_clip.gt_poses[:45], np.float64)
+    # monocular scale from the frames before the loss (Sim3 alignment on frames 0-35)
+    from gr_jax.eval.trajectory import align_trajectory
+    ok = st[:36] == TrackingState.OK
+    s, R, t = align_trajectory(T[:36][ok], gt[:36][ok], "sim3")
+    after = [i for i in range(37, 45) if st[i] == TrackingState.OK]
+    est = s * T[after, :3, 3] @ R.T + t
+    err = np.linalg.norm(est - gt[after, :3, 3], axis=1)
+    assert err.max() < 0.05, err
+
+
+def test_bad_input_gives_one_line_errors(handheld_clip, handheld_gray):
+    slam = Slam(handheld_clip.intrinsics, SlamConfig())
+    slam.track(handheld_gray[0], 0.0)
+    with pytest.raises(ValueError, match="timestamp"):
+        slam.track(handheld_gray[1], 0.0)  # repeated
+    with pytest.raises(ValueError, match="timestamp"):
+        slam.track(handheld_gray[1], float("nan"))
+    with pytest.raises(ValueError, match="expected 320x240"):
+        slam.track(handheld_gray[1][:100], 0.1)
+    r = slam.track(np.full((240, 320, 3), np.nan, np.float32), 0.2)  # NaN image: no features
+    assert r.state == TrackingState.NOT_INITIALIZED and np.all(np.isfinite(r.T_wc))
