@@ -162,6 +162,7 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
     """Frames posed by an external TUM trajectory (pose within max_time_diff seconds of the
     frame, else the frame is lost) with map points from `observations` (what each frame saw,
     see `read_observations`) or world `points` (.npy [M, 3], projected with a visibility test).
+    The files are read and checked here, before the first frame is asked for.
     """
     if points is not None and observations is not None:
         raise ValueError("pass either world points or an observations file, not both")
@@ -175,7 +176,11 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
                          f"{stamps[0]:.3f}-{stamps[-1]:.3f} s): are both in the same clock?")
     pts = None
     if points is not None:
-        pts = np.load(points).astype(np.float64)
+        try:
+            pts = np.asarray(np.load(points), np.float64)
+        except (OSError, ValueError, TypeError):
+            raise ValueError(f"points file {points}: not a .npy array of numbers; save the "
+                             "[M, 3] world points with numpy.save") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
             raise ValueError(f"points file {points}: expected finite [M, 3], got {pts.shape}")
     obs = None
@@ -184,6 +189,13 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
         frame_of = nearest_index(stamps, o_t)
         near = np.abs(stamps[frame_of] - o_t) <= max_time_diff
         obs = (frame_of[near], o_uv[near], o_d[near])
+    return _trajectory_frames(seq, size_hw, posed, T[j], pts, obs, max_points)
+
+
+def _trajectory_frames(seq: Sequence, size_hw: tuple[int, int], posed: np.ndarray,
+                       T_frame: np.ndarray, pts: np.ndarray | None, obs: tuple | None,
+                       max_points: int) -> Iterator[RefineFrame]:
+    """The frames of `trajectory_frames` (T_frame [N, 4, 4]: each frame's nearest pose)."""
     net = rescale(seq.intrinsics, (size_hw[1], size_hw[0]))
     K = np.asarray(net.K, np.float64)
     rng = np.random.default_rng(0)
@@ -195,7 +207,7 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
                               *pad_points(np.zeros((0, 2)), np.zeros(0), max_points),
                               tracking_ok=False)
             continue
-        T_wc = T[j[i]]
+        T_wc = T_frame[i]
         uv, d = np.zeros((0, 2)), np.zeros(0)
         if pts is not None:
             uv, d = _project_world(pts, T_wc, K, (net.width, net.height))
