@@ -1,18 +1,30 @@
 """TSDF fusion benchmark: gr_jax block-sparse TSDF vs Open3D on the same ground-truth frames.
 
-The synthetic `test/handheld` sequence (`--scene boxroom`: the analytic box room), 320x240, 2 cm
-voxels, truncation 3 voxels (6 cm), depth range [0.1, 10] m. Prints one JSON object per line:
-integrate_fps (steady state: a fresh volume after a warm-up pass, including the driver's block
-allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the ground-truth
-surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block resolution 8,
-extraction weight threshold 1 = ours) is the baseline when importable; its legacy
+Main case: the synthetic `test/handheld` sequence (`--scene boxroom`: the analytic box room),
+320x240, 2 cm voxels, truncation 3 voxels (6 cm), depth range [0.1, 10] m. Prints one JSON
+object per line: integrate_fps (steady state: a fresh volume after a warm-up pass, including
+the driver's allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the
+ground-truth surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block
+resolution 8, extraction weight threshold 1 = ours) is the baseline when importable; its legacy
 `ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two.
+
+The machine load (`os.getloadavg()`, per core) is printed with every number. Above 0.5 per
+core a ratio to Open3D is not a ratio of the two systems (Open3D's threads suffer more from a
+busy machine than one JAX process): the baseline value is then withheld unless `--force`.
+
+Long case (`--long-frames`, default 2000; `--quick` 300): real MAV motion (EuRoC MH_04) through
+a large pillared hall, a fixed pool of `--capacity` blocks with eviction of far blocks; prints
+the rates of the first and last 200 frames, peak RSS, pool and host-store sizes and counters.
+`--profile` prints the per-stage cost of one frame (CPU ms, each stage jitted alone).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
+import resource
 import statistics
 import time
 
@@ -103,39 +115,207 @@ def timed(fn):
     return time.perf_counter() - t0, out
 
 
-def emit(case, metric, value, unit, **baseline):
+def load_per_core() -> float:
+    """1-minute load average divided by the cores this process may use."""
+    return os.getloadavg()[0] / len(os.sched_getaffinity(0))
+
+
+class Load:
+    """The highest 1-minute load per core seen at the calls of `.sample()`."""
+
+    def __init__(self) -> None:
+        self.peak = load_per_core()
+
+    def sample(self) -> float:
+        self.peak = max(self.peak, load_per_core())
+        return self.peak
+
+
+LOAD = Load()
+MAX_LOAD = 0.5
+
+
+def emit(case, metric, value, unit, **extra):
     print(json.dumps(dict(bench="tsdf", case=case, metric=metric, value=value, unit=unit,
-                          **baseline)), flush=True)
+                          load_per_core=round(LOAD.sample(), 2), **extra)), flush=True)
+
+
+def versus(name: str, value, force: bool) -> dict:
+    """Baseline fields, withheld (null + note) when the machine was too busy for a ratio."""
+    if LOAD.peak <= MAX_LOAD or force:
+        note = {} if LOAD.peak <= MAX_LOAD else dict(baseline_note=f"--force: load {LOAD.peak:.2f}"
+                                                     " per core, not a ratio of the systems")
+        return dict(baseline=name, baseline_value=value, **note)
+    return dict(baseline=name, baseline_value=None, baseline_note=(
+        f"withheld: load {LOAD.peak:.2f} per core > {MAX_LOAD} during the run (measured "
+        f"{value:.4g}; --force prints it)"))
+
+
+def rss_mb() -> float:
+    """Current resident set size in MiB."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def profile_stages(frames, K, case: str) -> None:
+    """Per-stage CPU ms per frame of the jitted step, each stage compiled alone."""
+    import jax
+    import jax.numpy as jnp
+
+    from gr_jax.mapping import blocks as bl
+    from gr_jax.mapping import create_volume
+    from gr_jax.mapping import integration as ig
+
+    Kj = jnp.asarray(K, jnp.float32)
+    data = [(jnp.asarray(d), jnp.asarray(c), jnp.asarray(T, jnp.float32)) for d, c, T in frames]
+
+    def keys(v, d, T):
+        cam = bl.camera_block(T, v.origin, v.voxel_size, v.block_size)
+        return bl.drop_repeats(bl.sample_keys(v, d, T, Kj, cam, 1))
+
+    stages = dict(
+        sample_keys=jax.jit(keys),
+        dedupe=jax.jit(lambda v, d, T: bl.unique_keys(keys(v, d, T).reshape(-1),
+                                                      v.frame_blocks)),
+        allocate=jax.jit(lambda v, d, T: bl.allocate(v, d, T, Kj, 1)),
+    )
+    update = jax.jit(lambda v, d, c, T, s, co, n: ig.update_blocks(v, d, c, T, Kj, s, co, n),
+                     donate_argnums=0)
+    for _ in range(2):  # the first pass compiles
+        vol = create_volume(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX)
+        cpu = dict.fromkeys(list(stages) + ["update"], 0.0)
+        for d, c, T in data:
+            for name in ("sample_keys", "dedupe"):
+                t0 = time.process_time()
+                jax.block_until_ready(stages[name](vol, d, T))
+                cpu[name] += time.process_time() - t0
+            t0 = time.process_time()
+            vol, s, co, n = jax.block_until_ready(stages["allocate"](vol, d, T))
+            cpu["allocate"] += time.process_time() - t0
+            t0 = time.process_time()
+            vol = dataclasses.replace(vol, voxels=update(vol, d, c, T, s, co, n))
+            vol.voxels.block_until_ready()
+            cpu["update"] += time.process_time() - t0
+    for name, sec in cpu.items():
+        emit(case, f"stage_{name}_cpu_ms", 1e3 * sec / len(data), "ms/frame",
+             note="allocate includes sample_keys and dedupe")
+
+
+def long_case(num_frames: int, capacity: int, evict: str | None, fscore: bool) -> None:
+    """Real MAV motion through a large hall at a fixed pool: speed and memory over time."""
+    import jax
+
+    poses = box.mav_poses(num_frames)
+    scene = box.large_room(poses)
+    K = box.intrinsics(W, H)
+    render = box.renderer(scene, K, W, H)
+    case = f"mav_hall_{W}x{H}_{num_frames}f_2cm_cap{capacity}_{evict}"
+    window = min(200, num_frames // 2)
+
+    def frame(i):
+        d, c = render(poses[i])
+        return np.asarray(d), (np.asarray(c) * 255 + 0.5).astype(np.uint8), poses[i]
+
+    fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX,
+                        capacity_blocks=capacity, frame_blocks=8192, evict=evict)
+    warm = [frame(i) for i in range(0, num_frames, max(1, num_frames // 20))]
+    for d, c, T in warm:  # compile outside the timed windows (a separate volume)
+        TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX, capacity_blocks=capacity,
+                   frame_blocks=8192, evict=evict).integrate(d, c, T, K)
+    rates, total, rss = {}, 0.0, {}
+    views = []
+    for start in range(0, num_frames, window):
+        chunk = [frame(i) for i in range(start, min(start + window, num_frames))]
+        views += [(d, T) for d, _, T in chunk[::10]]
+        jax.block_until_ready(fusion.volume.voxels)
+        t0 = time.perf_counter()
+        for d, c, T in chunk:
+            fusion.integrate(d, c, T, K)
+        jax.block_until_ready(fusion.volume.voxels)
+        sec = time.perf_counter() - t0
+        total += sec
+        rates[start] = len(chunk) / sec
+        rss[start] = rss_mb()
+        LOAD.sample()
+    first, last = rates[0], rates[max(rates)]
+    emit(case, "integrate_fps_first200", first, "frames/s")
+    emit(case, "integrate_fps_last200", last, "frames/s")
+    emit(case, "integrate_fps", num_frames / total, "frames/s",
+         per_window=[round(r, 1) for r in rates.values()])
+    emit(case, "rss_mb_per_window", rss[max(rss)], "MiB", per_window=[round(r) for r in
+                                                                       rss.values()])
+    emit(case, "peak_rss_mb", peak_rss_mb(), "MiB")
+    pool = fusion.volume.voxels.nbytes / 2**20
+    emit(case, "device_pool_mb", pool, "MiB")
+    emit(case, "host_store_mb", fusion.store.nbytes() / 2**20, "MiB")
+    for k, v in fusion.stats.items():
+        emit(case, k, v, "count")
+    if fscore:
+        ext_s, mesh = timed(fusion.extract_mesh)
+        emit(case, "extract_s", ext_s, "s", note="first extraction: every block of the map")
+        depths = np.stack([v[0] for v in views])
+        Ts = np.stack([v[1] for v in views])
+        emit(case, "fscore", mesh_metrics(mesh, scene.mesh(), views=(depths, Ts, K))["fscore"],
+             "F@5cm")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true", help="30 frames, one timed round")
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="30 frames, one round, short long case")
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--rounds", type=int, default=None)
     ap.add_argument("--scene", choices=("synthetic", "boxroom"), default="synthetic")
+    ap.add_argument("--force", action="store_true", help="print Open3D ratios even under load")
+    ap.add_argument("--profile", action="store_true", help="per-stage cost of the jitted step")
+    ap.add_argument("--long-frames", type=int, default=None, help="0 skips the long case")
+    ap.add_argument("--capacity", type=int, default=16384, help="long case: pool blocks")
+    ap.add_argument("--evict", choices=("host", "drop"), default="host")
+    ap.add_argument("--skip-main", action="store_true")
     args = ap.parse_args()
+    emit("machine", "loadavg", list(os.getloadavg()), "1/5/15 min",
+         cores=len(os.sched_getaffinity(0)))
+    if not args.skip_main:
+        main_case(args)
+    n_long = args.long_frames if args.long_frames is not None else (300 if args.quick else 2000)
+    if n_long:
+        long_case(n_long, args.capacity, args.evict, fscore=True)
+    emit("machine", "loadavg_end", list(os.getloadavg()), "1/5/15 min",
+         peak_load_per_core=round(LOAD.peak, 2))
+
+
+def main_case(args) -> None:
     n = args.frames or (30 if args.quick else 100)
     rounds = args.rounds or (1 if args.quick else 3)
     clip = synthetic_clip if args.scene == "synthetic" else box_room_clip
     case, frames, K, gt = clip(n)
+    if args.profile:
+        profile_stages(frames, K, case)
     views = (np.stack([f[0] for f in frames]), np.stack([f[2] for f in frames]), K)
     try:
         import open3d as o3d
     except ImportError as e:
         o3d, o3d_error = None, f"open3d not importable ({e}); pip install '.[bench]'"
 
-    run_ours(frames, K)  # warm-up: compiles every kernel and bucket
+    run_ours(frames, K)  # warm-up: compiles every kernel
     if o3d is not None:
         run_open3d_vbg(o3d, frames, K)
+    LOAD.peak = load_per_core()
     ours_s, o3d_s, legacy_s = [], [], []
     for _ in range(rounds):
         s, fusion = run_ours(frames, K)
         ours_s.append(s)
+        LOAD.sample()
         if o3d is not None:
             s, grid = run_open3d_vbg(o3d, frames, K)
             o3d_s.append(s)
+            LOAD.sample()
     ext_s, mesh = timed(fusion.extract_mesh)
+    ext_again, _ = timed(fusion.extract_mesh)
     f_ours = mesh_metrics(mesh, gt, views=views)["fscore"]
 
     if o3d is None:
@@ -143,14 +323,17 @@ def main() -> None:
         bases = dict(integrate_fps=base, extract_s=base, fscore=base)
     else:
         o3d_ext, o3d_mesh = timed(lambda: grid.extract_triangle_mesh(weight_threshold=1.0))
+        LOAD.sample()
         o3d_tm = to_trimesh(o3d_mesh.vertex.positions.numpy(), o3d_mesh.triangle.indices.numpy())
         f_o3d = mesh_metrics(o3d_tm, gt, views=views)["fscore"]
         name = f"open3d {o3d.__version__} VoxelBlockGrid"
-        bases = dict(integrate_fps=dict(baseline=name, baseline_value=n / statistics.median(o3d_s)),
-                     extract_s=dict(baseline=name, baseline_value=o3d_ext),
+        bases = dict(integrate_fps=versus(name, n / statistics.median(o3d_s), args.force),
+                     extract_s=versus(name, o3d_ext, args.force),
                      fscore=dict(baseline=name, baseline_value=f_o3d))
-    emit(case, "integrate_fps", n / statistics.median(ours_s), "frames/s", **bases["integrate_fps"])
+    emit(case, "integrate_fps", n / statistics.median(ours_s), "frames/s",
+         rounds=[round(n / s, 1) for s in ours_s], **bases["integrate_fps"])
     emit(case, "extract_s", ext_s, "s", **bases["extract_s"])
+    emit(case, "extract_again_s", ext_again, "s", note="nothing dirty: incremental re-extraction")
     emit(case, "fscore", f_ours, "F@5cm", **bases["fscore"])
     emit(case, "blocks", fusion.num_blocks, "blocks")
 
@@ -162,7 +345,7 @@ def main() -> None:
         legacy = vol.extract_triangle_mesh()
         verts, tris = np.asarray(legacy.vertices), np.asarray(legacy.triangles)
         fps = n / statistics.median(legacy_s)
-        empty = "extract_triangle_mesh returned an empty mesh (as in DESIGN.md on this machine)"
+        empty = "extract_triangle_mesh returned an empty mesh (as seen on this machine kind)"
         note = dict(baseline_note=f"{empty}: its speed is not a usable figure") if len(tris) == 0 \
             else {}
         emit(case, "integrate_fps", n / statistics.median(ours_s), "frames/s", baseline=name,
