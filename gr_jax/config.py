@@ -75,6 +75,11 @@ class EvalConfig:
     min_depth: float = 0.1
     max_depth: float = 10.0  # TUM / Monodepth2 indoor cap
 
+    def __post_init__(self):
+        if not 0.0 <= self.min_depth < self.max_depth:
+            raise ValueError(f"expected 0 <= min_depth < max_depth, got min_depth="
+                             f"{self.min_depth}, max_depth={self.max_depth}")
+
 
 @dataclasses.dataclass(frozen=True)
 class Config:
