@@ -50,3 +50,21 @@ def test_frame_points_are_the_frames_own_filtered_observations(handheld_run):
 def test_plain_matching_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam):
     slam, results = run_slam(handheld_clip, handheld_gray, SlamConfig(flow_prior=False))
     _check_run(handheld_clip, slam, results, 0.9, 0.03)
+
+
+def test_results_emit_refine_frames(handheld_clip, handheld_run):
+    from gr_jax.refine.inputs import RefineFrame
+    from gr_jax.slam.outputs import refine_frame, tum_rows
+    slam, results = handheld_run
+    i = len(results) - 1
+    r = results[i]
+    f = refine_frame(r, i, handheld_clip.timestamps[i], handheld_clip[i].rgb,
+                     handheld_clip.intrinsics, (96, 128), max_points=64)
+    assert isinstance(f, RefineFrame) and f.tracking_ok
+    assert f.image.shape == (96, 128, 3) and f.mp_uv.shape == (64, 2)
+    n = min(int(f.mp_mask.sum()), r.frame_points.uv.shape[0])
+    assert n > 0
+    assert np.all(f.mp_uv[f.mp_mask] >= -0.5) and np.all(f.mp_uv[f.mp_mask][:, 0] < 128)
+    t, T, st = slam.trajectory()
+    rows = tum_rows(t, T, st)
+    assert len(rows) == int((st == TrackingState.OK).sum()) and len(rows[0].split()) == 8
