@@ -222,9 +222,11 @@ class EuRoCSequence(StampedSequence):
             vals = parse_floats(grows, path, FMT)
             gns, idx = np.unique(gns, return_index=True)
             vals = vals[idx]
-            if not np.all(np.isfinite(vals)) or np.any(np.linalg.norm(vals[:, 3:7], axis=1)
-                                                       < 1e-9):
-                raise ValueError(f"{FMT}: {path} holds an invalid pose")
+            bad = ~np.isfinite(vals).all(1) | (np.linalg.norm(vals[:, 3:7], axis=1) < 1e-9)
+            if bad.any():
+                raise ValueError(f"{FMT}: {path} holds an invalid pose at ns "
+                                 f"{gns[np.argmax(bad)]} (a non-finite value or a zero "
+                                 "quaternion); fix or delete that line")
             T_WB = pose_from_quat(vals[:, :3], vals[:, 3:7], "wxyz")
             self._gt = (gns.astype(np.float64) * 1e-9, T_WB @ T_BS)
             ref = min(ns[0], gns[0])  # relative stamps keep ns precision in float64

@@ -71,7 +71,17 @@ def parse_floats(fields: list[list[str]], path: Path, fmt: str) -> np.ndarray:
     try:
         return np.array(fields, np.float64).reshape(len(fields), -1)
     except ValueError:
-        raise ValueError(f"{fmt}: {Path(path).name} has a non-numeric entry ({path})") from None
+        bad = next((r for r in fields if not _all_floats(r)), fields[0] if fields else [])
+        raise ValueError(f"{fmt}: {path} has a non-numeric entry in the row "
+                         f"{' '.join(bad)[:80]!r}; fix or delete that line") from None
+
+
+def _all_floats(row: list[str]) -> bool:
+    try:
+        [float(v) for v in row]
+    except ValueError:
+        return False
+    return True
 
 
 def read_ns_csv(path: Path, fmt: str, ncols: int) -> tuple[np.ndarray, list[list[str]]]:
@@ -84,7 +94,7 @@ def read_ns_csv(path: Path, fmt: str, ncols: int) -> tuple[np.ndarray, list[list
                 raise ValueError
             ns.append(int(parts[0]))
         except ValueError:
-            raise ValueError(f"{fmt}: {Path(path).name} line {n}: expected {ncols} comma-separated "
+            raise ValueError(f"{fmt}: {path} line {n}: expected {ncols} comma-separated "
                              f"fields starting with an integer ns timestamp, got {s[:80]!r}"
                              ) from None
         fields.append(parts[1:ncols])
@@ -145,7 +155,10 @@ def load_yaml(path: Path, fmt: str) -> dict:
     try:
         data = yaml.load(text, Loader=_YamlLoader)
     except yaml.YAMLError as e:
-        raise ValueError(f"{fmt}: {path} is not valid YAML: {e}") from None
+        mark, problem = getattr(e, "problem_mark", None), getattr(e, "problem", None)
+        where = (f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+                 if mark is not None and problem else " ".join(str(e).split()))
+        raise ValueError(f"{fmt}: {path} is not valid YAML ({where})") from None
     if not isinstance(data, dict):
         raise ValueError(f"{fmt}: {path} does not hold a YAML mapping")
     return data
