@@ -11,11 +11,20 @@ terminates within 1e-4 relative of our final cost, else baseline_value is null (
 says where it stopped). final_cost is re-evaluated in float64 numpy for both. Also printed:
 ours with the default per-observation Huber ("_block" cases), analytic vs autodiff Jacobian
 time, and motion-only BA. Times are the best of a few runs after compile.
+
+Dense peer ("_dense" case, small problem): jaxopt.LevenbergMarquardt (materialised Jacobian,
+Cholesky) in the same process on the same component-Huber objective, written as plain least
+squares with residuals sign(e) sqrt(rho(e^2)) over a local chart (free camera twists about the
+initial poses, free point coordinates): the generic dense LM a JAX user would reach for first.
+Its time is the baseline only when it ends within SAME_COST of our final cost.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
+import os
 import time
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +43,8 @@ CASES = [(10, 1000), (30, 5000), (100, 20000)]
 # 100/20k would need ~500 iterations at ~1.5 s, so it gets a short cap (whole run < ~10 min).
 SCIPY_CAPS = {(10, 1000): 90.0, (30, 5000): 360.0, (100, 20000): 45.0}
 SAME_COST = 1e-4  # scipy's time counts only if it ends within this relative cost of ours
+DENSE_CASE = (10, 200)  # jaxopt's dense LM: J is [2 O, 6 C + 3 P] = [2400, 648] here
+DENSE_MAXITER = 50
 
 
 def _problem(C: int, P: int):
@@ -114,6 +125,83 @@ def run_case(C: int, P: int, scipy_cap: float, repeats: int) -> None:
         emit(BENCH, case, f"jacobian_{name}_s", t, "s", observations=O)
 
 
+def _dense_residual_fn(p, config: BAConfig):
+    """x -> residuals sign(e) sqrt(rho(e^2)) (x: free camera twists, then free points)."""
+    h = jax.tree_util.tree_map(np.asarray, p)
+    free_c, free_p = np.flatnonzero(~h.fixed_cam), np.flatnonzero(~h.fixed_point)
+    obs = np.flatnonzero(h.obs_mask)
+    cam, pt, uv = h.cam_idx[obs], h.pt_idx[obs], jnp.asarray(h.uv[obs])
+    sw = jnp.sqrt(jnp.asarray(h.weight[obs]))[:, None]
+    T0, X0, K = jnp.asarray(h.T_wc), jnp.asarray(h.points), jnp.asarray(h.K)
+    d, d2 = config.loss_scale, config.loss_scale ** 2
+
+    def fun(x):
+        twist = x[: 6 * free_c.size].reshape(-1, 6)
+        T = T0.at[free_c].set(res.retract(T0[free_c], twist))
+        X = X0.at[free_p].set(x[6 * free_c.size:].reshape(-1, 3))
+        R_cw, t_cw = res.camera_from_world(T)
+        e = (res.residuals(R_cw[cam], t_cw[cam], X[pt], uv, K, min_depth=config.min_depth)
+             * sw).reshape(-1)
+        s = e * e
+        rho = jnp.where(s <= d2, s, 2 * d * jnp.sqrt(s) - d2)  # Huber, as BAConfig
+        return jnp.sign(e) * jnp.sqrt(rho)
+
+    def unpack(x):
+        T = T0.at[free_c].set(res.retract(T0[free_c], x[: 6 * free_c.size].reshape(-1, 6)))
+        return T, X0.at[free_p].set(x[6 * free_c.size:].reshape(-1, 3))
+
+    x0 = jnp.concatenate([jnp.zeros(6 * free_c.size, X0.dtype), X0[free_p].reshape(-1)])
+    return fun, unpack, x0
+
+
+def run_dense_peer(C: int, P: int, repeats: int) -> None:
+    """Ours vs jaxopt.LevenbergMarquardt (dense) on one small problem, same objective."""
+    with warnings.catch_warnings():  # jaxopt warns at import that it is no longer maintained
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import jaxopt
+
+    s, p = _problem(C, P)
+    O = s.uv.shape[0]
+    case = f"{C}cam_{P}pts_dense"
+    config = BAConfig(robust_scope="component")
+    compile_s, solve_s, (out, info) = _solve_timed(p, config, repeats)
+    cost = reference_cost(p, out.T_wc, out.points, config)
+    fun, unpack, x0 = _dense_residual_fn(p, config)
+    # xtol 1e-6 (a few float32 ulps of |x|; smaller never fires in float32), jaxopt's default
+    # gtol; maxiter bounds the run (~1 s per iteration on 2 loaded cores: J^T J is dense)
+    lm = jaxopt.LevenbergMarquardt(residual_fun=fun, materialize_jac=True, solver="cholesky",
+                                   maxiter=DENSE_MAXITER, xtol=1e-6, gtol=1e-3)
+    t0 = time.perf_counter()
+    run = jax.jit(lm.run).lower(x0).compile()
+    peer_compile_s = time.perf_counter() - t0
+    peer_s, sol = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sol = jax.block_until_ready(run(x0))
+        peer_s = min(peer_s, time.perf_counter() - t0)
+    T_peer, X_peer = unpack(sol.params)
+    peer_cost = reference_cost(p, T_peer, X_peer, config)
+    same_cost = peer_cost <= cost * (1 + SAME_COST)
+    note = (f"jaxopt {importlib.metadata.version('jaxopt')} LevenbergMarquardt "
+            "(materialize_jac, cholesky), "
+            f"{int(sol.state.iter_num)} iterations (cap {DENSE_MAXITER}), "
+            f"cost {peer_cost:.6g} (ours {cost:.6g}), "
+            f"{'reached' if same_cost else 'ended above'} our cost within {SAME_COST:g}")
+    base = dict(baseline="jaxopt_lm_dense")
+    # a ratio measured while the 1-min load exceeds 1 per core is not reportable
+    emit(BENCH, case, "load_avg", os.getloadavg()[0], "runnable processes (1 min)",
+         cores=os.cpu_count())
+    emit(BENCH, case, "compile_s", compile_s, "s", cameras=C, points=P, observations=O,
+         **base, baseline_value=peer_compile_s)
+    emit(BENCH, case, "solve_s", solve_s, "s", **base,
+         baseline_value=peer_s if same_cost else None, baseline_note=note,
+         **({"speedup": peer_s / solve_s} if same_cost else {}))
+    emit(BENCH, case, "iterations", info.summary()["iterations"], "iterations", **base,
+         baseline_value=int(sol.state.iter_num))
+    emit(BENCH, case, "final_cost", cost, "cost", **base, baseline_value=peer_cost,
+         relative_difference=(peer_cost - cost) / cost)
+
+
 def run_motion(n: int, repeats: int = 20) -> None:
     rng = np.random.default_rng(1)
     T = look_at(np.array([0.3, -5.0, 0.4]), np.zeros(3))
@@ -143,7 +231,8 @@ def main() -> None:
     ap.add_argument("--scipy-cap", type=float, default=None,
                     help="wall-clock cap of every scipy run in seconds (default per case; "
                          "20 with --quick)")
-    ap.add_argument("--case", choices=[f"{C}cam_{P // 1000}k" for C, P in CASES],
+    dense_name = f"{DENSE_CASE[0]}cam_{DENSE_CASE[1]}pts_dense"
+    ap.add_argument("--case", choices=[f"{C}cam_{P // 1000}k" for C, P in CASES] + [dense_name],
                     help="run only this BA case (and no motion-only cases)")
     args = ap.parse_args()
     cases = CASES[:1] if args.quick else CASES
@@ -152,6 +241,8 @@ def main() -> None:
     for C, P in cases:
         cap = args.scipy_cap or (20.0 if args.quick else SCIPY_CAPS[(C, P)])
         run_case(C, P, cap, repeats=2 if args.quick else 3)
+    if args.case in (None, dense_name):
+        run_dense_peer(*DENSE_CASE, repeats=2 if args.quick else 3)
     for n in () if args.case else (200,) if args.quick else (200, 1000):
         run_motion(n)
 
