@@ -147,8 +147,8 @@ def versus(name: str, value, force: bool) -> dict:
                                                      " per core, not a ratio of the systems")
         return dict(baseline=name, baseline_value=value, **note)
     return dict(baseline=name, baseline_value=None, baseline_note=(
-        f"withheld: load {LOAD.peak:.2f} per core > {MAX_LOAD} during the run (measured "
-        f"{value:.4g}; --force prints it)"))
+        f"withheld: load {LOAD.peak:.2f} per core > {MAX_LOAD} during the run; --force prints "
+        "it"))
 
 
 def rss_mb() -> float:
@@ -181,7 +181,7 @@ def profile_stages(frames, K, case: str) -> None:
         sample_keys=jax.jit(keys),
         dedupe=jax.jit(lambda v, d, T: bl.unique_keys(keys(v, d, T).reshape(-1),
                                                       v.frame_blocks)),
-        allocate=jax.jit(lambda v, d, T: bl.allocate(v, d, T, Kj, 1)),
+        allocate=jax.jit(lambda v, d, T: bl.allocate(v, d, T, Kj, 1), donate_argnums=0),
     )
     update = jax.jit(lambda v, d, c, T, s, co, n: ig.update_blocks(v, d, c, T, Kj, s, co, n),
                      donate_argnums=0)
@@ -301,7 +301,7 @@ def main_case(args) -> None:
     except ImportError as e:
         o3d, o3d_error = None, f"open3d not importable ({e}); pip install '.[bench]'"
 
-    run_ours(frames, K)  # warm-up: compiles every kernel
+    run_ours(frames, K)[1].extract_mesh()  # warm-up: compiles every kernel
     if o3d is not None:
         run_open3d_vbg(o3d, frames, K)
     LOAD.peak = load_per_core()

@@ -21,6 +21,7 @@ import numpy as np
 import trimesh
 
 from gr_jax.mapping import hashing
+from gr_jax.mapping.integration import materialise
 from gr_jax.mapping.mc_tables import CORNERS, EDGE_AXIS, EDGES, triangle_table
 from gr_jax.mapping.volume import DenseTSDF, TSDFVolume
 
@@ -59,8 +60,10 @@ def _block_cubes(voxels, table, block_coords, coords, valid, *, block_size: int)
     # Flat gathers of the two channels needed: one index per element, no window.
     flat = voxels.reshape(-1)
     at = jnp.maximum(s, 0) * (5 * V) + vox
-    tsdf = flat[at].reshape(N, B + 1, B + 1, B + 1)
-    seen = ((s >= 0) & (flat[at + V] > 0)).reshape(N, B + 1, B + 1, B + 1)
+    # Materialised: fused into the eight corner slices, each gather ran eight times.
+    tsdf, seen = materialise(nslot[0, 0] >= -1, lambda at, s: (  # always true; opaque
+        flat[at].reshape(N, B + 1, B + 1, B + 1),
+        ((s >= 0) & (flat[at + V] > 0)).reshape(N, B + 1, B + 1, B + 1)), at, s)
     config = jnp.zeros((N, B, B, B), jnp.int32)
     ok = jnp.ones((N, B, B, B), bool)
     for i, (dx, dy, dz) in enumerate(CORNERS.tolist()):
@@ -90,9 +93,7 @@ def _triangles(f: np.ndarray, col: np.ndarray, base: np.ndarray, config: np.ndar
     t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
     start = base[rows] + CORNERS[a]
     axis = EDGE_AXIS[edges]
-    pos = start.astype(np.float64)
-    np.put_along_axis(pos, axis[..., None], np.take_along_axis(pos, axis[..., None], -1)
-                      + t[..., None], -1)
+    pos = start + t[..., None] * np.eye(3)[axis]
     colour = (1.0 - t)[..., None] * col[rows, a] + t[..., None] * col[rows, b]
     off = 1 << (_KEY_BITS - 1)
     k = start + off
@@ -121,10 +122,11 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray):
     which = (g // B) @ np.array([1, 2, 4])
     v = g % B
     vox = (v[..., 0] * B + v[..., 1]) * B + v[..., 2]
-    slot = nslot[blk[:, None], which]
-    pool = np.asarray(volume.voxels)
-    f = pool[slot, 0, vox]
-    col = np.stack([pool[slot, 2 + k, vox] for k in range(3)], -1)
+    V = B**3
+    at = nslot[blk[:, None], which].astype(np.int64) * (5 * V) + vox
+    pool = np.asarray(volume.voxels).reshape(-1)
+    f = pool[at]
+    col = np.stack([pool[at + (2 + k) * V] for k in range(3)], -1)
     base = coords[blk].astype(np.int64) * B + local
     keys, pos, colour, cube = _triangles(f, col, base, config.reshape(-1)[idx].astype(np.int64))
     return keys, pos, colour, blk[cube]

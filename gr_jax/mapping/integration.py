@@ -104,8 +104,8 @@ def _local_offsets(block_size: int) -> np.ndarray:
 _CHUNK = 128  # blocks per update iteration (64k voxels)
 
 
-def _materialise(pred, f, *args):
-    """f(*args), computed once into buffers: XLA does not fuse across a conditional.
+def materialise(pred, f, *args):
+    """f(*args) computed once into buffers: XLA does not fuse across a conditional.
 
     Fused into their consumers, the projection and the frame gathers were recomputed for each
     of the five channels (and once per consumer), ~4x the work. pred must be true at run time;
@@ -135,12 +135,12 @@ def update_blocks(volume: TSDFVolume, depth, rgb, T_wc, K, slots, coords, count)
         c = lax.dynamic_slice_in_dim(coords, i * _CHUNK, _CHUNK) * volume.block_size
         g = [c[:, k:k + 1].astype(jnp.float32) + offsets[:, k] for k in range(3)]
         live = s[0] >= 0  # always true; opaque to XLA
-        pix = _materialise(live, lambda g: _project(g, volume.origin, volume.voxel_size, T_wc,
+        pix = materialise(live, lambda g: _project(g, volume.origin, volume.voxel_size, T_wc,
                                                     K, depth.shape)[0], g)
-        obs = _materialise(live, lambda p: [ch.at[p].get(mode="promise_in_bounds")
+        obs = materialise(live, lambda p: [ch.at[p].get(mode="promise_in_bounds")
                                             for ch in channels], pix)
         z = _camera_xyz(g, volume.origin, volume.voxel_size, T_wc, rows=(2,))[0]
-        obs = _materialise(live, lambda o, z: _observations(o, z, volume.truncation), obs, z)
+        obs = materialise(live, lambda o, z: _observations(o, z, volume.truncation), obs, z)
         return voxels.at[s].set(_running_average(voxels[s], obs, volume.max_weight))
 
     n = (count + _CHUNK - 1) // _CHUNK
