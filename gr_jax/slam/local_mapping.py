@@ -8,6 +8,8 @@ observations with chi2 above threshold afterwards are removed from the map.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from gr_jax.ba import BAConfig, make_problem, observation_chi2, problem_sizes, solve
@@ -149,6 +151,7 @@ class LocalMapper:
     def process(self, mp: Map, kf: KeyFrame) -> dict:
         """Everything local mapping does for one new keyframe; returns counts and BA summary."""
         cfg = self.cfg
+        t0 = time.perf_counter()
         for pid in mp.keyframe_points(kf)[1]:
             mp.update_descriptor(int(pid))
         culled = self._cull(mp, kf)
@@ -168,7 +171,8 @@ class LocalMapper:
         free = [k for k in free if k != min(mp.keyframes)]
         summary = self.ba(mp, free) if free else {}
         out = dict(keyframe=kf.id, culled=culled, created=created,
-                   ba_rmse_px=summary.get("final_rmse_px"), ba_outliers=summary.get("outliers"))
+                   ba_rmse_px=summary.get("final_rmse_px"), ba_outliers=summary.get("outliers"),
+                   seconds=time.perf_counter() - t0)
         self.stats.append(out)
         return out
 

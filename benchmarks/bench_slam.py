@@ -1,0 +1,220 @@
+"""SLAM benchmark: gr_jax mono with and without the flow prior (and ORB-SLAM3 when present).
+
+Every `test` sequence and `val/mav` at 320x240 (rendered on first use): ATE RMSE after Sim3
+alignment of the tracked frames (Umeyama on positions, evo's definition), RPE (1 frame, Sim3
+scale), tracked fraction (frames tracked OK / all frames), tracking frames/s (wall time of
+`track` less local mapping) and the mean local-mapping cost per keyframe. Kernels are
+compiled on a short `train` clip first, so the rates are steady state. `os.getloadavg()` is
+printed with every line: on a machine busier than one job per core the rates are upper bounds
+of the cost, not the system's speed.
+
+ORB-SLAM3 (`pyorbslam3`, monocular) runs in the same process when importable and given a
+vocabulary (`--vocab`, ORB-SLAM's DBoW2 text format); it is reported as the baseline.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+from _common import emit, parser
+
+from gr_jax.data.synthetic import list_sequences, load_sequence
+from gr_jax.eval.trajectory import ate, rpe
+from gr_jax.slam import Slam, SlamConfig, TrackingState
+from gr_jax.slam.frontend import to_gray
+
+BENCH = "slam"
+
+
+def _load():
+    return round(os.getloadavg()[0] / os.cpu_count(), 2)
+
+
+def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
+    slam = Slam(seq.intrinsics, cfg)
+    wall = 0.0
+    for i, g in enumerate(gray):
+        t0 = time.perf_counter()
+        slam.track(g, seq.timestamps[i])
+        wall += time.perf_counter() - t0
+    mapping = [s["seconds"] for s in slam.mapper.stats]
+    t, T, st = slam.trajectory()
+    return dict(T=T, ok=st == TrackingState.OK, track_s=wall - sum(mapping),
+                keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),
+                keyframes=len(slam.keyframes))
+
+
+def _kmedians(bits: np.ndarray, k: int, rng: np.random.Generator, iters: int = 6):
+    """Binary k-medians (bitwise majority) of bits [N, 256] -> (centres [k, 256], label [N])."""
+    from gr_jax.slam.matching import hamming_matrix
+    packed = np.packbits(bits, axis=1)
+    c = bits[rng.choice(len(bits), k, replace=False)]
+    for _ in range(iters):
+        label = np.argmin(hamming_matrix(packed, np.packbits(c, axis=1)), 1)
+        for j in range(k):
+            m = label == j
+            if m.any():
+                c[j] = (bits[m].mean(0) >= 0.5)
+    return c, label
+
+
+def build_vocabulary(path: str, k: int = 10, L: int = 4, rooms: int = 12, frames: int = 40,
+                     max_desc: int = 200_000, seed: int = 0) -> str:
+    """A DBoW2 vocabulary (ORB-SLAM's text format) from ORB descriptors of `train` renders:
+    hierarchical binary k-medians, IDF weights on the leaves (TF-IDF, L1 scoring)."""
+    import cv2
+    rng = np.random.default_rng(seed)
+    orb = cv2.ORB_create(1000, 1.2, 8, 19, 0, 2, cv2.ORB_HARRIS_SCORE, 31, 20)
+    per_image = []
+    for r in range(rooms):
+        seq = load_sequence("train", f"room_{r:03d}", num_frames=frames, progress=False)
+        for i in range(0, len(seq), 2):
+            _, d = orb.detectAndCompute(to_gray(seq[i].rgb), None)
+            if d is not None:
+                per_image.append(d)
+    desc = np.concatenate(per_image)
+    image_of = np.repeat(np.arange(len(per_image)), [len(d) for d in per_image])
+    pick = rng.choice(len(desc), min(max_desc, len(desc)), replace=False)
+    bits, image_of = np.unpackbits(desc[pick], axis=1), image_of[pick]
+    nodes = []  # (parent, is_leaf, descriptor bits, weight), node 0 is the root
+    queue = [(0, np.arange(len(bits)), 1)]
+    while queue:
+        parent, idx, level = queue.pop(0)
+        if len(idx) <= k:
+            centres, label = bits[idx], np.arange(len(idx))
+        else:
+            centres, label = _kmedians(bits[idx], k, rng)
+        for j, c in enumerate(centres):
+            members = idx[label == j]
+            leaf = level == L or len(members) <= 1
+            idf = np.log(len(per_image) / max(len(np.unique(image_of[members])), 1))
+            nodes.append((parent, leaf, c, idf if leaf else 0.0))
+            if not leaf:
+                queue.append((len(nodes), members, level + 1))
+    lines = [f"{k} {L} 0 0"]  # L1 norm scoring, TF-IDF weighting
+    for parent, leaf, c, w in nodes:
+        d = " ".join(str(int(b)) for b in np.packbits(c.astype(np.uint8)))
+        lines.append(f"{parent} {int(leaf)} {d} {w:.6f}")
+    with open(path, "w") as f:
+        f.write("\n".join(lines))  # no trailing newline: ORB-SLAM would read an empty node
+    return path
+
+
+def orbslam3_settings(path: str, seq, n_features: int = 1000) -> str:
+    """ORB-SLAM3 monocular settings (legacy key names) for the sequence's pinhole camera."""
+    K = np.asarray(seq.intrinsics.K, np.float64)
+    text = f"""%YAML:1.0
+Camera.type: "PinHole"
+Camera.fx: {K[0, 0]:.6f}
+Camera.fy: {K[1, 1]:.6f}
+Camera.cx: {K[0, 2]:.6f}
+Camera.cy: {K[1, 2]:.6f}
+Camera.k1: 0.0
+Camera.k2: 0.0
+Camera.p1: 0.0
+Camera.p2: 0.0
+Camera.width: {seq.intrinsics.width}
+Camera.height: {seq.intrinsics.height}
+Camera.fps: 30.0
+Camera.RGB: 1
+ORBextractor.nFeatures: {n_features}
+ORBextractor.scaleFactor: 1.2
+ORBextractor.nLevels: 8
+ORBextractor.iniThFAST: 20
+ORBextractor.minThFAST: 7
+Viewer.KeyFrameSize: 0.05
+Viewer.KeyFrameLineWidth: 1.0
+Viewer.GraphLineWidth: 0.9
+Viewer.PointSize: 2.0
+Viewer.CameraSize: 0.08
+Viewer.CameraLineWidth: 3.0
+Viewer.ViewpointX: 0.0
+Viewer.ViewpointY: -0.7
+Viewer.ViewpointZ: -1.8
+Viewer.ViewpointF: 500.0
+"""
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
+def run_orbslam3(seq, gray, vocab: str, settings: str) -> dict:
+    import pyorbslam3 as pos
+    T = np.tile(np.eye(4), (len(gray), 1, 1))
+    ok = np.zeros(len(gray), bool)
+    wall = 0.0
+    with pos.Slam(vocab_file=vocab, settings_file=settings, sensor=pos.Sensor.MONOCULAR,
+                  use_viewer=False) as slam:
+        for i, g in enumerate(gray):
+            t0 = time.perf_counter()
+            r = slam.track_monocular(g, float(seq.timestamps[i]))
+            wall += time.perf_counter() - t0
+            if r.ok and r.pose_wc is not None:
+                T[i], ok[i] = r.pose_wc, True
+    return dict(T=T, ok=ok, track_s=wall, keyframe_s=float("nan"), keyframes=-1)
+
+
+def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
+    gt = np.asarray(seq.gt_poses, np.float64)
+    ok, n = out["ok"], len(out["ok"])
+    rows = [("tracked_fraction", float(ok.mean()), "fraction"),
+            ("track_fps", n / out["track_s"], "frames/s"),
+            ("keyframe_s", out["keyframe_s"], "s"), ("keyframes", out["keyframes"], "count")]
+    if ok.sum() >= 3:
+        e = ate(out["T"][ok], gt[ok], "sim3")
+        r = rpe(out["T"][ok], gt[ok], 1, e["scale"])
+        rows += [("ate_rmse", e["rmse"], "m"), ("rpe_trans", r["trans_rmse"], "m"),
+                 ("rpe_rot", r["rot_rmse_deg"], "deg")]
+    for metric, value, unit in rows:
+        extra = {}
+        if baseline is not None and metric in ("ate_rmse", "tracked_fraction", "track_fps"):
+            b = baseline.get(metric)
+            if b is not None:
+                extra = dict(baseline="orbslam3_mono", baseline_value=b)
+        emit(BENCH, case, metric, value, unit, load_per_core=_load(), **extra)
+
+
+def _metrics(seq, out) -> dict:
+    gt = np.asarray(seq.gt_poses, np.float64)
+    ok = out["ok"]
+    m = dict(tracked_fraction=float(ok.mean()), track_fps=len(ok) / out["track_s"])
+    if ok.sum() >= 3:
+        m["ate_rmse"] = ate(out["T"][ok], gt[ok], "sim3")["rmse"]
+    return m
+
+
+def main() -> None:
+    p = parser(__doc__)
+    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--sequences", nargs="*", default=None, help="split/name, default all")
+    p.add_argument("--vocab", default=None, help="DBoW2 text vocabulary for ORB-SLAM3")
+    p.add_argument("--orb-settings", default=None, help="ORB-SLAM3 settings YAML")
+    a = p.parse_args()
+    names = a.sequences or ["val/mav"] + [f"test/{n}" for n in list_sequences("test")]
+    max_frames = a.max_frames or (120 if a.quick else None)
+    warm = load_sequence("train", "room_000", num_frames=60, progress=False)
+    warm_gray = [to_gray(warm[i].rgb) for i in range(len(warm))]
+    for flow in (True, False):
+        run_gr_jax(warm, warm_gray, SlamConfig(flow_prior=flow))
+    for name in names:
+        split, seq_name = name.split("/")
+        seq = load_sequence(split, seq_name, num_frames=max_frames, progress=False)
+        gray = [to_gray(seq[i].rgb) for i in range(len(seq))]
+        base = None
+        if a.vocab and a.orb_settings:
+            try:
+                base = _metrics(seq, run_orbslam3(seq, gray, a.vocab, a.orb_settings))
+            except Exception as e:  # the peer is optional: say why it is missing
+                emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
+        for flow in (True, False):
+            out = run_gr_jax(seq, gray, SlamConfig(flow_prior=flow))
+            report(f"{name}/{'flow' if flow else 'plain'}", seq, out, base)
+        if base is not None:
+            for metric, value in base.items():
+                emit(BENCH, f"{name}/orbslam3", metric, value, "", load_per_core=_load())
+
+
+if __name__ == "__main__":
+    main()
