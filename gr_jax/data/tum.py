@@ -78,8 +78,8 @@ def _read_calibration(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     if vals is None or len(vals) not in (4, 8, 9) or not np.all(np.isfinite(vals)):
         got = repr(lines[0][1][:60]) if lines else "nothing"
         raise ValueError(f"{FMT}: {path} must hold one line 'fx fy cx cy [k1 k2 p1 p2 [k3]]' "
-                         f"(4, 8 or 9 numbers), got {got}; fix it, or delete it to use the "
-                         "published Freiburg calibration")
+                         f"(4, 8 or 9 numbers), got {got}; fix it, or delete it to fall back "
+                         "to the Freiburg / ROS default intrinsics")
     return vals[:4], (vals[4:] if len(vals) > 4 else None)
 
 
