@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "gr_jax.refine.commands",
     "gr_jax.models.commands",
     "gr_jax.data.commands",
+    "gr_jax.slam.commands",
 )
 USER_ERRORS = (ValueError, OSError)
 DEBUG_HELP = "on an error, also print the Python traceback"
