@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 from _common import emit, parser
@@ -60,8 +61,8 @@ def _kmedians(bits: np.ndarray, k: int, rng: np.random.Generator, iters: int = 6
     return c, label
 
 
-def build_vocabulary(path: str, k: int = 10, L: int = 4, rooms: int = 12, frames: int = 40,
-                     max_desc: int = 200_000, seed: int = 0) -> str:
+def build_vocabulary(path: str, k: int = 10, L: int = 4, rooms: int = 8, frames: int = 40,
+                     max_desc: int = 150_000, seed: int = 0) -> str:
     """A DBoW2 vocabulary (ORB-SLAM's text format) from ORB descriptors of `train` renders:
     hierarchical binary k-medians, IDF weights on the leaves (TF-IDF, L1 scoring)."""
     import cv2
@@ -185,13 +186,34 @@ def _metrics(seq, out) -> dict:
     return m
 
 
+def _default_vocab() -> str | None:
+    """The train-render vocabulary in the gr_jax cache (built on first use) when pyorbslam3
+    imports, else None (the peer is skipped)."""
+    try:
+        import pyorbslam3  # noqa: F401
+    except Exception as e:
+        emit(BENCH, "orbslam3", "unavailable", str(e)[:200], "text")
+        return None
+    from gr_jax.data.sequence import cache_dir
+    path = cache_dir() / "orbslam3" / "vocab_train_k10_L4.txt"
+    if not path.is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        build_vocabulary(str(path))
+    return str(path)
+
+
 def main() -> None:
     p = parser(__doc__)
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--sequences", nargs="*", default=None, help="split/name, default all")
-    p.add_argument("--vocab", default=None, help="DBoW2 text vocabulary for ORB-SLAM3")
+    p.add_argument("--vocab", default=None, help="DBoW2 text vocabulary for ORB-SLAM3 "
+                   "(default: built from train renders into the cache)")
     p.add_argument("--orb-settings", default=None, help="ORB-SLAM3 settings YAML")
     a = p.parse_args()
+    from gr_jax.cli import enable_compilation_cache
+    enable_compilation_cache()  # BA buckets compile once across runs
+    if a.vocab is None:
+        a.vocab = _default_vocab()
     names = a.sequences or ["val/mav"] + [f"test/{n}" for n in list_sequences("test")]
     max_frames = a.max_frames or (120 if a.quick else None)
     warm = load_sequence("train", "room_000", num_frames=60, progress=False)
@@ -203,9 +225,11 @@ def main() -> None:
         seq = load_sequence(split, seq_name, num_frames=max_frames, progress=False)
         gray = [to_gray(seq[i].rgb) for i in range(len(seq))]
         base = None
-        if a.vocab and a.orb_settings:
+        if a.vocab:
             try:
-                base = _metrics(seq, run_orbslam3(seq, gray, a.vocab, a.orb_settings))
+                settings = a.orb_settings or orbslam3_settings(
+                    str(Path(a.vocab).with_suffix(".yaml")), seq)
+                base = _metrics(seq, run_orbslam3(seq, gray, a.vocab, settings))
             except Exception as e:  # the peer is optional: say why it is missing
                 emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
         for flow in (True, False):
