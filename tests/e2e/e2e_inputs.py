@@ -51,14 +51,15 @@ class Estimate:
     points: Path
 
 
-def make_estimate(clip, folder: Path, scale: float) -> Estimate:
-    """Ground-truth poses with a small seeded random-walk translation error, the frames in
-    DROPPED left out, everything (translations, depths, points) multiplied by `scale`."""
+def make_estimate(clip, folder: Path, scale: float, noise: float = TRAJ_NOISE) -> Estimate:
+    """Ground-truth poses with a seeded random-walk translation error (`noise` metres per
+    frame), the frames in DROPPED left out, everything (translations, depths, points)
+    multiplied by `scale`."""
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(7)
     gt = np.asarray(clip.gt_poses, np.float64)
     noisy = gt.copy()
-    noisy[:, :3, 3] += np.cumsum(rng.normal(0.0, TRAJ_NOISE, (len(gt), 3)), axis=0)
+    noisy[:, :3, 3] += np.cumsum(rng.normal(0.0, noise, (len(gt), 3)), axis=0)
     posed = np.array([i for i in range(len(clip)) if i not in DROPPED])
     T = noisy[posed].copy()
     T[:, :3, 3] *= scale
