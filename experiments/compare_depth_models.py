@@ -94,6 +94,9 @@ def main() -> None:
                               ("delta1", "delta1"), ("edge_abs_rel_median", "edge AbsRel med")):
             for m in args.models:
                 row[f"{label} {m}"] = per_model[m][metric]
+        if len(args.models) == 2:  # the target: edge error halved
+            a, b = (per_model[m]["edge_abs_rel_median"] for m in args.models)
+            row["edge ratio"] = b / a
         rows.append(row)
     columns = list(rows[0])
     meta = {"models": {m: {"steps": models[m].manifest.get("training", {}).get("steps"),
@@ -111,7 +114,8 @@ def main() -> None:
              f"`python experiments/compare_depth_models.py --models {' '.join(args.models)}`",
              "", f"Every {args.stride}th frame at 320x240, range {MIN_DEPTH}-{MAX_DEPTH} m. "
              "AbsRel med: per-frame median-scaled. Edge AbsRel med: median-scaled AbsRel "
-             f"within {EDGE_PX} px of ground-truth depth edges (> 10 % jump).", "",
+             f"within {EDGE_PX} px of ground-truth depth edges (> 10 % jump); edge ratio: "
+             "second model's over the first's.", "",
              "Models: " + "; ".join(f"{m}: {v['steps']} steps ({v['status']})"
                                     for m, v in meta["models"].items()), "",
              format_table(rows, columns), ""]
