@@ -7,6 +7,8 @@ kernels need comes out as plain arrays: `points_xyz(ids)`, `keyframe_points(kf)`
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
+from itertools import chain
 
 import numpy as np
 
@@ -131,12 +133,9 @@ class Map:
 
     def shared_counts(self, point_ids: np.ndarray) -> dict[int, int]:
         """{keyframe id: how many of point_ids it observes}."""
-        counts: dict[int, int] = {}
-        for pid in point_ids[point_ids >= 0]:
-            if self.valid[pid]:
-                for k in self.obs[pid]:
-                    counts[k] = counts.get(k, 0) + 1
-        return counts
+        pids = point_ids[point_ids >= 0]
+        obs = self.obs
+        return dict(Counter(chain.from_iterable(obs[p] for p in pids[self.valid[pids]])))
 
     def keyframe_points(self, kf: KeyFrame) -> tuple[np.ndarray, np.ndarray]:
         """(feature indices [n], point ids [n]) of kf's valid observations."""
