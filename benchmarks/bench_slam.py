@@ -15,6 +15,7 @@ vocabulary (`--vocab`, ORB-SLAM's DBoW2 text format); it is reported as the base
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -146,14 +147,21 @@ def run_orbslam3(seq, gray, vocab: str, settings: str) -> dict:
     T = np.tile(np.eye(4), (len(gray), 1, 1))
     ok = np.zeros(len(gray), bool)
     wall = 0.0
-    with pos.Slam(vocab_file=vocab, settings_file=settings, sensor=pos.Sensor.MONOCULAR,
-                  use_viewer=False) as slam:
-        for i, g in enumerate(gray):
-            t0 = time.perf_counter()
-            r = slam.track_monocular(g, float(seq.timestamps[i]))
-            wall += time.perf_counter() - t0
-            if r.ok and r.pose_wc is not None:
-                T[i], ok[i] = r.pose_wc, True
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)  # ORB-SLAM3 prints to the C stdout: keep the JSON lines clean
+    try:
+        with pos.Slam(vocab_file=vocab, settings_file=settings, sensor=pos.Sensor.MONOCULAR,
+                      use_viewer=False) as slam:
+            for i, g in enumerate(gray):
+                t0 = time.perf_counter()
+                r = slam.track_monocular(g, float(seq.timestamps[i]))
+                wall += time.perf_counter() - t0
+                if r.ok and r.pose_wc is not None:
+                    T[i], ok[i] = r.pose_wc, True
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
     return dict(T=T, ok=ok, track_s=wall, keyframe_s=float("nan"), keyframes=-1)
 
 
