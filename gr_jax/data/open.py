@@ -15,9 +15,15 @@ def open_sequence(path, **kwargs) -> Sequence:
     (color/ + pose/); or `synthetic:<split>/<name>` for the built-in benchmark. kwargs go to
     the reader (`load_sequence` for synthetic: width, height, num_frames)."""
     if str(path).startswith("synthetic:"):
-        from gr_jax.data.synthetic import load_sequence
+        from gr_jax.data.synthetic import list_sequences, load_sequence
+        from gr_jax.data.synthetic.splits import SPLITS
 
         split, _, name = str(path)[len("synthetic:"):].partition("/")
+        if split not in SPLITS or name not in list_sequences(split):
+            known = f"{split} has {list_sequences(split)}" if split in SPLITS else \
+                f"splits are {', '.join(SPLITS)}"
+            raise ValueError(f"sequence {path}: no such synthetic sequence ({known}); pass "
+                             "synthetic:SPLIT/NAME as `gr-jax make-synthetic --list` shows")
         return load_sequence(split, name, **kwargs)
     p = Path(path)
     if not p.is_dir():
