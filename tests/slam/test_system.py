@@ -68,3 +68,15 @@ def test_results_emit_refine_frames(handheld_clip, handheld_run):
     t, T, st = slam.trajectory()
     rows = tum_rows(t, T, st)
     assert len(rows) == int((st == TrackingState.OK).sum()) and len(rows[0].split()) == 8
+
+
+@pytest.mark.slow
+def test_runs_are_deterministic(handheld_clip, handheld_gray, run_slam):
+    """Threads off (tracking and mapping in one thread): the same input, the same output."""
+    clip = handheld_gray[:30]
+    (a, _), (b, _) = (run_slam(handheld_clip, clip, SlamConfig()) for _ in range(2))
+    ta, Ta, sa = a.trajectory()
+    tb, Tb, sb = b.trajectory()
+    assert np.array_equal(sa, sb)
+    np.testing.assert_allclose(Ta, Tb, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.map_points, b.map_points, rtol=0, atol=1e-9)
