@@ -45,6 +45,7 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
     t, T, st = slam.trajectory()
     return dict(T=T, ok=st == TrackingState.OK, track_s=wall - sum(mapping),
                 keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),
+                keyframe_median_s=float(np.median(mapping)) if mapping else float("nan"),
                 keyframes=len(slam.keyframes))
 
 
@@ -162,7 +163,8 @@ def run_orbslam3(seq, gray, vocab: str, settings: str) -> dict:
     finally:
         os.dup2(saved, 1)
         os.close(saved)
-    return dict(T=T, ok=ok, track_s=wall, keyframe_s=float("nan"), keyframes=-1)
+    return dict(T=T, ok=ok, track_s=wall, keyframe_s=float("nan"),
+                keyframe_median_s=float("nan"), keyframes=-1)
 
 
 def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
@@ -170,7 +172,9 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
     ok, n = out["ok"], len(out["ok"])
     rows = [("tracked_fraction", float(ok.mean()), "fraction"),
             ("track_fps", n / out["track_s"], "frames/s"),
-            ("keyframe_s", out["keyframe_s"], "s"), ("keyframes", out["keyframes"], "count")]
+            ("keyframe_s", out["keyframe_s"], "s"),  # mean, new BA size buckets compile in it
+            ("keyframe_median_s", out["keyframe_median_s"], "s"),
+            ("keyframes", out["keyframes"], "count")]
     if ok.sum() >= 3:
         e = ate(out["T"][ok], gt[ok], "sim3")
         r = rpe(out["T"][ok], gt[ok], 1, e["scale"])
