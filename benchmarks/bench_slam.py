@@ -43,7 +43,7 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
         wall += time.perf_counter() - t0
     mapping = [s["seconds"] for s in slam.mapper.stats]
     t, T, st = slam.trajectory()
-    return dict(T=T, ok=st == TrackingState.OK, track_s=wall - sum(mapping),
+    return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=wall - sum(mapping),
                 keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),
                 keyframe_median_s=float(np.median(mapping)) if mapping else float("nan"),
                 keyframes=len(slam.keyframes))
@@ -180,6 +180,13 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
         r = rpe(out["T"][ok], gt[ok], 1, e["scale"])
         rows += [("ate_rmse", e["rmse"], "m"), ("rpe_trans", r["trans_rmse"], "m"),
                  ("rpe_rot", r["rot_rmse_deg"], "deg")]
+    if "maps" in out:  # every map has its own frame and scale: the largest one alone too
+        ids, counts = np.unique(out["maps"][out["maps"] >= 0], return_counts=True)
+        rows.append(("maps", int(ids.size), "count"))
+        if ids.size and counts.max() >= 3:
+            big = ok & (out["maps"] == ids[np.argmax(counts)])
+            rows += [("ate_rmse_largest_map", ate(out["T"][big], gt[big], "sim3")["rmse"], "m"),
+                     ("largest_map_fraction", float(big.mean()), "fraction")]
     for metric, value, unit in rows:
         extra = {}
         if baseline is not None and metric in ("ate_rmse", "tracked_fraction", "track_fps"):

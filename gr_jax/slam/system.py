@@ -85,6 +85,8 @@ class Slam:
         self._last_good_T = np.eye(4)
         # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
+        self._map_index = 0  # maps started so far - 1 (a new one after a reset)
+        self._frame_map: list[int] = []  # per frame: the map its pose is in, -1 if unposed
 
     # -- public views ------------------------------------------------------------------------
     @property
@@ -103,6 +105,11 @@ class Slam:
         T = np.stack([self._world_pose(kf, T_rc) for _, _, kf, T_rc in self._frames]) \
             if self._frames else np.zeros((0, 4, 4))
         return t, T, states
+
+    def map_ids(self) -> np.ndarray:
+        """[N] index of the map each frame's pose lives in (a new map, with its own frame and
+        scale, starts after a reset), -1 for frames without a pose."""
+        return np.array(self._frame_map, np.int64)
 
     def _world_pose(self, kf_id: int, T_rc: np.ndarray) -> np.ndarray:
         kf = self.map.keyframes.get(kf_id)
@@ -209,6 +216,7 @@ class Slam:
         for i, (t, _, _, _) in enumerate(self._frames):
             if t == init.ref_timestamp:
                 self._frames[i] = (t, TrackingState.OK, kf0.id, np.eye(4))
+                self._frame_map[i] = self._map_index
         return int(ids.size)
 
     # -- tracking ----------------------------------------------------------------------------
@@ -277,7 +285,10 @@ class Slam:
             if kf >= 0:
                 st = TrackingState.LOST if small else st
                 self._frames[i] = (t, st, -1, self._world_pose(kf, T_rc))
+                if small:
+                    self._frame_map[i] = -1
         self.map = Map()
+        self._map_index += 1
         self.mapper.recent = []
         self.initializer.ref = None
         self._ref_kf = None
@@ -314,10 +325,12 @@ class Slam:
             self._last_good_T = frame.T_wc.copy()
             ref = self._ref_kf
             self._frames.append((t, self.state, ref.id, np.linalg.inv(ref.T_wc) @ frame.T_wc))
+            self._frame_map.append(self._map_index)
             self._last = frame
         else:
             self._velocity = None
             self._frames.append((t, self.state, -1, self._last_good_T.copy()))
+            self._frame_map.append(-1)
         self._prev_gray = gray
         self._last_t = t
         self._index += 1

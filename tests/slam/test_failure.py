@@ -61,3 +61,12 @@ def test_bad_input_gives_one_line_errors(handheld_clip, handheld_gray):
         slam.track(handheld_gray[1][:100], 0.1)
     r = slam.track(np.full((240, 320, 3), np.nan, np.float32), 0.2)  # NaN image: no features
     assert r.state == TrackingState.NOT_INITIALIZED and np.all(np.isfinite(r.T_wc))
+
+
+def test_map_ids_mark_posed_frames(lost_run):
+    slam, _ = lost_run
+    _, _, st = slam.trajectory()
+    ids = slam.map_ids()
+    assert ids.shape == st.shape
+    assert np.all((ids >= 0) == (st == TrackingState.OK))
+    assert set(ids[ids >= 0]) == {0}  # relocalised into the same map
