@@ -80,21 +80,49 @@ def merge(a: np.ndarray, b: np.ndarray, max_weight: float) -> np.ndarray:
     return mean.astype(np.float32)
 
 
-@dataclasses.dataclass
 class HostStore:
-    """Evicted blocks in host memory: packed block key -> voxels [5, B^3] float32."""
+    """Evicted blocks in host memory: coords [E, 3] int32 and voxels [E, 5, B^3] float32."""
 
-    blocks: dict[tuple[int, int, int], np.ndarray] = dataclasses.field(default_factory=dict)
-    max_weight: float = 64.0
+    def __init__(self, max_weight: float = 64.0) -> None:
+        self.max_weight = max_weight
+        self.row: dict[tuple[int, int, int], int] = {}
+        self._coords = np.zeros((0, 3), np.int32)
+        self._voxels: np.ndarray | None = None
 
     def __len__(self) -> int:
-        return len(self.blocks)
+        return len(self.row)
+
+    @property
+    def coords(self) -> np.ndarray:
+        return self._coords[: len(self)]
+
+    @property
+    def voxels(self) -> np.ndarray:
+        return self._voxels[: len(self)]
+
+    def rows(self, coords: np.ndarray) -> np.ndarray:
+        """[M] row of each block coords [M, 3] in the store (-1 = absent)."""
+        return np.array([self.row.get(c, -1) for c in map(tuple, coords.tolist())], np.int64)
 
     def add(self, coords: np.ndarray, voxels: np.ndarray) -> None:
         """Store blocks coords [E, 3] with voxels [E, 5, V], merging with stored copies."""
-        for c, v in zip(map(tuple, coords.tolist()), voxels, strict=True):
-            old = self.blocks.get(c)
-            self.blocks[c] = v.copy() if old is None else merge(old, v, self.max_weight)
+        rows = self.rows(coords)
+        old = rows >= 0
+        if old.any():
+            self._voxels[rows[old]] = merge(self._voxels[rows[old]], voxels[old],
+                                            self.max_weight)
+        new = np.flatnonzero(~old)
+        n, k = len(self), len(new)
+        if self._voxels is None or n + k > len(self._voxels):  # amortised doubling
+            cap = max(1024, 2 * (n + k))
+            vox = np.zeros((cap,) + voxels.shape[1:], np.float32)
+            crd = np.zeros((cap, 3), np.int32)
+            if self._voxels is not None:
+                vox[:n], crd[:n] = self._voxels[:n], self._coords[:n]
+            self._voxels, self._coords = vox, crd
+        self._voxels[n:n + k] = voxels[new]
+        self._coords[n:n + k] = coords[new]
+        self.row.update(zip(map(tuple, coords[new].tolist()), range(n, n + k), strict=True))
 
     def nbytes(self) -> int:
-        return sum(v.nbytes for v in self.blocks.values())
+        return 0 if self._voxels is None else int(self.voxels.nbytes)

@@ -82,23 +82,35 @@ def _triangles(f: np.ndarray, col: np.ndarray, base: np.ndarray, config: np.ndar
     cube's corner 0, config [K] in 1..254. Positions are in voxel units.
     """
     table, count = triangle_table()
-    cube = np.repeat(np.arange(len(config)), count[config])
-    slot = np.arange(len(cube)) - np.repeat(np.cumsum(count[config]) - count[config],
-                                            count[config])
-    edges = table[config[cube], slot]  # [T, 3]
-    a, b = EDGES[edges, 0], EDGES[edges, 1]
-    rows = cube[:, None]
-    f0, f1 = f[rows, a].astype(np.float64), f[rows, b].astype(np.float64)
+    n = count[config]
+    cube = np.repeat(np.arange(len(config)), n)
+    slot = np.arange(len(cube)) - np.repeat(np.cumsum(n) - n, n)
+    edges = table[config[cube], slot].reshape(-1)  # [3T], vertex by vertex
+    row = np.repeat(cube, 3) * 8
+    ia, ib = row + EDGES[edges, 0], row + EDGES[edges, 1]
+    f = f.reshape(-1)
+    f0, f1 = f[ia].astype(np.float64), f[ib].astype(np.float64)
     den = f0 - f1
     t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
-    start = base[rows] + CORNERS[a]
-    axis = EDGE_AXIS[edges]
-    pos = start + t[..., None] * np.eye(3)[axis]
-    colour = (1.0 - t)[..., None] * col[rows, a] + t[..., None] * col[rows, b]
-    off = 1 << (_KEY_BITS - 1)
-    k = start + off
-    keys = ((((k[..., 0] << _KEY_BITS) | k[..., 1]) << _KEY_BITS | k[..., 2]) << 2) | axis
-    return keys, pos, colour, cube
+    # Keys are linear in the voxel index (no field overflows): key(base + d) = key(base) + key(d).
+    base_key = _edge_key(base + (1 << (_KEY_BITS - 1)), 0)
+    keys = base_key[np.repeat(cube, 3)] + _EDGE_KEY[edges]
+    pos = base[np.repeat(cube, 3)] + _EDGE_START[edges] + t[:, None] * _EDGE_DIR[edges]
+    col = col.reshape(-1, 3)
+    colour = col[ia] + t[:, None] * (col[ib] - col[ia])
+    T = len(cube)
+    return keys.reshape(T, 3), pos.reshape(T, 3, 3), colour.reshape(T, 3, 3), cube
+
+
+def _edge_key(start: np.ndarray, axis) -> np.ndarray:
+    """int64 key of the lattice edge from voxel start [..., 3] (biased >= 0) along axis."""
+    s = start.astype(np.int64)
+    return (((s[..., 0] << _KEY_BITS | s[..., 1]) << _KEY_BITS | s[..., 2]) << 2) | axis
+
+
+_EDGE_START = CORNERS[EDGES[:, 0]]
+_EDGE_DIR = np.eye(3)[EDGE_AXIS]
+_EDGE_KEY = _edge_key(_EDGE_START, EDGE_AXIS)
 
 
 def mesh_blocks(volume: TSDFVolume, slots: np.ndarray):

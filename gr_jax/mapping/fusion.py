@@ -128,15 +128,16 @@ class TSDFFusion:
         coords = np.asarray(v.block_coords)[used]
         if not len(self.store):
             return v, dict(zip(map(tuple, coords.tolist()), used.tolist(), strict=True))
-        blocks = dict(self.store.blocks)
         dev = np.asarray(v.voxels)[used]
-        for c, vox in zip(map(tuple, coords.tolist()), dev, strict=True):
-            old = blocks.get(c)
-            blocks[c] = vox if old is None else eviction.merge(old, vox, v.max_weight)
-        keys = list(blocks)
-        cap = 1 << int(np.ceil(np.log2(max(len(keys), 64))))
-        src = from_blocks(v, np.array(keys), np.stack([blocks[k] for k in keys]), cap)
-        return src, {k: i for i, k in enumerate(keys)}
+        rows = self.store.rows(coords)
+        both = rows >= 0
+        dev[both] = eviction.merge(self.store.voxels[rows[both]], dev[both], v.max_weight)
+        host_only = np.setdiff1d(np.arange(len(self.store)), rows[both])
+        coords = np.concatenate([coords, self.store.coords[host_only]])
+        voxels = np.concatenate([dev, self.store.voxels[host_only]])
+        cap = 1 << int(np.ceil(np.log2(max(len(coords), 64))))
+        src = from_blocks(v, coords, voxels, cap)
+        return src, dict(zip(map(tuple, coords.tolist()), range(len(coords)), strict=True))
 
     def extract_mesh(self, *, full: bool = False) -> trimesh.Trimesh:
         """Mesh of the fused surface. Remeshes only blocks changed since the last call (and

@@ -47,7 +47,7 @@ def test_eviction_keeps_kept_blocks_bit_identical(orbit_clip):
             assert fusion.evict_farthest(T, n=fusion.num_blocks // 3) > 0
     assert fusion.evictions == 2 and len(fusion.store) > 0
     want, got = blocks_of(ref), blocks_of(fusion)
-    kept = [k for k in got if k not in fusion.store.blocks]
+    kept = [k for k in got if k not in fusion.store.row]
     assert len(kept) > 50
     for k in kept:
         np.testing.assert_array_equal(got[k], want[k])
