@@ -38,7 +38,19 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
     kw = {"num_frames": frames} if frames and sequence.startswith("synthetic:") else {}
     seq = open_sequence(sequence, **kw)
     model = DepthModel.load(cfg.model)
+    check_freeze(cfg.refine.freeze, model, cfg.model)
     return run_pipeline(seq, model, cfg, Path(args.out), source, mesh=mesh)
+
+
+def check_freeze(freeze: tuple[str, ...], model, name: str) -> None:
+    """refine.freeze must name parameter groups of the loaded model (one-line ValueError)."""
+    import jax
+
+    groups = set(jax.tree.leaves(model.param_groups()))
+    unknown = sorted(set(freeze) - groups)
+    if unknown:
+        raise ValueError(f"refine.freeze: {unknown} are not parameter groups of model {name}; "
+                         f"its groups: {', '.join(sorted(groups))}")
 
 
 def _summary(args: argparse.Namespace, m: dict) -> None:

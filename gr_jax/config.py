@@ -94,6 +94,9 @@ class Config:
 
 # Checks the types cannot say, run on every load (gr_jax.config_tree.FIELD_CHECKS).
 def _check_loss_terms(weights: tuple[tuple[str, float], ...]) -> None:
+    if not weights:
+        raise ValueError(f"no loss term, refinement would do nothing; give at least one of "
+                         f"{', '.join(sorted(LOSSES))}")
     unknown = sorted({name for name, _ in weights} - set(LOSSES))
     if unknown:
         raise ValueError(f"unknown terms {unknown}; registered: {', '.join(sorted(LOSSES))}")
