@@ -188,6 +188,14 @@ def unknown_model(x):
     return ["run", x.tum, "--set", "model=nope"]
 
 
+def unknown_freeze_group(x):
+    return ["refine", x.tum, "--set", "refine.freeze=[nope]"]
+
+
+def no_loss_terms(x):
+    return ["refine", x.tum, "--set", "losses.weights={}"]
+
+
 def oracle_without_gt(x):
     root = _tum_copy(x)
     (root / "groundtruth.txt").unlink()
@@ -302,6 +310,9 @@ CASES = [
     Case("euroc_without_sensor_yaml", "EuRoC folder without cam0/sensor.yaml",
          euroc_without_sensor_yaml, "sensor.yaml"),
     Case("unknown_model", "--set model=nope", unknown_model, "shipped models"),
+    Case("unknown_freeze_group", "--set refine.freeze=[nope]", unknown_freeze_group,
+         "refine.freeze"),
+    Case("no_loss_terms", "--set losses.weights={}", no_loss_terms, "no loss term"),
     Case("oracle_without_gt", "no groundtruth.txt and no --trajectory", oracle_without_gt,
          "--trajectory"),
     Case("missing_trajectory_file", "--trajectory names a missing file",
