@@ -99,13 +99,22 @@ def unique_keys(keys: jax.Array, frame_blocks: int) -> tuple[jax.Array, jax.Arra
     live = keys >= 0
     u32 = keys.astype(jnp.uint32)
     tables = []
-    for size, mult in zip(_round_sizes(frame_blocks), _GOLDEN, strict=True):
+    for r, (size, mult) in enumerate(zip(_round_sizes(frame_blocks), _GOLDEN, strict=True)):
         shift = 32 - int(np.log2(size))
-        h = ((u32 * jnp.uint32(mult)) >> shift).astype(jnp.int32)
-        t = jnp.full(size, _INT_MAX, jnp.int32).at[jnp.where(live, h, size)].min(
-            keys, mode="drop")
+
+        def round_(live, size=size, mult=mult, shift=shift):
+            h = ((u32 * jnp.uint32(mult)) >> shift).astype(jnp.int32)
+            t = jnp.full(size, _INT_MAX, jnp.int32).at[jnp.where(live, h, size)].min(
+                keys, mode="drop")
+            return t, live & (t[h] != keys)
+
+        if r == 0:
+            t, live = round_(live)
+        else:  # later rounds only when keys are left: usually none after the second
+            t, live = lax.cond(jnp.any(live), round_,
+                               lambda live, size=size: (jnp.full(size, _INT_MAX, jnp.int32),
+                                                        live), live)
         tables.append(t)
-        live = live & (t[h] != keys)
     found = jnp.concatenate(tables)
     has = found != _INT_MAX
     rank = jnp.cumsum(has) - 1

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from jax import lax
 
 PROBES = 16
 _PRIMES = (73856093, 19349663, 83492791)  # Teschner et al. 2003, spatial hashing
@@ -43,21 +44,29 @@ def insert(table: jax.Array, coords: jax.Array, slots: jax.Array,
            pending: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(table, placed [N] bool) after inserting coords [N, 3] -> slots [N] where pending [N].
 
-    The pending keys must be distinct and absent from the table.
+    The pending keys must be distinct and absent from the table. Rounds run while keys are
+    left (usually one or two of the PROBES).
     """
     size = table.shape[0]
     n = coords.shape[0]
     base = hash_coords(coords, size)
     ids = jnp.arange(n, dtype=jnp.int32)
-    placed = jnp.zeros(n, bool)
-    for r in range(PROBES):
+
+    def round_(state):
+        r, table, placed = state
         pos = (base + r) & (size - 1)
         bid = pending & ~placed & (table[pos] < 0)
         won = jnp.full(size, _INT_MAX, jnp.int32).at[jnp.where(bid, pos, size)].min(
             ids, mode="drop")
         win = bid & (won[pos] == ids)
         table = table.at[jnp.where(win, pos, size)].set(slots, mode="drop")
-        placed = placed | win
+        return r + 1, table, placed | win
+
+    def left(state):
+        r, _, placed = state
+        return (r < PROBES) & jnp.any(pending & ~placed)
+
+    _, table, placed = lax.while_loop(left, round_, (0, table, jnp.zeros(n, bool)))
     return table, placed
 
 

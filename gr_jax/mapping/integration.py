@@ -101,7 +101,7 @@ def _local_offsets(block_size: int) -> np.ndarray:
     return g.reshape(-1, 3)
 
 
-_CHUNK = 128  # blocks per update iteration (64k voxels)
+_CHUNK = 64  # blocks per update iteration (32k voxels)
 
 
 def materialise(pred, f, *args):
