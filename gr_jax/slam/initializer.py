@@ -112,7 +112,7 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
     E, _ = cv2.findEssentialMat(x1, x2, K, cv2.USAC_ACCURATE, 0.999, np.sqrt(CHI2_1DOF) *
                                 cfg.init_sigma)
     sH, inH = (0.0, None) if H is None else score_homography(H, x1, x2, cfg.init_sigma)
-    best = None
+    best, model = None, ""
     if E is not None and E.shape == (3, 3):
         Kinv = np.linalg.inv(K)
         sF, inF = score_fundamental(Kinv.T @ E @ Kinv, x1, x2, cfg.init_sigma)
@@ -120,15 +120,23 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
         sF, inF = 0.0, None
     if sH + sF <= 0:
         return None
-    if sH / (sH + sF) > cfg.init_homography_ratio and inH is not None:
-        _, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
-        best = _best_motion(list(zip(Rs, ts, strict=True)), K, x1, x2, inH, cfg, 0.75)
-        model = "H"
-    elif inF is not None:
-        R1, R2, t = cv2.decomposeEssentialMat(E)
-        best = _best_motion([(R1, t), (R1, -t), (R2, t), (R2, -t)], K, x1, x2, inF, cfg,
-                            0.7)
-        model = "E"
+    # the model the scores pick first; the other one when its poses are ambiguous (a planar
+    # view's two homography decompositions often both pass the cheirality test)
+    tries = [("H", inH), ("E", inF)]
+    if sH / (sH + sF) <= cfg.init_homography_ratio:
+        tries.reverse()
+    for model, inliers in tries:
+        if inliers is None:
+            continue
+        if model == "H":
+            _, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
+            best = _best_motion(list(zip(Rs, ts, strict=True)), K, x1, x2, inliers, cfg, 0.75)
+        else:
+            R1, R2, t = cv2.decomposeEssentialMat(E)
+            best = _best_motion([(R1, t), (R1, -t), (R2, t), (R2, -t)], K, x1, x2, inliers,
+                                cfg, 0.7)
+        if best is not None:
+            break
     if best is not None:
         best.model = model
     return best
