@@ -5,7 +5,8 @@
 
 Reads RUN/progress.json (config, step) and RUN/state.msgpack (written every checkpoint_every
 steps), evaluates on val (and test) like a finished run does, and writes RUN/<name>.{msgpack,
-json}; --to also copies both files there. The manifest's `training` gains `status`
+json} (a finished run's own export of the same step is reused, not re-evaluated); --to also
+copies both files there. The manifest's `training` gains `status`
 ("finished" or "snapshot at step S of N"), `resume` (the command that continues the run) and
 the run's validation history. The run itself is not touched; it may keep training.
 """
@@ -18,6 +19,7 @@ import shutil
 from pathlib import Path
 
 from gr_jax.models import checkpoint
+from gr_jax.models.depth_model import DepthModel
 from gr_jax.models.pretrain import (
     PretrainConfig,
     _default_source,
@@ -46,14 +48,19 @@ def main() -> None:
     names = list(source.list_sequences("train"))[:cfg.train_sequences or None]
     step = int(state.step)
     stem = run / args.name
-    model = export_model(run, args.name, cfg, source, state, names, saved["train_frames"],
-                         float(saved["wall_s"]), not args.no_test)
+    done = stem.with_suffix(".json")
+    if done.is_file() and json.loads(done.read_text())["training"]["steps"] == step:
+        model = DepthModel.load(stem)  # the run exported this step itself: keep its metrics
+    else:
+        model = export_model(run, args.name, cfg, source, state, names, saved["train_frames"],
+                             float(saved["wall_s"]), not args.no_test)
     history = [json.loads(r) for r in (run / "history.jsonl").read_text().splitlines()]
     training = dict(model.manifest["training"])
     training.update(
         status="finished" if step >= cfg.steps else f"snapshot at step {step} of {cfg.steps}",
         resume=f"nice -n 19 python experiments/pretrain/train_base.py --out {run} --resume "
-               f"(or: gr-jax pretrain --out {run} --resume --name {args.name})",
+               f"[--steps N: train on to step N on a cosine stretched to N] (or: gr-jax "
+               f"pretrain --out {run} --resume --name {args.name} [--steps N])",
         history=[r for r in history if r["step"] <= step])
     model.save(stem, training=training)
     if args.to:
