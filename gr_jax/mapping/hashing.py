@@ -24,8 +24,11 @@ def hash_coords(coords: jax.Array, size: int) -> jax.Array:
     c = coords.astype(jnp.uint32)
     h = (c[..., 0] * jnp.uint32(_PRIMES[0])) ^ (c[..., 1] * jnp.uint32(_PRIMES[1])) \
         ^ (c[..., 2] * jnp.uint32(_PRIMES[2]))
-    # Fold the high bits in: the primes' products differ most there.
-    h = h ^ (h >> 15)
+    # MurmurHash3's finaliser: the XOR of products alone leaves runs of neighbouring blocks in
+    # neighbouring positions, and linear probing turns runs into long clusters.
+    h = (h ^ (h >> 16)) * jnp.uint32(0x85EBCA6B)
+    h = (h ^ (h >> 13)) * jnp.uint32(0xC2B2AE35)
+    h = h ^ (h >> 16)
     return (h & jnp.uint32(size - 1)).astype(jnp.int32)
 
 
