@@ -16,11 +16,3 @@ def box_clip():
     frames = [box.render(scene, K, T, W, H) for T in poses]
     return dict(scene=scene, K=K, poses=poses, depths=np.stack([f[0] for f in frames]),
                 rgbs=np.stack([f[1] for f in frames]))
-
-
-def plane_frame(W=32, H=24, z=2.0):
-    """Fronto-parallel wall at depth z, camera at the origin looking down +z: (depth, rgb, T, K)."""
-    K = box.intrinsics(W, H)
-    depth = np.full((H, W), z, np.float32)
-    rgb = np.full((H, W, 3), 0.25, np.float32)
-    return depth, rgb, np.eye(4), K

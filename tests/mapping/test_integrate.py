@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import plane_frame
+from mapping_helpers import plane_frame
 
 from gr_jax.mapping import (
     DenseTSDF,

@@ -1,7 +1,7 @@
 import jax
 import numpy as np
 import pytest
-from conftest import TINY
+from model_helpers import TINY
 
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.models.depth_model import DepthModel, DepthNetwork, FlaxDepthNetwork

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from conftest import TINY_NET, images
+from model_helpers import TINY_NET, images
 
 from gr_jax.models.groups import freeze, param_group_labels
 

@@ -2,7 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import TINY, TINY_NET, images
+from model_helpers import TINY, TINY_NET, images
 
 from gr_jax.models.network import DepthNetConfig, depth_to_sigmoid_logit, disp_to_depth
 

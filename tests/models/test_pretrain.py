@@ -4,7 +4,7 @@ import json
 import jax
 import numpy as np
 import pytest
-from conftest import TINY
+from model_helpers import TINY
 
 from gr_jax.models.depth_model import DepthModel
 from gr_jax.models.pretrain import PretrainConfig, batch_indices, pretrain
@@ -22,7 +22,7 @@ def full_run(tmp_path_factory, fake_source_module):
 
 @pytest.fixture(scope="module")
 def fake_source_module():
-    from conftest import FakeSource
+    from model_helpers import FakeSource
     return FakeSource()
 
 
