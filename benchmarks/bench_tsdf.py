@@ -276,6 +276,8 @@ def main() -> None:
     ap.add_argument("--capacity", type=int, default=16384, help="long case: pool blocks")
     ap.add_argument("--evict", choices=("host", "drop"), default="host")
     ap.add_argument("--skip-main", action="store_true")
+    ap.add_argument("--long-mesh", action=argparse.BooleanOptionalAction, default=True,
+                    help="long case: extract the mesh and score it (minutes for the hall)")
     args = ap.parse_args()
     emit("machine", "loadavg", list(os.getloadavg()), "1/5/15 min",
          cores=len(os.sched_getaffinity(0)))
@@ -283,7 +285,7 @@ def main() -> None:
         main_case(args)
     n_long = args.long_frames if args.long_frames is not None else (300 if args.quick else 2000)
     if n_long:
-        long_case(n_long, args.capacity, args.evict, fscore=True)
+        long_case(n_long, args.capacity, args.evict, fscore=args.long_mesh)
     emit("machine", "loadavg_end", list(os.getloadavg()), "1/5/15 min",
          peak_load_per_core=round(LOAD.peak, 2))
 

@@ -96,10 +96,12 @@ class TSDFFusion:
         if self._last_free is not None:
             self._max_new = max(self._max_new, self._last_free - n_free)
         self._last_free = n_free
-        trigger = max(self.headroom, 2 * self._max_new)
+        C = self.volume.capacity
+        # Capped so that a pool not much larger than a frame's blocks does not evict its map
+        # every frame: beyond that, blocks that find no slot are counted (overflow).
+        trigger = min(max(self.headroom, 2 * self._max_new), C // 4)
         if self.evict is not None and n_free < trigger:
-            C = self.volume.capacity
-            free = max(int(self.evict_fraction * C), 2 * trigger)
+            free = max(int(self.evict_fraction * C), min(2 * trigger, C // 2))
             self.evict_farthest(T_wc, int(self.volume.num_blocks) - (C - free))
             self._last_free = None
 
