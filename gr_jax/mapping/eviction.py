@@ -64,8 +64,10 @@ def remove(volume: TSDFVolume, slots: np.ndarray):
     Consumes (donates) the input volume.
     """
     slots = np.asarray(slots, np.int64)
+    # Host-side gathers: a device gather of len(slots) rows compiled anew for every eviction
+    # size (time, and executables piling up in memory over a long run).
     coords = np.asarray(volume.block_coords)[slots]
-    voxels = np.asarray(volume.voxels[jnp.asarray(slots)])
+    voxels = np.asarray(volume.voxels)[slots]
     gone = np.zeros(volume.capacity, bool)
     gone[slots] = True
     return _remove(volume, jnp.asarray(gone)), coords, voxels
