@@ -197,10 +197,22 @@ def update(obj: Any, tree: Any, prefix: str = "") -> Any:
         if _is_section(current):
             if not isinstance(value, Mapping):
                 raise _not_a_section(current, prefix + name, value)
+            current = _section_for(current, hints[name], value)
             changes[name] = update(current, value, f"{prefix}{name}.")
         else:
             changes[name] = _coerce(value, hints[name], prefix + name)
     return _replace(obj, changes, prefix)
+
+
+def _section_for(current: Any, hint: Any, tree: Mapping) -> Any:
+    """A section hinted as a union of dataclasses (e.g. `net: DepthNetConfig | BaseNetConfig`)
+    takes the first member that has every key of `tree`, the current one's type first; with
+    none, the current section (whose update then names the unknown key)."""
+    keys = set(tree)
+    for cls in (type(current), *typing.get_args(hint)):
+        if dataclasses.is_dataclass(cls) and keys <= {f.name for f in dataclasses.fields(cls)}:
+            return current if cls is type(current) else cls()
+    return current
 
 
 def _yaml_problem(e: Exception) -> str:

@@ -183,3 +183,16 @@ def test_generic_over_new_sections_and_optional_fields():
         load(Root(), None, ["inner.pair=[1, 2, 3]"])
     with pytest.raises(ConfigError, match=r"unknown key inner.size.*capacity, name, pair"):
         load(Root(), None, ["inner.size=1"])
+
+
+def test_union_section_takes_the_member_with_the_given_keys():
+    from gr_jax.models.base_network import BaseNetConfig
+    from gr_jax.models.network import DepthNetConfig
+
+    recipes = Path(__file__).resolve().parents[1] / "experiments" / "pretrain"
+    base = load(PretrainConfig(), recipes / "gr_jax_base.yaml")
+    assert isinstance(base.net, BaseNetConfig) and base.net.height == 192
+    small = load(PretrainConfig(), recipes / "gr_jax_small.yaml")
+    assert isinstance(small.net, DepthNetConfig)
+    with pytest.raises(ValueError, match="unknown key net.bogus"):
+        load(PretrainConfig(), None, ["net.bogus=1"])
