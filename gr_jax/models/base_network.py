@@ -21,7 +21,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from gr_jax.models.network import IMAGE_MEAN, IMAGE_STD
+from gr_jax.models.network import IMAGE_MEAN, IMAGE_STD, config_from_dict
 
 ARCH = "resnet_convex"
 UPSAMPLE = 4  # decoder output stride; convex upsampling covers it
@@ -65,11 +65,7 @@ class BaseNetConfig:
     @classmethod
     def from_dict(cls, d: dict) -> BaseNetConfig:
         """Inverse of `dataclasses.asdict` (lists from JSON become tuples)."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"BaseNetConfig: unknown keys {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        return config_from_dict(cls, d)
 
 
 def u_to_depth(u: jax.Array, min_depth: float, max_depth: float) -> jax.Array:

@@ -50,11 +50,15 @@ class DepthNetConfig:
     @classmethod
     def from_dict(cls, d: dict) -> DepthNetConfig:
         """Inverse of `dataclasses.asdict` (lists from JSON become tuples)."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"DepthNetConfig: unknown keys {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        return config_from_dict(cls, d)
+
+
+def config_from_dict(cls, d: dict):
+    """A network config dataclass from its `dataclasses.asdict` dict (JSON lists -> tuples)."""
+    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown keys {sorted(unknown)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 def disp_to_depth(disp: jax.Array, min_depth: float, max_depth: float) -> jax.Array:
