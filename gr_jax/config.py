@@ -66,6 +66,9 @@ class TSDFConfig:
     # "final", every frame re-predicted by the model at the end of the sequence, so frames seen
     # before refinement had fixed the scale do not leave surfaces later ones cannot carve away.
     depth: str = "online"
+    capacity_blocks: int = 8192  # block pool (8^3 voxels each; 80 MiB at 8192)
+    evict: str | None = "host"  # when the pool fills: far blocks to host memory, "drop", or null
+    frame_blocks: int = 4096  # most blocks one frame may touch (MAV views of a hall: 8192)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +132,7 @@ def _check_fraction(value: float) -> None:
 FIELD_CHECKS[(LossConfig, "weights")] = _check_loss_terms
 FIELD_CHECKS[(LossConfig, "consistency_reduce")] = _one_of("min", "mean")
 FIELD_CHECKS[(TSDFConfig, "depth")] = _one_of("online", "final")
+FIELD_CHECKS[(TSDFConfig, "evict")] = lambda v: v is None or _one_of("host", "drop")(v)
 FIELD_CHECKS[(RefineConfig, "keyframe_offsets")] = _check_offsets
 FIELD_CHECKS[(OracleConfig, "point_fraction")] = _check_fraction
 # Values that could only fail later, mid-run, with a message far from the cause.
@@ -138,7 +142,8 @@ for _cls, _names, _check in (
                         "frame_steps", "frame_keyframes", "max_map_points", "min_sources"),
          _at_least(0)),
         (OracleConfig, ("depth_noise",), _at_least(0)),
-        (TSDFConfig, ("voxel_size", "truncation_voxels", "depth_max", "tau", "frame_stride"),
+        (TSDFConfig, ("voxel_size", "truncation_voxels", "depth_max", "tau", "frame_stride",
+                      "capacity_blocks", "frame_blocks"),
          _at_least(0, True)),
         (EvalConfig, ("min_depth", "max_depth"), _at_least(0, True))):
     for _name in _names:

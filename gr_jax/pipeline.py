@@ -94,7 +94,9 @@ def fuse(seq: Sequence, result: dict, poses: np.ndarray, cfg: Config, ks, depths
          progress: bool = True) -> TSDFFusion:
     """TSDF fusion of depths [H, W] of result frames ks with the poses refinement used."""
     t = cfg.tsdf
-    fusion = TSDFFusion(t.voxel_size, t.voxel_size * t.truncation_voxels, depth_max=t.depth_max)
+    fusion = TSDFFusion(t.voxel_size, t.voxel_size * t.truncation_voxels, depth_max=t.depth_max,
+                        capacity_blocks=t.capacity_blocks, evict=t.evict,
+                        frame_blocks=t.frame_blocks)
     K = np.asarray(seq.intrinsics.K, np.float32)
     for k, d in tqdm(zip(ks, depths, strict=True), total=len(ks), desc="fuse TSDF",
                      disable=not progress, leave=False):
