@@ -210,7 +210,7 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
                "trajectory": traj, "mesh": mesh_block,
                "runtime": {"wall_s": wall, "fps": n / wall, **runtime},
                "refine_stats": result["stats"], "config": to_dict(cfg)}
-    write_run_report(out, metrics, pictures)
+    write_run_report(out, metrics, pictures, mesh_written=mesh)
     write_metrics(out, metrics)
     return metrics
 

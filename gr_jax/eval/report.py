@@ -41,8 +41,8 @@ DEPTH_COLUMNS = ["depth", "mae", "abs_rel", "sq_rel", "rmse", "rmse_log", "delta
                  "delta3"]
 
 
-def write_run_report(out: str | Path, m: Mapping, pictures: Sequence[tuple[str, str]] = ()
-                     ) -> Path:
+def write_run_report(out: str | Path, m: Mapping, pictures: Sequence[tuple[str, str]] = (),
+                     mesh_written: bool = False) -> Path:
     """report.md of a run from its metrics.json dict: depth, trajectory, mesh and runtime
     tables (a line saying why where a block is missing) and the pictures [(caption, file)]."""
     lines = [f"# gr_jax run: {m['sequence']} ({m['mode']} poses, {m['frames']} frames)\n"]
@@ -59,7 +59,7 @@ def write_run_report(out: str | Path, m: Mapping, pictures: Sequence[tuple[str, 
         lines += ["## Trajectory\n", format_table([traj])]
     if m.get("mesh") is not None:
         lines += ["## Mesh\n", format_table([m["mesh"]])]
-    elif "mesh.ply" in {p.name for p in Path(out).iterdir()}:
+    elif mesh_written:
         lines.append("Mesh: no ground-truth mesh (or poses to align it), not evaluated.\n")
     lines += ["## Runtime\n", format_table([dict(m["runtime"]) | dict(m.get("refine_stats", {}))],
                                             floatfmt=".2f")]
