@@ -2,8 +2,9 @@
 
 Writes trajectory.txt and keyframes.txt (TUM, T_wc; lost frames left out), map_points.ply,
 observations.txt (`timestamp u v depth` of each frame's filtered map points, the format of
-`--observations`), trajectory_top.png (top view, estimate Sim3-aligned to ground truth when
-there is one) and, last, metrics.json.
+`--observations`), trajectory.png (top view, estimate Sim3-aligned to ground truth when
+there is one) and, last, metrics.json (the trajectory block of `gr-jax run`; lost_frames
+counts every untracked frame, not_initialized_frames those before initialisation).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gr_jax.cli_config import add_config_args, positive_int
+from gr_jax.cli_config import add_check, add_config_args, check_sequence_args, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--frames", type=positive_int, help="synthetic:SPLIT/NAME only: frames")
     add_config_args(p)
+    add_check(p, check_sequence_args)
     p.set_defaults(func=run)
 
 
@@ -34,37 +36,22 @@ def _write_ply(path: Path, xyz: np.ndarray) -> None:
     path.write_text(head + "".join(f"{x:.5f} {y:.5f} {z:.5f}\n" for x, y, z in xyz))
 
 
-def _top_view(path: Path, est: np.ndarray, gt: np.ndarray | None, size: int = 480) -> None:
-    """Positions on the two axes of largest spread; estimate red, ground truth green."""
-    import cv2
-    pts = est if gt is None else np.concatenate([est, gt])
-    axes = np.argsort(-pts.std(0))[:2] if len(pts) > 1 else np.array([0, 1])
-    lo, hi = pts[:, axes].min(0), pts[:, axes].max(0)
-    scale = (size - 40) / max(float((hi - lo).max()), 1e-6)
-    img = np.full((size, size, 3), 255, np.uint8)
-    for P, colour in ((gt, (0, 160, 0)), (est, (0, 0, 220))):
-        if P is not None and len(P) > 1:
-            q = ((P[:, axes] - lo) * scale + 20).astype(np.int32)
-            q[:, 1] = size - q[:, 1]
-            cv2.polylines(img, [q.reshape(-1, 1, 2)], False, colour, 1, cv2.LINE_AA)
-    cv2.imwrite(str(path), img)
-
-
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from gr_jax.cli_config import config_from_args
+    from gr_jax.config import to_dict
     from gr_jax.data import open_sequence
-    from gr_jax.eval.trajectory import align_trajectory, ate, rpe
+    from gr_jax.eval.figures import save_png, trajectory_top_view
+    from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
+    from gr_jax.outputs import start_output, write_metrics, write_tum_trajectory
     from gr_jax.slam import Slam, TrackingState
-    from gr_jax.slam.outputs import tum_rows
 
     cfg = config_from_args(args)
     kw = {"num_frames": args.frames} if args.frames and args.sequence.startswith("synthetic:") \
         else {}
     seq = open_sequence(args.sequence, **kw)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = start_output(args.out)
     slam = Slam(seq.intrinsics, cfg.slam)
     obs_lines = []
     t0 = time.perf_counter()
@@ -76,35 +63,26 @@ def run(args: argparse.Namespace) -> int:
                       for (u, v), d in zip(fp.uv, fp.depth, strict=True)]
     wall = time.perf_counter() - t0
     t, T, st = slam.trajectory()
-    (out / "trajectory.txt").write_text("\n".join(tum_rows(t, T, st)) + "\n")
+    tracked = st == TrackingState.OK
+    poses = np.where(tracked[:, None, None], T, np.nan)
+    write_tum_trajectory(out / "trajectory.txt", t, poses)
     kfs = slam.keyframes
-    ok = np.full(len(kfs), TrackingState.OK)
-    (out / "keyframes.txt").write_text("\n".join(tum_rows(
-        np.array([k.timestamp for k in kfs]), np.array([k.T_wc for k in kfs]).reshape(-1, 4, 4),
-        ok)) + "\n")
+    write_tum_trajectory(out / "keyframes.txt", np.array([k.timestamp for k in kfs]),
+                         np.array([k.T_wc for k in kfs]).reshape(-1, 4, 4))
     _write_ply(out / "map_points.ply", slam.map_points)
     (out / "observations.txt").write_text("".join(obs_lines))
-    tracked = st == TrackingState.OK
-    traj = None
     gt = None if seq.gt_poses is None else np.asarray(seq.gt_poses, np.float64)
-    est_xyz = T[tracked, :3, 3]
-    if gt is not None and tracked.sum() >= 3:
-        e = ate(T[tracked], gt[tracked], "sim3")
-        r = rpe(T[tracked], gt[tracked], 1, e["scale"])
-        s, R, tr = align_trajectory(T[tracked], gt[tracked], "sim3")
+    traj = trajectory_summary(poses, gt, np.arange(len(seq)), "slam", "sim3")
+    traj["not_initialized_frames"] = int((st == TrackingState.NOT_INITIALIZED).sum())
+    est_xyz, gt_xyz = poses[:, :3, 3], None if gt is None else gt[:, :3, 3]
+    if traj["ate_rmse"] is not None:
+        ok = tracked & np.isfinite(gt).all((1, 2))
+        s, R, tr = align_trajectory(poses[ok], gt[ok], "sim3")
         est_xyz = s * est_xyz @ R.T + tr
-        traj = {"source": "slam", "ate_rmse": e["rmse"], "rpe_trans": r["trans_rmse"],
-                "rpe_rot_deg": r["rot_rmse_deg"], "align": "sim3", "scale": e["scale"]}
-    _top_view(out / "trajectory_top.png", est_xyz,
-              None if gt is None else gt[np.isfinite(gt[:, 0, 3]), :3, 3])
+    save_png(out / "trajectory.png", trajectory_top_view(est_xyz, gt_xyz, lost=~tracked))
     metrics = {"sequence": args.sequence, "mode": "mono", "frames": len(seq),
-               "trajectory": {**(traj or {"source": "slam"}),
-                              "tracked_frames": int(tracked.sum()),
-                              "lost_frames": int((st == TrackingState.LOST).sum()),
-                              "not_initialized_frames":
-                                  int((st == TrackingState.NOT_INITIALIZED).sum())},
-               "keyframes": len(kfs), "map_points": len(slam.map_points),
-               "runtime": {"wall_s": wall, "fps": len(seq) / wall}}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps({"out": str(out), **metrics["trajectory"], "fps": round(len(seq) / wall, 2)}))
+               "trajectory": traj, "keyframes": len(kfs), "map_points": len(slam.map_points),
+               "runtime": {"wall_s": wall, "fps": len(seq) / wall}, "config": to_dict(cfg)}
+    write_metrics(out, metrics)
+    print(json.dumps({"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}))
     return 0

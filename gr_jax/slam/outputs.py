@@ -1,4 +1,4 @@
-"""SLAM output in the forms the rest of gr_jax reads: `RefineFrame` for refinement, TUM rows."""
+"""SLAM output in the form refinement reads: `RefineFrame` (files: `gr_jax.outputs`)."""
 
 from __future__ import annotations
 
@@ -22,15 +22,3 @@ def refine_frame(result: TrackResult, index: int, timestamp: float, rgb: np.ndar
                        np.asarray(result.T_wc, np.float32),
                        *pad_points(uv, fp.depth, max_points, rng),
                        tracking_ok=result.state == TrackingState.OK)
-
-
-def tum_rows(timestamps: np.ndarray, T_wc: np.ndarray, states: np.ndarray) -> list[str]:
-    """TUM lines `t tx ty tz qx qy qz qw` for the frames tracked OK (lost frames are left out)."""
-    from scipy.spatial.transform import Rotation
-    rows = []
-    for t, T, s in zip(timestamps, T_wc, states, strict=True):
-        if s != TrackingState.OK:
-            continue
-        q = Rotation.from_matrix(T[:3, :3]).as_quat()  # x y z w
-        rows.append(f"{t:.6f} " + " ".join(f"{v:.7f}" for v in (*T[:3, 3], *q)))
-    return rows

@@ -23,6 +23,7 @@ def test_slam_command_writes_trajectory_map_and_metrics(tmp_path, handheld_clip)
     rows = np.loadtxt(tmp_path / "trajectory.txt")
     assert rows.shape == (m["trajectory"]["tracked_frames"], 8)
     assert (tmp_path / "map_points.ply").read_text().startswith("ply")
-    assert (tmp_path / "trajectory_top.png").stat().st_size > 0
+    assert (tmp_path / "trajectory.png").stat().st_size > 0
+    assert m["trajectory"]["align"] == "sim3" and m["trajectory"]["scale"] > 0
     obs = np.loadtxt(tmp_path / "observations.txt")
     assert obs.ndim == 2 and obs.shape[1] == 4 and np.all(obs[:, 3] > 0)

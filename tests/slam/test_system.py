@@ -52,9 +52,10 @@ def test_plain_matching_system_on_a_handheld_clip(handheld_clip, handheld_gray, 
     _check_run(handheld_clip, slam, results, 0.9, 0.03)
 
 
-def test_results_emit_refine_frames(handheld_clip, handheld_run):
+def test_results_emit_refine_frames(handheld_clip, handheld_run, tmp_path):
+    from gr_jax.outputs import write_tum_trajectory
     from gr_jax.refine.inputs import RefineFrame
-    from gr_jax.slam.outputs import refine_frame, tum_rows
+    from gr_jax.slam.outputs import refine_frame
     slam, results = handheld_run
     i = len(results) - 1
     r = results[i]
@@ -66,8 +67,10 @@ def test_results_emit_refine_frames(handheld_clip, handheld_run):
     assert n > 0
     assert np.all(f.mp_uv[f.mp_mask] >= -0.5) and np.all(f.mp_uv[f.mp_mask][:, 0] < 128)
     t, T, st = slam.trajectory()
-    rows = tum_rows(t, T, st)
-    assert len(rows) == int((st == TrackingState.OK).sum()) and len(rows[0].split()) == 8
+    ok = st == TrackingState.OK
+    n = write_tum_trajectory(tmp_path / "t.txt", t, np.where(ok[:, None, None], T, np.nan))
+    rows = np.loadtxt(tmp_path / "t.txt")
+    assert n == int(ok.sum()) == len(rows) and rows.shape[1] == 8
 
 
 @pytest.mark.slow
