@@ -43,6 +43,7 @@ def test_predicts_finite_depth_in_range(base):
     assert c.min_depth * 0.999 <= d.min() and d.max() <= c.max_depth * 1.001
 
 
+@pytest.mark.slow  # ~19 s; freezing is covered fast by test_base_network on a small config
 def test_groups_freeze(base):
     labels = base.param_groups()
     opt = freeze(optax.adam(1e-3), base.params, "decoder", labels=labels)
