@@ -49,7 +49,7 @@ def test_shapes_range_and_groups(params):
     assert "stem" in params["encoder"] and "guide1" in params["decoder"]
 
 
-@pytest.mark.slow  # ~13 s at full size
+@pytest.mark.slow  # ~13 s, mostly compiling the convex-upsampling head
 def test_untrained_output_near_init_depth():
     cfg = dataclasses.replace(TINY_BASE, init_depth=3.0)
     net = FlaxDepthNetwork(cfg)
