@@ -104,23 +104,27 @@ def fuse(seq: Sequence, result: dict, poses: np.ndarray, cfg: Config, ks, depths
     return fusion
 
 
-def _mesh_block(seq: Sequence, mesh, result: dict, poses: np.ndarray, source: PoseSource,
-                cfg: Config) -> dict | None:
+def gt_alignment(seq: Sequence, result: dict, poses: np.ndarray, source: PoseSource):
+    """(s, R, t) taking the run's world onto the ground truth's: identity for oracle poses,
+    the trajectory's Sim3 / SE3 alignment for estimated ones; None without 3 frames of both."""
+    if source.oracle:
+        return 1.0, np.eye(3), np.zeros(3)
+    if seq.gt_poses is None:
+        return None
+    gt = seq.gt_poses[result["index"]]
+    ok = np.isfinite(poses).all((1, 2)) & np.isfinite(gt).all((1, 2))
+    return align_trajectory(poses[ok], gt[ok], source.align) if ok.sum() >= 3 else None
+
+
+def _mesh_block(seq: Sequence, mesh, result: dict, alignment, cfg: Config) -> dict | None:
     """Mesh accuracy / completeness / F-score against the GT mesh, in the GT world frame (the
-    mesh of an estimated trajectory is moved there by the trajectory's alignment)."""
-    if seq.gt_mesh is None or not len(mesh.vertices):
+    mesh of an estimated trajectory is moved there by `gt_alignment`)."""
+    if seq.gt_mesh is None or not len(mesh.vertices) or alignment is None:
         return None
     gt_poses = seq.gt_poses
-    if not source.oracle:
-        if gt_poses is None:
-            return None
-        gt = gt_poses[result["index"]]
-        ok = np.isfinite(poses).all((1, 2)) & np.isfinite(gt).all((1, 2))
-        if ok.sum() < 3:
-            return None
-        s, R, t = align_trajectory(poses[ok], gt[ok], source.align)
-        mesh = mesh.copy()
-        mesh.vertices = s * np.asarray(mesh.vertices) @ R.T + t
+    s, R, t = alignment
+    mesh = mesh.copy()
+    mesh.vertices = s * np.asarray(mesh.vertices) @ R.T + t
     views = None
     if gt_poses is not None:
         pick = result["index"][::5]
@@ -134,8 +138,8 @@ def _mesh_block(seq: Sequence, mesh, result: dict, poses: np.ndarray, source: Po
     return {k: m[k] for k in ("accuracy", "completeness", "fscore", "tau")}
 
 
-def _figures(out: Path, seq: Sequence, result: dict, poses: np.ndarray,
-             source: PoseSource) -> list[tuple[str, str]]:
+def _figures(out: Path, seq: Sequence, result: dict, poses: np.ndarray, source: PoseSource,
+             alignment) -> list[tuple[str, str]]:
     """depth.png (4 frames) and, for estimated poses, trajectory.png; [(caption, file)]."""
     ks = np.unique(np.linspace(0, len(result["index"]) - 1, 4).round().astype(int))
     frames = [seq[int(result["index"][k])] for k in ks]
@@ -145,11 +149,10 @@ def _figures(out: Path, seq: Sequence, result: dict, poses: np.ndarray,
     if not source.oracle:
         gt = None if seq.gt_poses is None else seq.gt_poses[result["index"]]
         est = poses[:, :3, 3]
+        if alignment is not None:
+            s, R, t = alignment
+            est = s * est @ R.T + t
         if gt is not None:
-            ok = np.isfinite(poses).all((1, 2)) & np.isfinite(gt).all((1, 2))
-            if ok.sum() >= 3:
-                s, R, t = align_trajectory(poses[ok], gt[ok], source.align)
-                est = s * est @ R.T + t
             gt = gt[:, :3, 3]
         lost = ~np.isfinite(poses).all((1, 2))
         view = trajectory_top_view(est, gt, lost=lost)
@@ -177,6 +180,7 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
     gt = None if seq.gt_poses is None else seq.gt_poses[result["index"]]
     traj = trajectory_summary(poses, gt, result["index"], source.name, source.align)
     traj["scale_alignment"] = result["scale"]
+    alignment = gt_alignment(seq, result, poses, source)
     runtime["eval_s"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -197,9 +201,9 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
         runtime["extract_s"] = time.perf_counter() - t1
         t1 = time.perf_counter()
         _stage("mesh metrics", progress and seq.gt_mesh is not None)
-        mesh_block = _mesh_block(seq, surface, result, poses, source, cfg)
+        mesh_block = _mesh_block(seq, surface, result, alignment, cfg)
         runtime["eval_s"] += time.perf_counter() - t1
-    pictures = _figures(out, seq, result, poses, source)
+    pictures = _figures(out, seq, result, poses, source, alignment)
     wall = time.perf_counter() - t0
     n = int(len(result["index"]))
     metrics = {"sequence": seq.name, "mode": "oracle" if source.oracle else "trajectory",
