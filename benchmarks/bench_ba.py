@@ -55,16 +55,21 @@ def _problem(C: int, P: int):
     return s, p
 
 
-def _solve_timed(problem, config, repeats: int):
+def _compile_and_time(lower, args: tuple, repeats: int):
+    """(lower + compile seconds, best of `repeats` run seconds, last output) of lower()."""
     t0 = time.perf_counter()
-    compiled = solve.lower(problem, config).compile()
+    compiled = lower().compile()
     compile_s = time.perf_counter() - t0
     best, out = np.inf, None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(problem))
+        out = jax.block_until_ready(compiled(*args))
         best = min(best, time.perf_counter() - t0)
     return compile_s, best, out
+
+
+def _solve_timed(problem, config, repeats: int):
+    return _compile_and_time(lambda: solve.lower(problem, config), (problem,), repeats)
 
 
 def _jacobian_times(problem, config, repeats: int = 5) -> dict[str, float]:
@@ -171,14 +176,8 @@ def run_dense_peer(C: int, P: int, repeats: int) -> None:
     # gtol; maxiter bounds the run (~1 s per iteration on 2 loaded cores: J^T J is dense)
     lm = jaxopt.LevenbergMarquardt(residual_fun=fun, materialize_jac=True, solver="cholesky",
                                    maxiter=DENSE_MAXITER, xtol=1e-6, gtol=1e-3)
-    t0 = time.perf_counter()
-    run = jax.jit(lm.run).lower(x0).compile()
-    peer_compile_s = time.perf_counter() - t0
-    peer_s, sol = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sol = jax.block_until_ready(run(x0))
-        peer_s = min(peer_s, time.perf_counter() - t0)
+    peer_compile_s, peer_s, sol = _compile_and_time(lambda: jax.jit(lm.run).lower(x0), (x0,),
+                                                    repeats)
     T_peer, X_peer = unpack(sol.params)
     peer_cost = reference_cost(p, T_peer, X_peer, config)
     same_cost = peer_cost <= cost * (1 + SAME_COST)
