@@ -55,7 +55,7 @@ def pad_points(uv: np.ndarray, depth: np.ndarray, n: int, rng: np.random.Generat
     return out_uv, out_d, np.arange(n) < m
 
 
-def _scale_uv(uv: np.ndarray, src: Intrinsics, dst: Intrinsics) -> np.ndarray:
+def scale_uv(uv: np.ndarray, src: Intrinsics, dst: Intrinsics) -> np.ndarray:
     """Pixel coordinates between resolutions (pixel-centre convention of camera.rescale)."""
     s = np.array([dst.width / src.width, dst.height / src.height])
     return (uv + 0.5) * s - 0.5
@@ -85,7 +85,7 @@ def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | N
         n = int(round(cfg.point_fraction * f.depth.size))
         pick = rng.choice(len(u), min(n, len(u)), replace=False) if len(u) else np.zeros(0, int)
         d = f.depth[v[pick], u[pick]] * (1.0 + cfg.depth_noise * rng.standard_normal(len(pick)))
-        uv = _scale_uv(np.stack([u[pick], v[pick]], -1).astype(np.float64), seq.intrinsics, net)
+        uv = scale_uv(np.stack([u[pick], v[pick]], -1).astype(np.float64), seq.intrinsics, net)
         ok = f.T_wc is not None and bool(np.isfinite(f.T_wc).all())
         T = f.T_wc.astype(np.float32) if ok else np.eye(4, dtype=np.float32)
         yield RefineFrame(i, f.timestamp, network_image(f.rgb, size_hw), T,
@@ -213,7 +213,7 @@ def _trajectory_frames(seq: Sequence, size_hw: tuple[int, int], posed: np.ndarra
             uv, d = _project_world(pts, T_wc, K, (net.width, net.height))
         elif obs is not None:
             sel = obs[0] == i
-            uv = _scale_uv(obs[1][sel], seq.intrinsics, net)
+            uv = scale_uv(obs[1][sel], seq.intrinsics, net)
             d = obs[2][sel]
             ok = (d > 0) & (uv[:, 0] >= 0) & (uv[:, 0] <= net.width - 1) & (uv[:, 1] >= 0) \
                 & (uv[:, 1] <= net.height - 1)

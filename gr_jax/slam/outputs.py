@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gr_jax.geometry.camera import Intrinsics, rescale
-from gr_jax.refine.inputs import RefineFrame, _scale_uv, network_image, pad_points
+from gr_jax.refine.inputs import RefineFrame, network_image, pad_points, scale_uv
 from gr_jax.slam.system import TrackingState, TrackResult
 
 
@@ -17,7 +17,7 @@ def refine_frame(result: TrackResult, index: int, timestamp: float, rgb: np.ndar
     scale alignment before metric use). tracking_ok is False unless the state is OK."""
     net = rescale(intrinsics, (size_hw[1], size_hw[0]))
     fp = result.frame_points
-    uv = _scale_uv(fp.uv.astype(np.float64), intrinsics, net)
+    uv = scale_uv(fp.uv.astype(np.float64), intrinsics, net)
     return RefineFrame(index, float(timestamp), network_image(rgb, size_hw),
                        np.asarray(result.T_wc, np.float32),
                        *pad_points(uv, fp.depth, max_points, rng),
