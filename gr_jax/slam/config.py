@@ -35,10 +35,13 @@ class SlamConfig:
     init_min_features: int = 100
     init_min_matches: int = 100
     init_min_triangulated: int = 50
-    init_min_parallax_deg: float = 1.0
+    # ORB-SLAM takes 1 deg; at 320x240 a 1-deg pair of frames a few cm apart fixes the
+    # translation direction badly and the map inherits it (tuned on train rooms and val)
+    init_min_parallax_deg: float = 3.0
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
     init_sigma: float = 1.0  # px, measurement noise of the model scores
-    init_max_frames: int = 30  # frames after the reference before a new reference is taken
+    init_max_frames: int = 60  # frames after the reference before a new reference is taken
+    # (the frames waited through are posed against the new map once it exists)
     # keyframes and local mapping
     keyframe_min_frames: int = 3
     keyframe_max_frames: int = 10

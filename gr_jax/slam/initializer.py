@@ -153,6 +153,9 @@ class Initializer:
         self.frames = 0
         self.last_uv: np.ndarray | None = None  # [R, 2] where each reference feature was last
         self.alive: np.ndarray | None = None  # [R] still followed
+        # frames between the reference and now: (index, timestamp, uv [R, 2], followed [R]),
+        # so the frames waited through can be posed once the map exists
+        self.history: list[tuple[int, float, np.ndarray, np.ndarray]] = []
 
     def reset(self, features: Features, index: int, timestamp: float) -> None:
         """Take `features` (a frame's detected keypoints) as the new reference, if enough."""
@@ -163,6 +166,7 @@ class Initializer:
             self.last_uv, self.alive = self.ref.uv.copy(), np.ones(len(features), bool)
         else:
             self.ref = None
+        self.history = []
 
     def follow(self, cur: Features, flow) -> np.ndarray:
         """[R] index into cur of each reference feature (-1: lost); updates last positions."""
@@ -195,6 +199,7 @@ class Initializer:
         if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
             self.reset(detected, index, timestamp)
             return None
+        self.history.append((index, timestamp, self.last_uv.copy(), self.alive.copy()))
         ok = np.flatnonzero(m >= 0)
         res = reconstruct(self.ref.uv[ok].astype(np.float64), cur.uv[m[ok]].astype(np.float64),
                           self.K, self.cfg)

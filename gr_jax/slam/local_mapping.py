@@ -45,7 +45,15 @@ class BundleAdjuster:
             counts = mp.shared_counts(pts)
             outside = sorted((k for k in counts if k not in free), key=lambda k: (-counts[k], k))
             fixed = outside[: max(len(free), 1)]
-        cams = list(free) + [k for k in fixed if k not in free]
+        fixed = [k for k in fixed if k not in free]
+        if len(fixed) < 2 and len(free) > 1:
+            # two fixed cameras pin the similarity gauge, scale included (one leaves the
+            # window's scale free to drift); the oldest free keyframes are held (ORB-SLAM3)
+            old = sorted(free)[: 2 - len(fixed)]
+            old = [k for k in old if k != max(free)]
+            free = [k for k in free if k not in old]
+            fixed = fixed + old
+        cams = list(free) + fixed
         col = {k: i for i, k in enumerate(cams)}
         ci, pi, uv, w, obs = [], [], [], [], []
         for j, p in enumerate(pts):
@@ -131,6 +139,14 @@ def triangulate_pair(mp: Map, kf1: KeyFrame, kf2: KeyFrame, K: np.ndarray, cfg: 
     X, good, cos = checked_points(T1, T2, K, F1.uv[f1[a]].astype(np.float64),
                                   F2.uv[f2[b]].astype(np.float64), CHI2_2DOF, s2_1[a], s2_2[b])
     good &= cos < np.cos(np.radians(cfg.min_parallax_deg))
+    # ORB-SLAM's scale consistency: the point's distances to the two cameras must agree with
+    # the pyramid levels it was detected at (a mismatch along the epipolar line fails this)
+    d1 = np.linalg.norm(X - kf1.T_wc[:3, 3], axis=1)
+    d2 = np.linalg.norm(X - kf2.T_wc[:3, 3], axis=1)
+    ratio_dist = d2 / np.maximum(d1, 1e-12)
+    ratio_octave = cfg.scale_factor ** (F1.octave[f1[a]] - F2.octave[f2[b]]).astype(np.float64)
+    factor = 1.5 * cfg.scale_factor
+    good &= (ratio_dist * factor >= ratio_octave) & (ratio_dist <= ratio_octave * factor)
     if not good.any():
         return 0
     ids = mp.add_points(X[good], kf1, f1[a[good]])

@@ -212,12 +212,34 @@ class Slam:
         self._last_kf_index = frame.index
         self._velocity = None
         self.state = TrackingState.OK
-        # the reference frame is now posed too: it is the first keyframe
+        # the reference frame is now posed too: it is the first keyframe; the frames waited
+        # through are tracked against the new map from the reference features they followed
+        waited = {t: (uv, alive) for _, t, uv, alive in init.history
+                  if t != frame.timestamp}
         for i, (t, _, _, _) in enumerate(self._frames):
             if t == init.ref_timestamp:
                 self._frames[i] = (t, TrackingState.OK, kf0.id, np.eye(4))
                 self._frame_map[i] = self._map_index
+            elif t in waited:
+                T = self._pose_waited(kf0, kf1, *waited[t])
+                if T is not None:
+                    self._frames[i] = (t, TrackingState.OK, kf0.id, T)
+                    self._frame_map[i] = self._map_index
         return int(ids.size)
+
+    def _pose_waited(self, kf0: KeyFrame, kf1: KeyFrame, uv: np.ndarray, alive: np.ndarray
+                     ) -> np.ndarray | None:
+        """Motion-only BA of a frame between the two initial keyframes from the reference
+        features it followed (uv [R, 2], alive [R]) -> T_wc, or None below min_tracked."""
+        r = np.flatnonzero(alive & (kf0.point_ids >= 0))
+        r = r[self.map.valid[kf0.point_ids[r]]]
+        if r.size < self.cfg.min_tracked:
+            return None
+        T0 = np.eye(4)
+        T0[:3, 3] = 0.5 * kf1.T_wc[:3, 3]  # between the two: the optimiser refines it
+        T, inl = self.opt(T0, self.map.xyz[kf0.point_ids[r]], uv[r],
+                          kf0.features.octave[r])
+        return T if inl.sum() >= self.cfg.min_tracked else None
 
     # -- tracking ----------------------------------------------------------------------------
     def _track(self, frame: Frame, flow) -> int:

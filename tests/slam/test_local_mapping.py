@@ -80,3 +80,41 @@ def test_local_ba_lowers_the_error_and_holds_fixed_keyframes():
         assert np.array_equal(kf.T_wc, T)  # bit-identical
     for kf, T in zip(kfs[2:], poses[2:], strict=True):
         assert np.linalg.norm(kf.T_wc[:3, 3] - T[:3, 3]) < 0.01
+
+
+def test_local_ba_holds_two_keyframes_so_the_scale_cannot_drift():
+    """One fixed camera leaves a similarity gauge's scale free; the oldest free keyframe is
+    then held too, and the window's scale stays that of the fixed pair."""
+    X = _scene(300)
+    rng = np.random.default_rng(3)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    poses = [_pose(0.15 * i, 0.02 * i) for i in range(4)]
+    mp = Map()
+    kfs = [mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc, 0.3, rng), np.full(len(X), -1))
+           for i, T in enumerate(poses)]
+    ids = mp.add_points(X, kfs[0], np.arange(len(X)))
+    for kf in kfs[1:]:
+        for pid, f in zip(ids, range(len(X)), strict=True):
+            mp.add_observation(int(pid), kf, f)
+    held = kfs[1].T_wc.copy()
+    BundleAdjuster(K, SlamConfig())(mp, [1, 2, 3], [0])
+    assert np.array_equal(kfs[1].T_wc, held)
+    baseline = np.linalg.norm(kfs[3].T_wc[:3, 3] - kfs[0].T_wc[:3, 3])
+    assert abs(baseline - 0.45) < 0.01  # metres of the true poses
+
+
+def test_triangulation_rejects_points_whose_distance_contradicts_the_pyramid_level():
+    """ORB-SLAM's scale check: a feature seen at level 0 in one keyframe and level 4 in the
+    other must be about 1.2^4 times farther from the first camera; equal distances fail."""
+    X = _scene(200)
+    rng = np.random.default_rng(4)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    mp = Map()
+    T1, T2 = _pose(0.0), _pose(0.4, 0.04)
+    f1, f2 = _observe(T1, X, desc), _observe(T2, X, desc)
+    f2.octave[:100] = 4  # distances to the two cameras are nearly equal: inconsistent
+    kf1 = mp.add_keyframe(0, 0.0, T1, f1, np.full(len(X), -1))
+    kf2 = mp.add_keyframe(1, 0.1, T2, f2, np.full(len(X), -1))
+    n = triangulate_pair(mp, kf1, kf2, K, SlamConfig())
+    made = {mp.obs[i][kf1.id] for i in mp.all_points()[0]}
+    assert n > 0.9 * 100 and not made & set(range(100))

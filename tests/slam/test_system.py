@@ -17,7 +17,9 @@ def _check_run(clip, slam, results, min_tracked_after_init, max_ate_fraction):
     ok = st == TrackingState.OK
     first = states.index(TrackingState.OK)  # the frame that completed initialisation
     assert ok[first:].mean() >= min_tracked_after_init
-    assert ok[:first].sum() == 1  # of the frames before, only the reference (keyframe 0) is posed
+    # the frames before: the reference (keyframe 0) and the frames waited through are posed
+    # after the fact, from the reference features they followed; none of them was OK live
+    assert ok[:first].sum() >= 1 and ok[:first].mean() >= min_tracked_after_init
     assert len(slam.keyframes) > 2 and len(slam.map_points) > 500
     gt = np.asarray(clip.gt_poses[: len(results)], np.float64)
     e = ate(T[ok], gt[ok], "sim3")
