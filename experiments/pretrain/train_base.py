@@ -13,6 +13,7 @@ keeps its saved config; --steps N stretches its cosine schedule to N steps.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import yaml
@@ -30,9 +31,14 @@ def main() -> None:
     p.add_argument("--steps", type=int)
     p.add_argument("--config", default=str(RECIPE))
     p.add_argument("--no-test", action="store_true")
+    p.add_argument("--init-from", help="start from this model's weights (sets init_from)")
     args = p.parse_args()
     cfg = None if args.resume else PretrainConfig.from_dict(
         yaml.safe_load(Path(args.config).read_text()))
+    if args.init_from:
+        if cfg is None:
+            p.error("--init-from starts a run; a resumed run keeps its saved config")
+        cfg = dataclasses.replace(cfg, init_from=args.init_from)
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps, name="gr_jax_base",
                      evaluate_test=not args.no_test)
     if model is not None:

@@ -37,7 +37,7 @@ from gr_jax.models.evaluate import evaluate_sequence, metrics_pair, predict_fram
 from gr_jax.models.network import DepthNetConfig
 from gr_jax.models.supervised_loss import pretrain_loss
 
-TRAIN_DATA = ("synthetic", "randomized")
+TRAIN_DATA = ("synthetic", "randomized", "mixed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,8 +61,13 @@ class PretrainConfig:
     # "synthetic": the 48-room train split; "randomized": domain-randomised rooms
     # (gr_jax.data.synthetic.randomize; train_sequences rooms of train_frames views each).
     train_data: str = "synthetic"
+    # "mixed": both, the randomised rooms plus every room of the train split
+    # (mixed_split_frames frames each)
     train_sequences: int = 0  # 0: every sequence of list_sequences("train")
     train_frames: int = 80  # frames rendered per train sequence
+    mixed_split_frames: int = 80
+    # a model (name or path, same network) whose weights start the run instead of cfg.seed's
+    init_from: str = ""
     val_stride: int = 5
     test_stride: int = 5
     seed: int = 0
@@ -82,8 +87,9 @@ class PretrainConfig:
         cfg = cls(net=net, augment=aug, **d)
         if cfg.train_data not in TRAIN_DATA:
             raise ValueError(f"train_data: expected one of {TRAIN_DATA}, got {cfg.train_data!r}")
-        if cfg.train_data == "randomized" and cfg.train_sequences < 1:
-            raise ValueError("train_data 'randomized' needs train_sequences >= 1 (rooms)")
+        if cfg.train_data in ("randomized", "mixed") and cfg.train_sequences < 1:
+            raise ValueError(f"train_data {cfg.train_data!r} needs train_sequences >= 1 "
+                             "(rooms)")
         return cfg
 
 
@@ -197,8 +203,27 @@ def _default_source(cfg: PretrainConfig):
     if cfg.train_data == "randomized":
         from gr_jax.data.synthetic.randomize import RandomizedSource
         return RandomizedSource(cfg.train_sequences, cfg.train_frames)
+    if cfg.train_data == "mixed":
+        from gr_jax.data.synthetic.randomize import MixedSource
+        return MixedSource(cfg.train_sequences, cfg.train_frames, cfg.mixed_split_frames)
     from gr_jax.data import synthetic
     return synthetic
+
+
+def _init_params(cfg: PretrainConfig, params):
+    """cfg.init_from's weights, checked against the run's network (shapes and config)."""
+    from gr_jax.models.depth_model import DepthModel
+    start = DepthModel.load(cfg.init_from)
+    if start.network.config != cfg.net:
+        raise ValueError(f"init_from {cfg.init_from}: its network config differs from the "
+                         "run's net section")
+    want = jax.tree_util.tree_structure(params)
+    if jax.tree_util.tree_structure(start.params) != want or any(
+            np.shape(a) != np.shape(b) for a, b in zip(jax.tree.leaves(params),
+                                                      jax.tree.leaves(start.params),
+                                                      strict=True)):
+        raise ValueError(f"init_from {cfg.init_from}: its weights do not fit the network")
+    return jax.tree.map(jnp.asarray, start.params)
 
 
 def _write_json(path: Path, obj) -> None:
@@ -237,7 +262,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         cfg = dataclasses.replace(cfg, steps=int(steps))
     source = source or _default_source(cfg)
     train_names = list(source.list_sequences("train"))
-    if cfg.train_sequences:
+    if cfg.train_sequences and cfg.train_data != "mixed":
         train_names = train_names[:cfg.train_sequences]
     val_names = list(source.list_sequences("val"))
     if not train_names or not val_names:
@@ -258,6 +283,9 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     state = init_state(cfg, network, optimizer)
     if resume:
         state = checkpoint.load(state_path, state)
+    elif cfg.init_from:
+        params = _init_params(cfg, state.params)
+        state = state.replace(params=params, opt_state=optimizer.init(params))
 
     history = (out / "history.jsonl").open("a")
 

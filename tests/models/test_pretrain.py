@@ -84,3 +84,28 @@ def test_resume_of_finished_run_reexports(full_run, tmp_path, fake_source_module
     manifest = json.loads((tmp_path / "run" / "again.json").read_text())
     assert manifest["training"]["steps"] == 4 and manifest["training"]["data"]["frames"] == 12
     assert manifest["metrics"]["test"] == {}
+
+
+def test_init_from_starts_at_the_given_weights(full_run, tmp_path, fake_source_module):
+    """A fine-tuning run starts from init_from's weights: after zero steps (stop_at=0 exports
+    nothing, so run one step at lr 0) the weights are the start model's."""
+    out_full, model = full_run
+    cfg = dataclasses.replace(CFG, init_from=str(out_full / "tiny"), steps=1, lr=0.0,
+                              warmup_steps=0)
+    tuned = pretrain(tmp_path, cfg, source=fake_source_module, name="ft",
+                     evaluate_test=False, progress=False)
+    for a, b in zip(jax.tree.leaves(tuned.params), jax.tree.leaves(model.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    other = dataclasses.replace(cfg, net=dataclasses.replace(TINY, encoder_widths=(8, 8, 16)))
+    with pytest.raises(ValueError, match="init_from"):
+        pretrain(tmp_path / "bad", other, source=fake_source_module, progress=False)
+
+
+def test_mixed_source_lists_randomised_and_split_rooms():
+    from gr_jax.data.synthetic.randomize import MixedSource, room_names
+    from gr_jax.data.synthetic.splits import list_sequences
+    src = MixedSource(3, 4, split_frames=5)
+    assert src.list_sequences("train") == room_names(3) + list_sequences("train")
+    assert src.list_sequences("val") == list_sequences("val")
+    with pytest.raises(ValueError, match="split_frames"):
+        MixedSource(3, 4, split_frames=0)

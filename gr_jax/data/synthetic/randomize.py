@@ -251,3 +251,27 @@ class RandomizedSource:
                              else int(num_frames))
         return load_split_sequence(split, name, width=width, height=height,
                                    num_frames=num_frames, **kw)
+
+
+class MixedSource(RandomizedSource):
+    """`train` = `rooms` randomised rooms of `views` views each plus every room of the
+    synthetic train split (`split_frames` frames each, its own trajectories); `val` / `test` =
+    the synthetic splits unchanged."""
+
+    def __init__(self, rooms: int, views: int, split_frames: int = 80):
+        super().__init__(rooms, views)
+        if split_frames < 1:
+            raise ValueError(f"split_frames: need >= 1, got {split_frames}")
+        self.split_frames = split_frames
+
+    def list_sequences(self, split: str) -> list[str]:
+        names = super().list_sequences(split)
+        return names + list_split_sequences("train") if split == "train" else names
+
+    def load_sequence(self, split: str, name: str, *, width: int = 320, height: int = 240,
+                      num_frames: int | None = None, **kw):
+        if split == "train" and name not in room_names(self.rooms):
+            return load_split_sequence("train", name, width=width, height=height,
+                                       num_frames=self.split_frames, **kw)
+        return super().load_sequence(split, name, width=width, height=height,
+                                     num_frames=num_frames, **kw)
