@@ -38,6 +38,8 @@ class SlamConfig:
     # ORB-SLAM takes 1 deg; at 320x240 a 1-deg pair of frames a few cm apart fixes the
     # translation direction badly and the map inherits it (tuned on train rooms and val)
     init_min_parallax_deg: float = 3.0
+    init_fallback_parallax_deg: float = 1.0  # ORB-SLAM's, taken after init_relax_frames frames
+    init_relax_frames: int = 30
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 60  # frames after the reference before a new reference is taken

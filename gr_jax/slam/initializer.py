@@ -156,6 +156,19 @@ class Initializer:
         # frames between the reference and now: (index, timestamp, uv [R, 2], followed [R]),
         # so the frames waited through can be posed once the map exists
         self.history: list[tuple[int, float, np.ndarray, np.ndarray]] = []
+        self.tried = 0  # frames since this initialisation attempt began (across references)
+
+    def restart(self) -> None:
+        """Forget the reference and the frames tried: a new attempt (a new map) begins."""
+        self.ref, self.history, self.tried = None, [], 0
+
+    def min_parallax(self) -> float:
+        """Degrees of parallax a reconstruction needs now: init_min_parallax_deg, relaxed to
+        init_fallback_parallax_deg once init_relax_frames frames passed without success (a
+        slow camera, or plain matching that cannot follow a reference long enough)."""
+        if self.tried >= self.cfg.init_relax_frames:
+            return min(self.cfg.init_fallback_parallax_deg, self.cfg.init_min_parallax_deg)
+        return self.cfg.init_min_parallax_deg
 
     def reset(self, features: Features, index: int, timestamp: float) -> None:
         """Take `features` (a frame's detected keypoints) as the new reference, if enough."""
@@ -190,6 +203,7 @@ class Initializer:
         """(reconstruction, matches [R] into cur) once initialisation succeeds, else None;
         carried flow features are appended to cur."""
         detected = Features(cur.uv.copy(), cur.octave.copy(), cur.desc.copy())
+        self.tried += 1
         if self.ref is None:
             self.reset(detected, index, timestamp)
             return None
@@ -201,8 +215,11 @@ class Initializer:
             return None
         self.history.append((index, timestamp, self.last_uv.copy(), self.alive.copy()))
         ok = np.flatnonzero(m >= 0)
+        cfg = self.cfg
+        if self.min_parallax() != cfg.init_min_parallax_deg:
+            cfg = dataclasses.replace(cfg, init_min_parallax_deg=self.min_parallax())
         res = reconstruct(self.ref.uv[ok].astype(np.float64), cur.uv[m[ok]].astype(np.float64),
-                          self.K, self.cfg)
+                          self.K, cfg)
         if res is None:
             return None
         good = np.full(len(self.ref), False)

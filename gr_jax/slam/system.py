@@ -206,6 +206,7 @@ class Slam:
         for pid in ids:
             mp.update_descriptor(int(pid))
         self.map = mp
+        init.tried = 0
         frame.point_ids = kf1.point_ids.copy()
         frame.T_wc = kf1.T_wc.copy()
         self._ref_kf = kf1
@@ -312,7 +313,7 @@ class Slam:
         self.map = Map()
         self._map_index += 1
         self.mapper.recent = []
-        self.initializer.ref = None
+        self.initializer.restart()
         self._ref_kf = None
         self._last = None
         self._velocity = None

@@ -77,3 +77,22 @@ def test_textureless_clip_stays_not_initialised(handheld_clip):
         assert r.state == TrackingState.NOT_INITIALIZED
         assert r.n_tracked == 0 and np.all(np.isfinite(r.T_wc))
     assert len(slam.keyframes) == 0
+
+
+def test_parallax_requirement_relaxes_after_the_configured_frames_and_restarts():
+    from gr_jax.slam.frontend import Features
+    from gr_jax.slam.initializer import Initializer
+    cfg = SlamConfig(init_min_parallax_deg=3.0, init_fallback_parallax_deg=1.0,
+                     init_relax_frames=5)
+    rng = np.random.default_rng(0)
+    uv = rng.uniform([0, 0], [320, 240], (300, 2)).astype(np.float32)
+    desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+    init = Initializer(K, cfg)
+    seen = []
+    for i in range(8):  # a static camera: every frame the same, nothing to reconstruct
+        f = Features(uv.copy(), np.zeros(300, np.int32), desc.copy())
+        assert init.step(f, i, 0.1 * i, None) is None
+        seen.append(init.min_parallax())
+    assert seen[:4] == [3.0] * 4 and seen[5:] == [1.0] * 3
+    init.restart()
+    assert init.ref is None and init.min_parallax() == 3.0

@@ -1,0 +1,47 @@
+"""Markdown table of a `bench_slam.py` run: one row per sequence and system.
+
+    cd benchmarks && ../.venv/bin/python bench_slam.py > slam.jsonl
+    ../.venv/bin/python slam_table.py slam.jsonl
+
+Columns: tracked fraction, ATE RMSE (Sim3), ATE over the largest map, maps, RPE (1 frame),
+tracking frames/s and mean / median local-mapping seconds per keyframe, with the load per core
+at which each row was measured (above 1 the rates are upper bounds of the cost).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+
+COLUMNS = [("tracked_fraction", "tracked", "{:.3f}"), ("ate_rmse", "ATE (m)", "{:.3f}"),
+           ("ate_rmse_largest_map", "ATE largest map (m)", "{:.3f}"), ("maps", "maps", "{}"),
+           ("rpe_trans", "RPE (m)", "{:.4f}"), ("rpe_rot", "RPE (deg)", "{:.2f}"),
+           ("track_fps", "track fps", "{:.1f}"), ("keyframe_s", "mapping s/KF mean", "{:.2f}"),
+           ("keyframe_median_s", "median", "{:.2f}"), ("keyframes", "KFs", "{}")]
+SYSTEMS = {"flow": "gr_jax flow", "plain": "gr_jax plain", "orbslam3": "ORB-SLAM3"}
+
+
+def main() -> None:
+    rows: dict[tuple[str, str], dict] = defaultdict(dict)
+    for line in open(sys.argv[1]):
+        if not line.startswith("{"):
+            continue
+        r = json.loads(line)
+        if r.get("bench") != "slam" or r["case"].count("/") != 2:
+            continue
+        seq, _, system = r["case"].rpartition("/")
+        rows[(seq, system)][r["metric"]] = r["value"]
+        rows[(seq, system)]["load"] = max(rows[(seq, system)].get("load", 0),
+                                          r.get("load_per_core", 0))
+    print("| sequence | system | " + " | ".join(c[1] for c in COLUMNS) + " | load/core |")
+    print("| --- " * (len(COLUMNS) + 3) + "|")
+    for (seq, system), m in rows.items():
+        cells = [fmt.format(m[k]) if isinstance(m.get(k), (int, float)) else ""
+                 for k, _, fmt in COLUMNS]
+        print(f"| {seq} | {SYSTEMS.get(system, system)} | " + " | ".join(cells)
+              + f" | {m['load']:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
