@@ -38,7 +38,8 @@ class BundleAdjuster:
     def __call__(self, mp: Map, free: list[int], fixed: list[int] | None = None) -> dict:
         """Optimise free keyframes and their points; keyframes in `fixed` (default: the
         keyframes outside the window that share the most of those points, at most as many as
-        the window) are held, and observations from keyframes in neither are left out.
+        the window) are held, and observations from keyframes in neither are left out. With
+        fewer than two held, the oldest free keyframes are held too (two fix the scale).
         Returns the solve summary."""
         pts = np.unique(np.concatenate([mp.keyframe_points(mp.keyframes[k])[1] for k in free]))
         if fixed is None:
