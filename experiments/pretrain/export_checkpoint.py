@@ -45,7 +45,9 @@ def main() -> None:
     # by at most one interval, and state.step says which step it holds.
     state = checkpoint.load(run / "state.msgpack", init_state(cfg, network, optimizer))
     source = _default_source(cfg)
-    names = list(source.list_sequences("train"))[:cfg.train_sequences or None]
+    names = list(source.list_sequences("train"))
+    if cfg.train_sequences and cfg.train_data != "mixed":  # as pretrain() picks them
+        names = names[:cfg.train_sequences]
     step = int(state.step)
     stem = run / args.name
     done = stem.with_suffix(".json")

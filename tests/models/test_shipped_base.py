@@ -26,7 +26,7 @@ def test_files_and_manifest(base):
     assert weights.stat().st_size <= 8 * 2**20
     manifest = json.loads(manifest_path.read_text())
     training = manifest["training"]
-    assert training["data"]["source"] == "randomized" and training["steps"] > 0
+    assert training["data"]["source"] in ("randomized", "mixed") and training["steps"] > 0
     assert len(training["data"]["sequences"]) >= 100 and training["wall_s"] > 0
     assert "--resume" in training["resume"] and training["status"]
     assert set(manifest["metrics"]["test"]) == set(list_sequences("test"))
