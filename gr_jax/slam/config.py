@@ -50,6 +50,8 @@ class SlamConfig:
     keyframe_min_ratio: float = 0.9  # tracked / reference keyframe's tracked below: keyframe
     triangulation_keyframes: int = 10  # covisible keyframes searched for new points
     min_parallax_deg: float = 1.0
+    triangulation_threshold: int = 50  # Hamming distance of a new match (ORB-SLAM's TH_LOW)
+    triangulation_ratio: float = 0.6  # best / second best along the epipolar line
     cull_min_found_ratio: float = 0.25
     cull_min_keyframes: int = 3  # a point seen by fewer, 2 keyframes after creation, goes
     local_ba_iterations: int = 10

@@ -19,7 +19,6 @@ from gr_jax.slam.matching import best_per_row, hamming_matrix
 from gr_jax.slam.triangulation import checked_points
 
 CHI2_1DOF, CHI2_2DOF = 3.841, 5.991
-TH_LOW = 50  # ORB-SLAM's strict descriptor threshold for new matches
 
 INITIAL_SIZES = {"cameras": 24, "points": 3072, "observations": 16384, "pairs": 65536}
 
@@ -130,8 +129,9 @@ def triangulate_pair(mp: Map, kf1: KeyFrame, kf2: KeyFrame, K: np.ndarray, cfg: 
     cost = hamming_matrix(F1.desc[f1], F2.desc[f2])
     on_line = epipolar_sq(fundamental(kf1.T_wc, kf2.T_wc, K), F1.uv[f1], F2.uv[f2]) \
         < CHI2_1DOF * s2_2[None, :]
-    rows, cols = np.nonzero(on_line & (cost <= TH_LOW))
-    m = best_per_row(rows, cols, cost[rows, cols], f1.size, TH_LOW, 0.6)
+    th = cfg.triangulation_threshold
+    rows, cols = np.nonzero(on_line & (cost <= th))
+    m = best_per_row(rows, cols, cost[rows, cols], f1.size, th, cfg.triangulation_ratio)
     a = np.flatnonzero(m >= 0)
     if a.size == 0:
         return 0
