@@ -169,8 +169,7 @@ class LocalMapper:
         """Everything local mapping does for one new keyframe; returns counts and BA summary."""
         cfg = self.cfg
         t0 = time.perf_counter()
-        for pid in mp.keyframe_points(kf)[1]:
-            mp.update_descriptor(int(pid))
+        mp.update_descriptors(mp.keyframe_points(kf)[1])
         culled = self._cull(mp, kf)
         created = 0
         for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):

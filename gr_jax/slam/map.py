@@ -123,6 +123,25 @@ class Map:
         D = hamming_matrix(d, d)
         self.desc[pid] = d[int(np.argmin(np.median(D, axis=1)))]
 
+    def update_descriptors(self, pids) -> None:
+        """update_descriptor for many points at once: points with the same number of
+        observations share one batched distance computation (same choice, ties included)."""
+        groups: dict[int, tuple[list[int], list[np.ndarray]]] = {}
+        for pid in np.asarray(pids, np.int64).tolist():
+            obs = self.obs[pid]
+            if len(obs) < 2:
+                continue
+            ids, rows = groups.setdefault(len(obs), ([], []))
+            ids.append(pid)
+            rows.append(np.stack([self.keyframes[k].features.desc[f] for k, f in obs.items()]))
+        for n, (ids, rows) in groups.items():
+            d = np.stack(rows)  # [P, n, 32]
+            bits = np.unpackbits(d, axis=2).astype(np.float32)  # [P, n, 256]
+            ones = bits.sum(2)
+            D = ones[:, :, None] + ones[:, None, :] - 2.0 * np.einsum("pik,pjk->pij", bits, bits)
+            best = np.argmin(np.median(np.rint(D), axis=2), axis=1)
+            self.desc[np.asarray(ids)] = d[np.arange(len(ids)), best]
+
     def covisible(self, kf_id: int, n: int | None = None, min_shared: int = 1) -> list[int]:
         """Keyframes sharing >= min_shared points with kf_id, most shared first (at most n)."""
         counts = self.shared_counts(self.keyframes[kf_id].point_ids)

@@ -203,8 +203,7 @@ class Slam:
         s = 1.0 / np.median(z)
         mp.xyz[ids] *= s
         kf1.T_wc[:3, 3] *= s
-        for pid in ids:
-            mp.update_descriptor(int(pid))
+        mp.update_descriptors(ids)
         self.map = mp
         init.tried = 0
         frame.point_ids = kf1.point_ids.copy()
