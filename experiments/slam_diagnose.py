@@ -29,12 +29,18 @@ DEFAULT = ["val/mav", "train/room_000:400", "train/room_002:300", "train/room_00
            "train/room_004:400"]
 
 
-def thirds_scale(T: np.ndarray, gt: np.ndarray, ok: np.ndarray, maps: np.ndarray) -> list:
-    """Sim3 scale of each third of the largest map's tracked frames (None if too few)."""
-    if not ok.any():
+def largest_map(ok: np.ndarray, maps: np.ndarray) -> np.ndarray:
+    """[N] bool: the tracked frames of the map holding the most tracked frames."""
+    if not (ok & (maps >= 0)).any():
+        return np.zeros_like(ok)
+    return ok & (maps == np.bincount(maps[ok & (maps >= 0)]).argmax())
+
+
+def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
+    """Sim3 scale of each third of the frames `big` (None where a third has < 10)."""
+    if not big.any():
         return []
-    big = np.bincount(maps[ok & (maps >= 0)]).argmax() if (maps[ok] >= 0).any() else -1
-    idx = np.flatnonzero(ok & (maps == big))
+    idx = np.flatnonzero(big)
     out = []
     for part in np.array_split(idx, 3):
         if len(part) < 10:
@@ -59,19 +65,19 @@ def diagnose(name: str, cfg: SlamConfig) -> dict:
     ok = st == TrackingState.OK
     maps = slam.map_ids()
     gt = np.asarray(seq.gt_poses, np.float64)
+    big = largest_map(ok, maps)
     n_obs = np.array([len(slam.map.obs[p]) for p in slam.map.all_points()[0]])
     out = dict(sequence=name, frames=len(seq), tracked=round(float(ok.mean()), 3),
                maps=int(maps.max()) + 1 if len(maps) else 0,
                ate_rmse=round(ate(T[ok], gt[ok])["rmse"], 4) if ok.sum() >= 3 else None,
-               scale_thirds=thirds_scale(T, gt, ok, maps), keyframes=len(slam.keyframes),
+               scale_thirds=thirds_scale(T, gt, big), keyframes=len(slam.keyframes),
                map_points=int(n_obs.size),
                obs_per_point=round(float(n_obs.mean()), 2) if n_obs.size else None,
                wall_s=round(wall, 1),
                mapping_s_per_kf=round(float(np.mean([s["seconds"] for s in slam.mapper.stats])),
                                       3) if slam.mapper.stats else None)
-    if ok.sum() >= 3 and out["maps"] > 1:
-        big = maps == np.bincount(maps[ok & (maps >= 0)]).argmax()
-        out["ate_largest_map"] = round(ate(T[ok & big], gt[ok & big])["rmse"], 4)
+    if big.sum() >= 3 and out["maps"] > 1:
+        out["ate_largest_map"] = round(ate(T[big], gt[big])["rmse"], 4)
     return out
 
 

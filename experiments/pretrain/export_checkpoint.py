@@ -25,6 +25,7 @@ from gr_jax.models.pretrain import (
     _default_source,
     export_model,
     init_state,
+    train_sequence_names,
     training_functions,
 )
 
@@ -45,9 +46,7 @@ def main() -> None:
     # by at most one interval, and state.step says which step it holds.
     state = checkpoint.load(run / "state.msgpack", init_state(cfg, network, optimizer))
     source = _default_source(cfg)
-    names = list(source.list_sequences("train"))
-    if cfg.train_sequences and cfg.train_data != "mixed":  # as pretrain() picks them
-        names = names[:cfg.train_sequences]
+    names = train_sequence_names(cfg, source)
     step = int(state.step)
     stem = run / args.name
     done = stem.with_suffix(".json")

@@ -226,6 +226,15 @@ def _init_params(cfg: PretrainConfig, params):
     return jax.tree.map(jnp.asarray, start.params)
 
 
+def train_sequence_names(cfg: PretrainConfig, source) -> list[str]:
+    """The train sequences a run uses: the first cfg.train_sequences of the source's (all when
+    0; a mixed source's count is its randomised rooms, and every split room is added)."""
+    names = list(source.list_sequences("train"))
+    if cfg.train_sequences and cfg.train_data != "mixed":
+        names = names[:cfg.train_sequences]
+    return names
+
+
 def _write_json(path: Path, obj) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(obj, indent=2) + "\n")
@@ -261,9 +270,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if steps is not None:
         cfg = dataclasses.replace(cfg, steps=int(steps))
     source = source or _default_source(cfg)
-    train_names = list(source.list_sequences("train"))
-    if cfg.train_sequences and cfg.train_data != "mixed":
-        train_names = train_names[:cfg.train_sequences]
+    train_names = train_sequence_names(cfg, source)
     val_names = list(source.list_sequences("val"))
     if not train_names or not val_names:
         raise ValueError("pretrain: the data source has no 'train' or no 'val' sequences")

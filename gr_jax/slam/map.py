@@ -13,7 +13,6 @@ from itertools import chain
 import numpy as np
 
 from gr_jax.slam.frontend import Features
-from gr_jax.slam.matching import hamming_matrix
 
 
 @dataclasses.dataclass
@@ -116,16 +115,11 @@ class Map:
 
     def update_descriptor(self, pid: int) -> None:
         """The observation descriptor with the least median distance to the others (ORB-SLAM)."""
-        obs = self.obs[pid]
-        if len(obs) < 2:
-            return
-        d = np.stack([self.keyframes[k].features.desc[f] for k, f in obs.items()])
-        D = hamming_matrix(d, d)
-        self.desc[pid] = d[int(np.argmin(np.median(D, axis=1)))]
+        self.update_descriptors([pid])
 
     def update_descriptors(self, pids) -> None:
         """update_descriptor for many points at once: points with the same number of
-        observations share one batched distance computation (same choice, ties included)."""
+        observations share one batched distance computation (the first minimum on ties)."""
         groups: dict[int, tuple[list[int], list[np.ndarray]]] = {}
         for pid in np.asarray(pids, np.int64).tolist():
             obs = self.obs[pid]
@@ -134,7 +128,7 @@ class Map:
             ids, rows = groups.setdefault(len(obs), ([], []))
             ids.append(pid)
             rows.append(np.stack([self.keyframes[k].features.desc[f] for k, f in obs.items()]))
-        for n, (ids, rows) in groups.items():
+        for ids, rows in groups.values():
             d = np.stack(rows)  # [P, n, 32]
             bits = np.unpackbits(d, axis=2).astype(np.float32)  # [P, n, 256]
             ones = bits.sum(2)

@@ -56,18 +56,26 @@ def test_triangulate_pair_creates_the_right_points():
     np.testing.assert_allclose(P, X[f], atol=1e-4)
 
 
-def test_local_ba_lowers_the_error_and_holds_fixed_keyframes():
+def _covisible_map(n_kf: int, seed: int, point_noise: float = 0.0):
+    """(map, keyframes, true poses, rng): n_kf keyframes along x, each seeing all 300 points
+    (0.3 px pixel noise); the map's points are the true ones plus point_noise metres."""
     X = _scene(300)
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(seed)
     desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
-    poses = [_pose(0.15 * i, 0.02 * i) for i in range(5)]
+    poses = [_pose(0.15 * i, 0.02 * i) for i in range(n_kf)]
     mp = Map()
     kfs = [mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc, 0.3, rng), np.full(len(X), -1))
            for i, T in enumerate(poses)]
-    ids = mp.add_points(X + 0.02 * rng.standard_normal(X.shape), kfs[0], np.arange(len(X)))
+    P = X + point_noise * rng.standard_normal(X.shape) if point_noise else X
+    ids = mp.add_points(P, kfs[0], np.arange(len(X)))
     for kf in kfs[1:]:
         for pid, f in zip(ids, range(len(X)), strict=True):
             mp.add_observation(int(pid), kf, f)
+    return mp, kfs, poses, rng
+
+
+def test_local_ba_lowers_the_error_and_holds_fixed_keyframes():
+    mp, kfs, poses, rng = _covisible_map(5, 2, point_noise=0.02)
     for kf in kfs[2:]:  # perturb the free ones
         kf.T_wc = kf.T_wc.copy()
         kf.T_wc[:3, 3] += 0.01 * rng.standard_normal(3)
@@ -85,17 +93,7 @@ def test_local_ba_lowers_the_error_and_holds_fixed_keyframes():
 def test_local_ba_holds_two_keyframes_so_the_scale_cannot_drift():
     """One fixed camera leaves a similarity gauge's scale free; the oldest free keyframe is
     then held too, and the window's scale stays that of the fixed pair."""
-    X = _scene(300)
-    rng = np.random.default_rng(3)
-    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
-    poses = [_pose(0.15 * i, 0.02 * i) for i in range(4)]
-    mp = Map()
-    kfs = [mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc, 0.3, rng), np.full(len(X), -1))
-           for i, T in enumerate(poses)]
-    ids = mp.add_points(X, kfs[0], np.arange(len(X)))
-    for kf in kfs[1:]:
-        for pid, f in zip(ids, range(len(X)), strict=True):
-            mp.add_observation(int(pid), kf, f)
+    mp, kfs, _, _ = _covisible_map(4, 3)
     held = kfs[1].T_wc.copy()
     BundleAdjuster(K, SlamConfig())(mp, [1, 2, 3], [0])
     assert np.array_equal(kfs[1].T_wc, held)

@@ -1,9 +1,10 @@
-"""Map bookkeeping: the batched descriptor update picks what the per-point one picks."""
+"""Map bookkeeping: the batched descriptor update picks what ORB-SLAM's per-point rule picks."""
 
 import numpy as np
 
 from gr_jax.slam.frontend import Features
 from gr_jax.slam.map import Map
+from gr_jax.slam.matching import hamming_matrix
 
 
 def test_batched_descriptor_update_equals_the_per_point_one():
@@ -22,11 +23,11 @@ def test_batched_descriptor_update_equals_the_per_point_one():
         for k in range(1, 1 + int(pid) % n_kf):
             mp.add_observation(int(pid), mp.keyframes[k], int(pid))
     mp.keyframes[1].features.desc[3] = mp.keyframes[0].features.desc[3]
-    single = Map.__new__(Map)
-    single.__dict__.update({k: v for k, v in mp.__dict__.items()})
-    single.desc = mp.desc.copy()
-    for pid in ids:
-        single.update_descriptor(int(pid))
+    expected = []
+    for pid in ids:  # ORB-SLAM's rule one point at a time: least median distance, first on ties
+        d = np.stack([mp.keyframes[k].features.desc[f] for k, f in mp.obs[pid].items()])
+        expected.append(d[int(np.argmin(np.median(hamming_matrix(d, d), axis=1)))]
+                        if len(d) >= 2 else mp.desc[pid].copy())
     mp.update_descriptors(ids)
-    np.testing.assert_array_equal(mp.desc[ids], single.desc[ids])
+    np.testing.assert_array_equal(mp.desc[ids], np.stack(expected))
     assert len({len(mp.obs[p]) for p in ids}) > 3
