@@ -13,9 +13,8 @@ import trimesh
 
 from gr_jax.mapping import eviction
 from gr_jax.mapping.blocks import check_reach
-from gr_jax.mapping.extract import mesh_blocks, weld
+from gr_jax.mapping.extract import IncrementalMesh, to_trimesh
 from gr_jax.mapping.integration import as_frame, step_donated
-from gr_jax.mapping.mc_tables import CORNERS
 from gr_jax.mapping.volume import STATS, TSDFVolume, create_volume, from_blocks
 
 EVICT = ("host", "drop", None)
@@ -66,7 +65,7 @@ class TSDFFusion:
         self._lagged = None  # (n_free, stats) of the previous frame, copied to host async
         self._last_free, self._max_new = None, 0
         self._reported = np.zeros(len(STATS), np.int64)
-        self._mesh: dict[tuple[int, int, int], tuple] = {}
+        self._mesh = IncrementalMesh()
         self._pending: set[tuple[int, int, int]] = set()
 
     def integrate(self, depth, rgb, T_wc, K) -> None:
@@ -118,18 +117,18 @@ class TSDFFusion:
             self.store.add(coords, voxels)
         else:
             self.evicted_dropped += len(slots)
-            for k in keys:  # their surface goes too, so incremental meshing stays == full
-                self._mesh.pop(k, None)
+        # Pending blocks are remeshed (or, dropped, lose their surface) at the next extraction.
         self._pending.update(keys)
         return len(slots)
 
-    def _source(self) -> tuple[TSDFVolume, dict]:
-        """(volume holding every block, key -> slot in it): the pool merged with the store."""
+    def _source(self) -> tuple[TSDFVolume, np.ndarray, np.ndarray]:
+        """(volume holding every block, their coords [K, 3], slots [K] in it): the pool merged
+        with the store."""
         v = self.volume
         used = np.flatnonzero(np.asarray(v.used))
         coords = np.asarray(v.block_coords)[used]
         if not len(self.store):
-            return v, dict(zip(map(tuple, coords.tolist()), used.tolist(), strict=True))
+            return v, coords, used
         dev = np.asarray(v.voxels)[used]
         rows = self.store.rows(coords)
         both = rows >= 0
@@ -139,41 +138,19 @@ class TSDFFusion:
         voxels = np.concatenate([dev, self.store.voxels[host_only]])
         cap = 1 << int(np.ceil(np.log2(max(len(coords), 64))))
         src = from_blocks(v, coords, voxels, cap)
-        return src, dict(zip(map(tuple, coords.tolist()), range(len(coords)), strict=True))
+        return src, coords, np.arange(len(coords))
 
     def extract_mesh(self, *, full: bool = False) -> trimesh.Trimesh:
         """Mesh of the fused surface. Remeshes only blocks changed since the last call (and
         the blocks below them, whose cubes read them) unless full=True; same mesh either way."""
-        src, slot_of = self._source()
-        dirty = np.asarray(self.volume.dirty)
-        coords = np.asarray(self.volume.block_coords)
-        changed = set(map(tuple, coords[np.flatnonzero(dirty)].tolist())) | self._pending
-        if full:
-            self._mesh.clear()
-            todo = set(slot_of)
-        else:
-            below = {(x - dx, y - dy, z - dz) for (x, y, z) in changed
-                     for dx, dy, dz in CORNERS.tolist()}
-            todo = below & set(slot_of)
-            for k in below - todo:
-                self._mesh.pop(k, None)
-        todo = sorted(todo)
-        if todo:
-            keys, pos, col, blk = mesh_blocks(src, np.array([slot_of[k] for k in todo]))
-            for k in todo:
-                self._mesh.pop(k, None)
-            order = np.argsort(blk, kind="stable")
-            bounds = np.searchsorted(blk[order], np.arange(len(todo) + 1))
-            for i in np.flatnonzero(np.diff(bounds)):
-                sel = order[bounds[i]:bounds[i + 1]]
-                self._mesh[todo[i]] = (keys[sel], pos[sel], col[sel])
+        src, coords, slots = self._source()
+        dirty = np.flatnonzero(np.asarray(self.volume.dirty))
+        changed = np.concatenate([np.asarray(self.volume.block_coords)[dirty],
+                                  np.array(sorted(self._pending), np.int64).reshape(-1, 3)])
+        mesh = self._mesh.update(src, coords, slots, changed, full=full)
         self.volume = _clean(self.volume)
         self._pending.clear()
-        if not self._mesh:
-            return trimesh.Trimesh()
-        parts = list(self._mesh.values())
-        return weld(*(np.concatenate([p[i] for p in parts]) for i in range(3)),
-                    self.volume.origin, self.volume.voxel_size)
+        return to_trimesh(mesh, self.volume.origin, self.volume.voxel_size)
 
     @property
     def num_blocks(self) -> int:

@@ -1,0 +1,249 @@
+"""Marching cubes per block: a jitted kernel classifies cubes and lattice edges, the host
+assembles each block's mesh with one vertex per crossing edge.
+
+Block b owns the cubes whose lowest corner is one of its voxels; they read the first voxel
+layer of b's upper neighbours, so the kernel gathers a (B+1)^3 window per block (neighbours
+found in the device hash table). A cube is meshed only if all eight corners were observed
+(weight > 0). The kernel returns each cube's configuration (0 = not meshed) and, for each
+lattice edge of the window (start g in [0, B]^3, axis a, g_a < B), whether it crosses the zero
+level and is used by a meshed cube of the block. The host then computes each needed edge's
+vertex once (t = f0 / (f0 - f1) in float64 from the edge's two float32 voxels, measured from
+its lower end, so the same edge seen from two blocks gives bitwise the same vertex) and emits
+triangles as indices into those vertices. Edges off the block's faces are the block's alone;
+those on a face are shared with neighbours and carry a key (global voxel, axis) for welding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gr_jax.mapping import hashing
+from gr_jax.mapping.mc_tables import CORNERS, EDGE_AXIS, EDGES, triangle_table
+from gr_jax.mapping.volume import CHANNELS, TSDFVolume
+
+_KEY_BITS = 20  # per axis, for edge keys: voxel indices within +-2^19
+CHUNK = 512  # blocks per kernel call: a few compiled shapes, bounded device scratch
+
+
+@dataclasses.dataclass(frozen=True)
+class BlockMesh:
+    """Meshes of a set of blocks, vertices welded within the set.
+
+    pos [V, 3] float64 vertex positions in voxel units (global voxel index + t on the axis);
+    colour [V, 3] float64; key [V] int64 lattice-edge key of vertices on a block face (-1 =
+    inside one block, never shared); faces [F, 3] int64 indices into the vertices, wound so
+    normals point to TSDF > 0; face_block [F] index of the face's block in the set.
+    """
+
+    pos: np.ndarray
+    colour: np.ndarray
+    key: np.ndarray
+    faces: np.ndarray
+    face_block: np.ndarray
+
+    @staticmethod
+    def empty() -> BlockMesh:
+        z = np.zeros
+        return BlockMesh(z((0, 3)), z((0, 3)), z(0, np.int64), z((0, 3), np.int64),
+                         z(0, np.int64))
+
+
+def edge_key(start: np.ndarray, axis) -> np.ndarray:
+    """int64 key of the lattice edge from voxel start [..., 3] (biased >= 0) along axis.
+
+    Linear in the voxel index while no field overflows: key(s + d) = key(s) + key(d, 0) + ...
+    """
+    s = start.astype(np.int64)
+    return (((s[..., 0] << _KEY_BITS | s[..., 1]) << _KEY_BITS | s[..., 2]) << 2) | axis
+
+
+@functools.lru_cache(maxsize=4)
+def _tables(B: int) -> dict[str, np.ndarray]:
+    """Static index tables over a block's window edges r = axis * S^3 + linear(g), S = B + 1.
+
+    g [E, 3], axis [E]; w0/w1 [E] window index of the edge's two ends; shared [E] on a block
+    face; lkey [E] key offset; nb/vox [S^3]: the window point's neighbour (0..7) and voxel in
+    it; tri [256, T, 3] edge offsets of each configuration's triangles (-1 = none) for a cube
+    at window index c: edge r = c + tri.
+    """
+    S = B + 1
+    g = np.stack(np.meshgrid(*[np.arange(S)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    stride = np.array([S * S, S, 1])
+    axis = np.repeat(np.arange(3), S**3)
+    gg = np.tile(g, (3, 1))
+    w0 = np.tile(g @ stride, 3)
+    off_axis = np.ones((len(gg), 3), bool)
+    off_axis[np.arange(len(gg)), axis] = False
+    shared = np.any(off_axis & ((gg == 0) | (gg == B)), 1)
+    table, count = triangle_table()
+    start = CORNERS[EDGES[:, 0]] @ stride + EDGE_AXIS * S**3  # edge e of the cube at c: c + .
+    tri = np.where(table >= 0, start[np.maximum(table, 0)], -1)
+    return dict(g=gg, axis=axis, w0=w0, w1=w0 + stride[axis], shared=shared,
+                lkey=edge_key(gg, axis), nb=(g // B) @ np.array([1, 2, 4]),
+                vox=((g % B) @ np.array([B * B, B, 1])), tri=tri, count=count,
+                cube=(np.stack(np.meshgrid(*[np.arange(B)] * 3, indexing="ij"), -1)
+                      .reshape(-1, 3) @ stride))
+
+
+def _pack(x: jax.Array) -> jax.Array:
+    """int32 words of bool x [..., n] along its last axis (bit k = x[..., k])."""
+    return jnp.sum(x.astype(jnp.int32) << jnp.arange(x.shape[-1], dtype=jnp.int32), -1)
+
+
+@functools.partial(jax.jit, static_argnames=("block_size",))
+def _classify(voxels, table, block_coords, coords, valid, *, block_size: int):
+    """Bit words per block (bit z along the window's last axis, S = B + 1):
+
+    inside [N, S, S] uint16 (TSDF < 0); meshed [N, B, B] uint8 (the cube is meshed: all eight
+    corners observed, some inside, some not); need [N, 3, S, S] uint16: the window edge along
+    axis a crosses the zero level and a meshed cube of the block uses it (words of edges that
+    leave the window are 0); nslot [N, 8] pool slots of the block and its seven upper
+    neighbours (-1 = none). Words keep the kernel's work and output ~B times smaller.
+    """
+    B = block_size
+    N = coords.shape[0]
+    nbc = coords[:, None, :] + jnp.asarray(CORNERS, jnp.int32)
+    nslot = hashing.lookup(table, block_coords, nbc.reshape(-1, 3),
+                           jnp.repeat(valid, 8)).reshape(N, 8)
+    v5 = voxels.reshape(voxels.shape[0], CHANNELS, B, B, B)
+    a = slice(0, B)
+
+    def read(nb: int, sel) -> tuple[jax.Array, jax.Array]:
+        """(inside, observed) of neighbour nb's voxels at sel, as words along z."""
+        s = nslot[:, nb]
+        x = v5[(jnp.maximum(s, 0), slice(0, 2)) + sel]
+        seen = (x[:, 1] > 0) & (s >= 0).reshape((N,) + (1,) * (x.ndim - 2))
+        return _pack(x[:, 0] < 0), _pack(seen)
+
+    def words(nb_lo: int, nb_hi: int, sel) -> tuple[jax.Array, jax.Array]:
+        """Words of z in [0, B) from neighbour nb_lo plus bit B from nb_hi's z = 0 layer."""
+        i0, s0 = read(nb_lo, sel + (a,))
+        x = v5[(jnp.maximum(nslot[:, nb_hi], 0), slice(0, 2)) + sel + (0,)]
+        ok = (nslot[:, nb_hi] >= 0).reshape((N,) + (1,) * (x.ndim - 2))
+        return (i0 | ((x[:, 0] < 0).astype(jnp.int32) << B),
+                s0 | (((x[:, 1] > 0) & ok).astype(jnp.int32) << B))
+
+    cat = jnp.concatenate
+    own, yrow, xrow, corner = (words(0, 4, (a, a)), words(2, 6, (a, 0)), words(1, 5, (0, a)),
+                               words(3, 7, (0, 0)))
+    inside, seen = (cat([cat([own[k], yrow[k][:, :, None]], 2),
+                         cat([xrow[k], corner[k][:, None]], 1)[:, None]], 1) for k in range(2))
+    # Cubes (x, y, z): their four (x, y) columns' words, and bit z with bit z + 1.
+    col = lambda w: (w[:, :B, :B], w[:, 1:, :B], w[:, :B, 1:], w[:, 1:, 1:])  # noqa: E731
+    i00, i10, i01, i11 = col(inside)
+    s00, s10, s01, s11 = col(seen)
+    all_in = i00 & i10 & i01 & i11
+    any_in = i00 | i10 | i01 | i11
+    all_seen = s00 & s10 & s01 & s11
+    meshed = all_seen & (all_seen >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1))
+    meshed = meshed & ((1 << B) - 1)
+    # Edge (g, a) is used by the cubes g - d, d in {0, 1} on the two other axes.
+    mp = jnp.pad(meshed, ((0, 0), (1, 1), (1, 1)))
+    m_y = mp[:, 1:-1, 1:] | mp[:, 1:-1, :-1]  # [N, B, S]: x-edges, cubes at y, y - 1
+    m_x = mp[:, 1:, 1:-1] | mp[:, :-1, 1:-1]  # [N, S, B]: y-edges, cubes at x, x - 1
+    m_xy = mp[:, 1:, 1:] | mp[:, :-1, 1:] | mp[:, 1:, :-1] | mp[:, :-1, :-1]  # [N, S, S]
+    need_x = (inside[:, :B] ^ inside[:, 1:]) & (m_y | (m_y << 1))
+    need_y = (inside[:, :, :B] ^ inside[:, :, 1:]) & (m_x | (m_x << 1))
+    need_z = (inside ^ (inside >> 1)) & m_xy
+    need = jnp.stack([jnp.pad(need_x, ((0, 0), (0, 1), (0, 0))),
+                      jnp.pad(need_y, ((0, 0), (0, 0), (0, 1))), need_z], 1)
+    return (inside.astype(jnp.uint16), meshed.astype(jnp.uint8), need.astype(jnp.uint16),
+            nslot)
+
+
+def _bucket(n: int) -> int:
+    """Kernel batch size >= n: powers of two from 64 up to CHUNK (few compiled shapes)."""
+    return min(CHUNK, max(64, 1 << int(np.ceil(np.log2(max(n, 1))))))
+
+
+def classify(volume: TSDFVolume, slots: np.ndarray):
+    """(inside, meshed, need, nslot) of `_classify` for the blocks at pool slots [M] (host)."""
+    M = len(slots)
+    coords = np.asarray(volume.block_coords)[slots]
+    N = _bucket(M)
+    outs = []
+    for lo in range(0, max(M, 1), N):  # every chunk dispatched before any is read
+        c = np.zeros((N, 3), np.int32)
+        n = min(N, M - lo)
+        c[:n] = coords[lo:lo + n]
+        outs.append(_classify(volume.voxels, volume.table, volume.block_coords, jnp.asarray(c),
+                              jnp.asarray(np.arange(N) < n), block_size=volume.block_size))
+    if len(outs) == 1:
+        return tuple(np.asarray(a)[:M] for a in outs[0])
+    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:M] for k in range(4))
+
+
+def _set_bits(words: np.ndarray, width: int) -> np.ndarray:
+    """Sorted flat indices word * width + bit of the set bits of words (uint8/uint16)."""
+    w = words.reshape(-1)
+    nz = np.flatnonzero(w)
+    bits = np.unpackbits(w[nz].view(np.uint8).reshape(len(nz), -1), axis=1, bitorder="little")
+    row, bit = np.nonzero(bits)  # little-endian bytes: bit k of the word is column k
+    return nz[row] * width + bit
+
+
+def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
+    """Meshes of the blocks at pool slots [M], vertices welded within the set."""
+    slots = np.asarray(slots, np.int64)
+    if len(slots) == 0:
+        return BlockMesh.empty()
+    B = volume.block_size
+    S = B + 1
+    tb = _tables(B)
+    inside, meshed, need, nslot = classify(volume, slots)
+    E = 3 * S**3
+    coords = np.asarray(volume.block_coords)[slots].astype(np.int64)
+    # Needed edges (block, window edge); shared ones welded by key, the first copy kept.
+    eid = _set_bits(need, S)
+    blk, r = np.divmod(eid, E)
+    bkey = edge_key(coords * B + (1 << (_KEY_BITS - 1)), 0)
+    sh = np.flatnonzero(tb["shared"][r])
+    keys = bkey[blk[sh]] + tb["lkey"][r[sh]]
+    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+    keep = ~tb["shared"][r]
+    keep[sh[first]] = True
+    vid = np.cumsum(keep) - 1
+    vid[sh] = vid[sh[first]][inv]
+    vmap = np.full(len(slots) * E, -1, np.int32)
+    vmap[eid] = vid
+    # Vertices of the kept edges: interpolate the pool's voxels at the edge's two ends.
+    kb, kr = blk[keep], r[keep]
+    V = B**3
+    pool = np.asarray(volume.voxels).reshape(-1)
+    base = nslot.astype(np.int64).reshape(-1) * (CHANNELS * V)
+    w0, w1 = tb["w0"][kr], tb["w1"][kr]
+    at0 = base[kb * 8 + tb["nb"][w0]] + tb["vox"][w0]
+    at1 = base[kb * 8 + tb["nb"][w1]] + tb["vox"][w1]
+    f0, f1 = pool[at0].astype(np.float64), pool[at1].astype(np.float64)
+    den = f0 - f1
+    t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
+    pos = (coords[kb] * B + tb["g"][kr]).astype(np.float64)
+    pos[np.arange(len(kr)), tb["axis"][kr]] += t
+    c0 = np.stack([pool[at0 + k * V] for k in range(2, 5)], -1)
+    c1 = np.stack([pool[at1 + k * V] for k in range(2, 5)], -1)
+    colour = c0 + t[:, None] * (c1 - c0)  # the difference in float32, as the soup had it
+    key = np.full(len(kr), -1, np.int64)
+    ks = tb["shared"][kr]
+    key[ks] = bkey[kb[ks]] + tb["lkey"][kr[ks]]
+    # Meshed cubes (block, x, y, z), their configurations from the four columns' words.
+    cid = _set_bits(meshed, B)
+    cblk, cell = np.divmod(cid, V)
+    x, y, z = cell // (B * B), cell // B % B, cell % B
+    col = inside.reshape(-1).astype(np.int32)
+    w = cblk * (S * S) + x * S + y
+    conf = np.zeros(len(cid), np.int32)
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        c = col[w + dx * S + dy] >> z
+        conf |= ((c & 1) << (dx + 2 * dy)) | ((c >> 1 & 1) << (dx + 2 * dy + 4))
+    # Triangles of the meshed cubes, as indices into the vertices.
+    n = tb["count"][conf]
+    cube = np.repeat(np.arange(len(cid)), n)
+    slot = np.arange(len(cube)) - np.repeat(np.cumsum(n) - n, n)
+    at = (cblk * E + tb["cube"][cell])[cube]
+    faces = vmap[at[:, None] + tb["tri"][conf[cube], slot]].astype(np.int64)
+    return BlockMesh(pos, colour, key, faces, cblk[cube])
