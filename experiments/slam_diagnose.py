@@ -6,13 +6,15 @@ a drift-free run keeps the three equal), keyframes, map points and observations 
     python experiments/slam_diagnose.py train/room_000:400 --set slam.flow_prior=false
 
 A sequence is `split/name[:frames]`; train rooms are 80 frames by spec, and a longer prefix
-follows the same trajectory generator (`load_sequence(num_frames=...)`). Prints one JSON
-object per sequence.
+follows the same trajectory generator (`load_sequence(num_frames=...)`). `--exposure S`
+re-renders train rooms with S seconds of motion blur (5 samples, as test/fast; cached under
+the gr_jax cache's `synthetic/diagnose/`). Prints one JSON object per sequence.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -20,7 +22,10 @@ import numpy as np
 
 from gr_jax.config import Config
 from gr_jax.config_tree import override
+from gr_jax.data.sequence import cache_dir
 from gr_jax.data.synthetic import load_sequence
+from gr_jax.data.synthetic.dataset import _read, _write, plan_sequence, render_frames
+from gr_jax.data.synthetic.splits import get_spec
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
@@ -51,11 +56,28 @@ def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
     return out
 
 
-def diagnose(name: str, cfg: SlamConfig) -> dict:
+def blurred_train(seq_name: str, frames: int | None, exposure: float):
+    """A train room re-rendered with `exposure` s of motion blur (5 samples), cached."""
+    spec = get_spec("train", seq_name)
+    spec = dataclasses.replace(spec, exposure=exposure, blur_samples=5)
+    n = spec.num_frames if frames is None else frames
+    folder = cache_dir() / "synthetic" / "diagnose" / f"{seq_name}_320x240_{n}_exp{exposure:g}"
+    if (seq := _read(folder, spec)) is not None:
+        return seq
+    plan = plan_sequence(spec, 320, 240, n)
+    _write(folder, plan, *render_frames(plan, False))
+    return _read(folder, spec)
+
+
+def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0) -> dict:
     spec, _, frames = name.partition(":")
     split, seq_name = spec.split("/")
-    seq = load_sequence(split, seq_name, num_frames=int(frames) if frames else None,
-                        progress=False)
+    n = int(frames) if frames else None
+    if exposure > 0 and split == "train":
+        seq = blurred_train(seq_name, n, exposure)
+        name += f"@exp{exposure:g}"
+    else:
+        seq = load_sequence(split, seq_name, num_frames=n, progress=False)
     slam = Slam(seq.intrinsics, cfg)
     t0 = time.perf_counter()
     for i in range(len(seq)):
@@ -86,13 +108,15 @@ def main() -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("sequences", nargs="*", default=DEFAULT)
     p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
+    p.add_argument("--exposure", type=float, default=0.0,
+                   help="re-render train rooms with this motion blur (s; test/fast: 0.012)")
     a = p.parse_args()
     root = Config()
     for item in a.set:
         root = override(root, item)
     cfg: SlamConfig = root.slam
     for name in a.sequences:
-        print(json.dumps(diagnose(name, cfg)), flush=True)
+        print(json.dumps(diagnose(name, cfg, a.exposure)), flush=True)
 
 
 if __name__ == "__main__":

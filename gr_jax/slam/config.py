@@ -43,12 +43,22 @@ class SlamConfig:
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 60  # frames after the reference before a new reference is taken
-    # (the frames waited through are posed against the new map once it exists)
+    # (the frames waited through are posed against the new map once it exists); frames whose
+    # reference features moved less than init_static_px (median) do not count: a static
+    # camera keeps its reference until it moves
+    init_static_px: float = 2.0
     # keyframes and local mapping
     keyframe_min_frames: int = 3
     keyframe_max_frames: int = 10
     keyframe_min_ratio: float = 0.9  # tracked / reference keyframe's tracked below: keyframe
     triangulation_keyframes: int = 10  # covisible keyframes searched for new points
+    # untied keyframe detections followed by flow (flow prior only) and triangulated at a
+    # keyframe tying fewer than track_below_tied points: the map keeps growing where the
+    # descriptors of blurred frames fail (gr_jax/slam/tracks.py). Only as a last resort:
+    # used at every keyframe they kept blurred fast pans tracked (train rooms) but raised
+    # val/mav's ATE from 0.045 to 0.062-0.068 m (loose flow ends, low-parallax points)
+    track_triangulation: bool = True
+    track_below_tied: int = 300
     min_parallax_deg: float = 1.0
     triangulation_threshold: int = 50  # Hamming distance of a new match (ORB-SLAM's TH_LOW)
     triangulation_ratio: float = 0.6  # best / second best along the epipolar line

@@ -181,6 +181,13 @@ class Initializer:
             self.ref = None
         self.history = []
 
+    def moved_px(self) -> float:
+        """Median image motion (px) of the live reference features since the reference."""
+        if self.ref is None or not self.alive.any():
+            return np.inf
+        return float(np.median(np.linalg.norm(self.last_uv[self.alive] - self.ref.uv[self.alive],
+                                              axis=1)))
+
     def follow(self, cur: Features, flow) -> np.ndarray:
         """[R] index into cur of each reference feature (-1: lost); updates last positions."""
         R = len(self.ref)
@@ -209,6 +216,10 @@ class Initializer:
             return None
         m = self.follow(cur, flow)
         self.frames += 1
+        if self.moved_px() <= self.cfg.init_static_px:
+            # the camera has not moved yet: the wait (init_max_frames, init_relax_frames)
+            # starts when it does, and the reference is kept so the frames are posed later
+            self.frames, self.tried = 0, self.tried - 1
         n = int((m >= 0).sum())
         if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
             self.reset(detected, index, timestamp)

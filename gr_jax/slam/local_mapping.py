@@ -15,7 +15,7 @@ import numpy as np
 from gr_jax.ba import BAConfig, make_problem, observation_chi2, problem_sizes, solve
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.map import KeyFrame, Map
-from gr_jax.slam.matching import best_per_row, hamming_matrix
+from gr_jax.slam.matching import best_per_row, hamming_pairs
 from gr_jax.slam.triangulation import checked_points
 
 CHI2_1DOF, CHI2_2DOF = 3.841, 5.991
@@ -54,19 +54,26 @@ class BundleAdjuster:
             free = [k for k in free if k not in old]
             fixed = fixed + old
         cams = list(free) + fixed
-        col = {k: i for i, k in enumerate(cams)}
-        ci, pi, uv, w, obs = [], [], [], [], []
-        for j, p in enumerate(pts):
-            for k, f in mp.obs[p].items():
-                if k in col:
-                    kf = mp.keyframes[k]
-                    ci.append(col[k])
-                    pi.append(j)
-                    uv.append(kf.features.uv[f])
-                    w.append(self.cfg.scale_factor ** (-2.0 * kf.features.octave[f]))
-                    obs.append((p, k))
-        if not obs:
+        # the window's observations, read from the keyframes' point ids (the map keeps them
+        # equal to mp.obs), ordered by point, then camera
+        ci, pi, uv, octave = [], [], [], []
+        for i, k in enumerate(cams):
+            kf = mp.keyframes[k]
+            f = np.flatnonzero(kf.point_ids >= 0)
+            j = np.searchsorted(pts, kf.point_ids[f])
+            hit = (j < len(pts)) & (pts[np.minimum(j, len(pts) - 1)] == kf.point_ids[f])
+            ci.append(np.full(int(hit.sum()), i, np.int32))
+            pi.append(j[hit])
+            uv.append(kf.features.uv[f[hit]])
+            octave.append(kf.features.octave[f[hit]])
+        ci, pi = np.concatenate(ci), np.concatenate(pi)
+        if ci.size == 0:
             return {}
+        order = np.lexsort((ci, pi))
+        ci, pi = ci[order], pi[order].astype(np.int32)
+        uv = np.concatenate(uv)[order]
+        w = self.cfg.scale_factor ** (-2.0 * np.concatenate(octave)[order])
+        obs_p, obs_k = pts[pi], np.asarray(cams)[ci]
         origin = mp.keyframes[free[0]].T_wc[:3, 3].copy()  # keep float32 digits near the window
         T = np.stack([mp.keyframes[k].T_wc for k in cams]).copy()
         T[:, :3, 3] -= origin
@@ -74,8 +81,7 @@ class BundleAdjuster:
         if fixed_cam.all() or not fixed_cam.any():
             fixed_cam[0] = True  # the gauge: at least one camera held
         prob = make_problem(T.astype(np.float32), (mp.xyz[pts] - origin).astype(np.float32),
-                            np.asarray(ci, np.int32), np.asarray(pi, np.int32),
-                            np.asarray(uv, np.float32), self.K,
+                            ci, pi, np.asarray(uv, np.float32), self.K,
                             weight=np.asarray(w, np.float32), fixed_cam=fixed_cam,
                             min_sizes=self.sizes)
         self.sizes = {k: max(v, self.sizes.get(k, 0)) for k, v in problem_sizes(prob).items()}
@@ -89,9 +95,9 @@ class BundleAdjuster:
                 T_new[i, :3, 3] += origin
                 mp.keyframes[k].T_wc = T_new[i]
         mp.xyz[pts] = X_new + origin
-        chi2, z = (np.asarray(a)[: len(obs)] for a in observation_chi2(out, self.ba))
+        chi2, z = (np.asarray(a)[: len(ci)] for a in observation_chi2(out, self.ba))
         bad = (chi2 > self.cfg.chi2_threshold) | (z <= 0)
-        for (p, k) in (obs[i] for i in np.flatnonzero(bad)):
+        for p, k in zip(obs_p[bad].tolist(), obs_k[bad].tolist(), strict=True):
             mp.erase_observation(p, k)
         self.last = info.summary()
         self.last["outliers"] = int(bad.sum())
@@ -124,36 +130,49 @@ def triangulate_pair(mp: Map, kf1: KeyFrame, kf2: KeyFrame, K: np.ndarray, cfg: 
     if f1.size == 0 or f2.size == 0:
         return 0
     F1, F2 = kf1.features, kf2.features
-    s2_1 = cfg.scale_factor ** (2.0 * F1.octave[f1])
     s2_2 = cfg.scale_factor ** (2.0 * F2.octave[f2])
-    cost = hamming_matrix(F1.desc[f1], F2.desc[f2])
     on_line = epipolar_sq(fundamental(kf1.T_wc, kf2.T_wc, K), F1.uv[f1], F2.uv[f2]) \
         < CHI2_1DOF * s2_2[None, :]
+    rows, cols = np.nonzero(on_line)  # descriptor distances only along the epipolar lines
+    cost = hamming_pairs(F1.desc[f1[rows]], F2.desc[f2[cols]])
     th = cfg.triangulation_threshold
-    rows, cols = np.nonzero(on_line & (cost <= th))
-    m = best_per_row(rows, cols, cost[rows, cols], f1.size, th, cfg.triangulation_ratio)
+    ok = cost <= th
+    m = best_per_row(rows[ok], cols[ok], cost[ok], f1.size, th, cfg.triangulation_ratio)
     a = np.flatnonzero(m >= 0)
-    if a.size == 0:
-        return 0
-    b = m[a]
+    return add_checked_points(mp, kf1, kf2, f1[a], f2[m[a]], K, cfg)[0]
+
+
+def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2: np.ndarray,
+                       K: np.ndarray, cfg: SlamConfig) -> tuple[int, np.ndarray]:
+    """Triangulate feature pairs (i1 [P] of kf1, i2 [P] of kf2) and add the points that pass
+    ORB-SLAM's checks: in front of both cameras, reprojection chi2 (2 dof) at the features'
+    levels, parallax >= min_parallax_deg and scale consistency. Returns (points added,
+    low_parallax [P]: pairs that passed everything except the parallax)."""
+    if i1.size == 0:
+        return 0, np.zeros(0, bool)
+    F1, F2 = kf1.features, kf2.features
+    s2_1 = cfg.scale_factor ** (2.0 * F1.octave[i1])
+    s2_2 = cfg.scale_factor ** (2.0 * F2.octave[i2])
     T1, T2 = np.linalg.inv(kf1.T_wc), np.linalg.inv(kf2.T_wc)
-    X, good, cos = checked_points(T1, T2, K, F1.uv[f1[a]].astype(np.float64),
-                                  F2.uv[f2[b]].astype(np.float64), CHI2_2DOF, s2_1[a], s2_2[b])
-    good &= cos < np.cos(np.radians(cfg.min_parallax_deg))
+    X, good, cos = checked_points(T1, T2, K, F1.uv[i1].astype(np.float64),
+                                  F2.uv[i2].astype(np.float64), CHI2_2DOF, s2_1, s2_2)
     # ORB-SLAM's scale consistency: the point's distances to the two cameras must agree with
     # the pyramid levels it was detected at (a mismatch along the epipolar line fails this)
     d1 = np.linalg.norm(X - kf1.T_wc[:3, 3], axis=1)
     d2 = np.linalg.norm(X - kf2.T_wc[:3, 3], axis=1)
     ratio_dist = d2 / np.maximum(d1, 1e-12)
-    ratio_octave = cfg.scale_factor ** (F1.octave[f1[a]] - F2.octave[f2[b]]).astype(np.float64)
+    ratio_octave = cfg.scale_factor ** (F1.octave[i1] - F2.octave[i2]).astype(np.float64)
     factor = 1.5 * cfg.scale_factor
     good &= (ratio_dist * factor >= ratio_octave) & (ratio_dist <= ratio_octave * factor)
+    wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
+    low = good & ~wide
+    good &= wide
     if not good.any():
-        return 0
-    ids = mp.add_points(X[good], kf1, f1[a[good]])
-    for pid, f in zip(ids, f2[b[good]], strict=True):
+        return 0, low
+    ids = mp.add_points(X[good], kf1, i1[good])
+    for pid, f in zip(ids, i2[good], strict=True):
         mp.add_observation(int(pid), kf2, int(f))
-    return int(good.sum())
+    return int(good.sum()), low
 
 
 class LocalMapper:
@@ -165,13 +184,21 @@ class LocalMapper:
         self.recent: list[int] = []  # points still on probation
         self.stats: list[dict] = []
 
-    def process(self, mp: Map, kf: KeyFrame) -> dict:
-        """Everything local mapping does for one new keyframe; returns counts and BA summary."""
+    def process(self, mp: Map, kf: KeyFrame, origin: np.ndarray | None = None) -> dict:
+        """Everything local mapping does for one new keyframe; returns counts and BA summary.
+
+        origin [N, 2] (from `tracks.track_endpoints`): flow tracks of untied features from
+        earlier keyframes, triangulated first; the returned "track_keep" [N] marks the tracks
+        that failed only on parallax (to be followed on to a later keyframe)."""
         cfg = self.cfg
         t0 = time.perf_counter()
         mp.update_descriptors(mp.keyframe_points(kf)[1])
         culled = self._cull(mp, kf)
-        created = 0
+        before = mp.size
+        from_tracks, keep = (0, np.zeros(len(kf.features), bool)) if origin is None else \
+            self.triangulate_tracks(mp, kf, origin)
+        self.recent.extend(range(before, mp.size))
+        created = from_tracks
         for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
             other = mp.keyframes[nb]
             depth = self._median_depth(mp, other)
@@ -186,11 +213,36 @@ class LocalMapper:
         # window's points are held too
         free = [k for k in free if k != min(mp.keyframes)]
         summary = self.ba(mp, free) if free else {}
-        out = dict(keyframe=kf.id, culled=culled, created=created,
+        out = dict(keyframe=kf.id, culled=culled, created=created, from_tracks=from_tracks,
                    ba_rmse_px=summary.get("final_rmse_px"), ba_outliers=summary.get("outliers"),
                    seconds=time.perf_counter() - t0)
         self.stats.append(out)
-        return out
+        return dict(out, track_keep=keep)
+
+    def triangulate_tracks(self, mp: Map, kf: KeyFrame, origin: np.ndarray
+                           ) -> tuple[int, np.ndarray]:
+        """New points from flow tracks: an untied feature of kf followed from an untied feature
+        of an earlier keyframe (origin [N, 2]) is triangulated between the two with the checks
+        of `add_checked_points`. Returns (points added, keep [N]: low-parallax tracks)."""
+        N = len(kf.features)
+        keep = np.zeros(N, bool)
+        cand = (origin[:N, 0] >= 0) & (kf.point_ids < 0)
+        created = 0
+        for k0 in np.unique(origin[cand, 0]).tolist():
+            src = mp.keyframes.get(k0)
+            if src is None or k0 == kf.id:
+                continue
+            b = np.flatnonzero(cand & (origin[:N, 0] == k0))
+            a = origin[b, 1]
+            ok = (a < len(src.features)) & (src.point_ids[np.minimum(a, len(src.features) - 1)]
+                                           < 0)
+            a, b = a[ok], b[ok]
+            a, first = np.unique(a, return_index=True)  # one track per source feature
+            b = b[first]
+            n, low = add_checked_points(mp, src, kf, a, b, self.K, self.cfg)
+            keep[b[low]] = True
+            created += n
+        return created, keep
 
     def _median_depth(self, mp: Map, kf: KeyFrame) -> float:
         _, pid = mp.keyframe_points(kf)

@@ -24,6 +24,7 @@ from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.relocalization import candidate_keyframes, relocalize
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
+from gr_jax.slam.tracks import FlowTracks, follow_tracks, start_tracks, track_endpoints
 
 
 class TrackingState(enum.IntEnum):
@@ -81,6 +82,7 @@ class Slam:
         self._velocity: np.ndarray | None = None
         self._ref_kf: KeyFrame | None = None
         self._last_kf_index = 0
+        self._tracks: FlowTracks | None = None  # untied keyframe features followed by flow
         self._lost_frames = 0
         self._last_good_T = np.eye(4)
         # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
@@ -169,6 +171,7 @@ class Slam:
         kf = self.map.add_keyframe(frame.index, t, frame.T_wc, feats, frame.point_ids)
         self.map.add_points(Xw, kf, good)
         frame.point_ids = kf.point_ids.copy()
+        self._start_tracks(frame, kf)
         self._ref_kf = kf
         self.state = TrackingState.OK
         self._finish(frame, gray, t)
@@ -208,6 +211,7 @@ class Slam:
         init.tried = 0
         frame.point_ids = kf1.point_ids.copy()
         frame.T_wc = kf1.T_wc.copy()
+        self._start_tracks(frame, kf1)
         self._ref_kf = kf1
         self._last_kf_index = frame.index
         self._velocity = None
@@ -246,6 +250,9 @@ class Slam:
         prev, cfg = self._last, self.cfg
         T_pred = prev.T_wc @ self._velocity if self._velocity is not None else prev.T_wc.copy()
         frame.T_wc = T_pred.copy()
+        if flow is not None and self._tracks is not None:  # before carried features exist
+            self._tracks = follow_tracks(self._tracks, flow[0], flow[1], frame.features, cfg,
+                                         flow[2])
         ok = False
         if flow is not None:
             subset = trk.track_flow(prev, frame, flow[0], flow[1], cfg, flow[2])
@@ -284,6 +291,7 @@ class Slam:
         """Tracking failed: LOST; a map too small to relocalise against is dropped at once."""
         self.state = TrackingState.LOST
         self._lost_frames = 1
+        self._tracks = None
         if len(self.map.keyframes) <= self.cfg.reinit_max_keyframes:
             self._reset_map()
 
@@ -316,6 +324,7 @@ class Slam:
         self._ref_kf = None
         self._last = None
         self._velocity = None
+        self._tracks = None
         self.state = TrackingState.NOT_INITIALIZED
 
     def _need_keyframe(self, frame: Frame, n: int) -> bool:
@@ -331,13 +340,27 @@ class Slam:
             (weak and since >= self.cfg.keyframe_min_frames)
 
     def _insert_keyframe(self, frame: Frame) -> None:
+        tracks, origin = self._tracks, None
+        if tracks is not None and frame.tied().size < self.cfg.track_below_tied:
+            # a map running thin: the flow tracks become points (their ends join the frame)
+            tracks, origin = track_endpoints(tracks, frame.features, frame.point_ids)
+            frame.sync()
         kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
                                    frame.point_ids)
-        self.mapper.process(self.map, kf)
+        out = self.mapper.process(self.map, kf, origin)
         frame.T_wc = kf.T_wc.copy()
         frame.point_ids = kf.point_ids.copy()
+        kept = None
+        if origin is not None:  # tracks short of parallax go on from their old keyframe
+            keep = out["track_keep"][tracks.snapped] & (kf.point_ids[tracks.snapped] < 0)
+            kept = tracks.subset(keep)
+        self._start_tracks(frame, kf, kept)
         self._ref_kf = kf
         self._last_kf_index = frame.index
+
+    def _start_tracks(self, frame: Frame, kf: KeyFrame, kept: FlowTracks | None = None) -> None:
+        if self.cfg.flow_prior and self.cfg.track_triangulation:
+            self._tracks = start_tracks(kf, frame.n_detected, kept)
 
     def _finish(self, frame: Frame, gray: np.ndarray, t: float) -> None:
         """Velocity, reference-relative pose and the previous-frame state for the next call."""

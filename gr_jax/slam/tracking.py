@@ -30,6 +30,11 @@ class Frame:
     features: Features
     point_ids: np.ndarray
     T_wc: np.ndarray
+    n_detected: int = -1  # features[:n_detected] are ORB detections, the rest carried by flow
+
+    def __post_init__(self) -> None:
+        if self.n_detected < 0:
+            self.n_detected = len(self.features)
 
     def tied(self) -> np.ndarray:
         """Indices of features tied to a map point."""

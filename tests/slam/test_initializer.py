@@ -85,14 +85,54 @@ def test_parallax_requirement_relaxes_after_the_configured_frames_and_restarts()
     cfg = SlamConfig(init_min_parallax_deg=3.0, init_fallback_parallax_deg=1.0,
                      init_relax_frames=5)
     rng = np.random.default_rng(0)
-    uv = rng.uniform([0, 0], [320, 240], (300, 2)).astype(np.float32)
+    X = np.stack([rng.uniform(-2, 2, 300), rng.uniform(-1.5, 1.5, 300), rng.uniform(3, 6, 300)],
+                 1)
     desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
     init = Initializer(K, cfg)
     seen = []
-    for i in range(8):  # a static camera: every frame the same, nothing to reconstruct
-        f = Features(uv.copy(), np.zeros(300, np.int32), desc.copy())
+    for i in range(8):  # a camera turning on the spot: no parallax, nothing to reconstruct
+        uv = _views(X, _motion(np.radians(0.5 * i), (0.0, 0.0, 0.0)))[1].astype(np.float32)
+        f = Features(uv, np.zeros(300, np.int32), desc.copy())
         assert init.step(f, i, 0.1 * i, None) is None
         seen.append(init.min_parallax())
     assert seen[:4] == [3.0] * 4 and seen[5:] == [1.0] * 3
     init.restart()
     assert init.ref is None and init.min_parallax() == 3.0
+
+
+def test_a_static_camera_keeps_its_reference_a_moving_one_takes_a_new_one():
+    """Past init_max_frames a reference is replaced only if its features moved (a pan without
+    parallax); a camera that has not moved waits on, so its frames can be posed later."""
+    from gr_jax.slam.frontend import Features
+    from gr_jax.slam.initializer import Initializer
+    cfg = SlamConfig(init_max_frames=5)
+    rng = np.random.default_rng(0)
+    uv = rng.uniform([40, 40], [280, 200], (300, 2)).astype(np.float32)
+    desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+    for shift, kept in ((0.0, True), (1.0, False)):
+        init = Initializer(K, cfg)
+        for i in range(10):
+            f = Features(uv + [shift * i, 0.0], np.zeros(300, np.int32), desc.copy())
+            assert init.step(f, i, 0.1 * i, None) is None
+        assert (init.ref_index == 0) == kept, shift
+        assert (len(init.history) == 9) == kept
+
+
+def test_frames_of_a_static_start_are_posed_once_the_camera_moves(handheld_clip, handheld_gray):
+    """A camera that stands still for longer than init_max_frames, then moves: every frame
+    of the wait is posed at the start pose (ORB-SLAM loses them all)."""
+    from gr_jax.eval.trajectory import align_trajectory
+    wait, cfg = 12, SlamConfig(init_max_frames=8)
+    gray = np.concatenate([np.repeat(handheld_gray[:1], wait, 0), handheld_gray[1:40]])
+    gt = np.concatenate([np.repeat(np.asarray(handheld_clip.gt_poses[:1]), wait, 0),
+                         np.asarray(handheld_clip.gt_poses[1:40])]).astype(np.float64)
+    slam = Slam(handheld_clip.intrinsics, cfg)
+    for i, g in enumerate(gray):
+        slam.track(g, 0.05 * (i + 1))
+    _, T, st = slam.trajectory()
+    ok = st == TrackingState.OK
+    assert ok[:wait].all() and ok.mean() >= 0.95
+    s, R, t = align_trajectory(T[ok], gt[ok], "sim3")
+    start = s * R @ T[:wait, :3, 3].T + t[:, None]  # estimated start positions in gt's frame
+    path = np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).sum()
+    assert np.abs(start - gt[0, :3, 3, None]).max() < 0.03 * path

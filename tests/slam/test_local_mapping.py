@@ -4,7 +4,13 @@ import numpy as np
 
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import Features
-from gr_jax.slam.local_mapping import BundleAdjuster, epipolar_sq, fundamental, triangulate_pair
+from gr_jax.slam.local_mapping import (
+    BundleAdjuster,
+    LocalMapper,
+    epipolar_sq,
+    fundamental,
+    triangulate_pair,
+)
 from gr_jax.slam.map import Map
 
 K = np.array([[256.0, 0, 160], [0, 256, 120], [0, 0, 1]])
@@ -116,3 +122,34 @@ def test_triangulation_rejects_points_whose_distance_contradicts_the_pyramid_lev
     n = triangulate_pair(mp, kf1, kf2, K, SlamConfig())
     made = {mp.obs[i][kf1.id] for i in mp.all_points()[0]}
     assert n > 0.9 * 100 and not made & set(range(100))
+
+
+def test_flow_tracks_triangulate_without_descriptor_matches_and_keep_low_parallax_ones():
+    """Tracks (origin: keyframe feature followed by flow) make points even where descriptors
+    differ completely (blur); a track with too little parallax is kept for a later keyframe,
+    one already tied or with a wrong position is not triangulated."""
+    X = _scene(300)
+    rng = np.random.default_rng(5)
+    X[:50, 2] = 400.0  # far away: parallax below 1 deg from a 0.4 m baseline
+    mp = Map()
+    T1, T2 = _pose(0.0), _pose(0.4, 0.04)
+    f1 = _observe(T1, X, rng.integers(0, 256, (len(X), 32), dtype=np.uint8))
+    f2 = _observe(T2, X, rng.integers(0, 256, (len(X), 32), dtype=np.uint8))
+    order = rng.permutation(len(X))  # the second keyframe lists its features in another order
+    f2 = Features(f2.uv[order], f2.octave[order], f2.desc[order])
+    f2.uv[np.flatnonzero(order >= 280)] += 8.0  # 20 tracks that drifted off their point
+    kf1 = mp.add_keyframe(0, 0.0, T1, f1, np.full(len(X), -1))
+    kf2 = mp.add_keyframe(1, 0.1, T2, f2, np.full(len(X), -1))
+    tied = np.flatnonzero(order == 60)
+    kf2.point_ids[tied] = mp.add_points(X[60:61], kf1, np.array([60]))  # already a point
+    cfg = SlamConfig()
+    assert triangulate_pair(mp, kf1, kf2, K, cfg) == 0  # descriptors do not match at all
+    origin = np.stack([np.zeros(len(X), np.int64), order], 1)
+    n, keep = LocalMapper(K, cfg, BundleAdjuster(K, cfg)).triangulate_tracks(mp, kf2, origin)
+    assert n == 300 - 50 - 20 - 1
+    ids, P = mp.all_points()
+    new = ids[ids != kf2.point_ids[tied][0]]
+    f = np.array([mp.obs[i][kf1.id] for i in new])
+    np.testing.assert_allclose(P[np.isin(ids, new)], X[f], atol=1e-4)
+    assert np.array_equal(order[np.array([mp.obs[i][kf2.id] for i in new])], f)
+    assert set(order[keep]) == set(range(50))
