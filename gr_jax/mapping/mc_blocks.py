@@ -66,10 +66,11 @@ def edge_key(start: np.ndarray, axis) -> np.ndarray:
 def _tables(B: int) -> dict[str, np.ndarray]:
     """Static index tables over a block's window edges r = axis * S^3 + linear(g), S = B + 1.
 
-    g [E, 3], axis [E]; w0/w1 [E] window index of the edge's two ends; shared [E] on a block
-    face; lkey [E] key offset; nb/vox [S^3]: the window point's neighbour (0..7) and voxel in
-    it; tri [256, T, 3] edge offsets of each configuration's triangles (-1 = none) for a cube
-    at window index c: edge r = c + tri.
+    g [E, 3] (float64), axis [E]; w0/w1 [E] window index of the edge's two ends; shared [E]
+    on a block face; lkey [E] key offset; nb/vox [S^3]: the window point's neighbour (0..7)
+    and voxel in it; tri [sum(count), 3] edge offsets of the triangles of every configuration
+    in turn (config c's count[c] rows from tri_start[c]): for a cube at window index w, edge
+    r = w + tri.
     """
     S = B + 1
     g = np.stack(np.meshgrid(*[np.arange(S)] * 3, indexing="ij"), -1).reshape(-1, 3)
@@ -82,10 +83,11 @@ def _tables(B: int) -> dict[str, np.ndarray]:
     shared = np.any(off_axis & ((gg == 0) | (gg == B)), 1)
     table, count = triangle_table()
     start = CORNERS[EDGES[:, 0]] @ stride + EDGE_AXIS * S**3  # edge e of the cube at c: c + .
-    tri = np.where(table >= 0, start[np.maximum(table, 0)], -1)
-    return dict(g=gg, axis=axis, w0=w0, w1=w0 + stride[axis], shared=shared,
+    tri = np.concatenate([start[table[c, :count[c]]] for c in range(256)]).astype(np.int32)
+    return dict(g=gg.astype(np.float64), axis=axis, w0=w0, w1=w0 + stride[axis], shared=shared,
                 lkey=edge_key(gg, axis), nb=(g // B) @ np.array([1, 2, 4]),
                 vox=((g % B) @ np.array([B * B, B, 1])), tri=tri, count=count,
+                tri_start=np.cumsum(count) - count,
                 cube=(np.stack(np.meshgrid(*[np.arange(B)] * 3, indexing="ij"), -1)
                       .reshape(-1, 3) @ stride))
 
@@ -178,13 +180,28 @@ def classify(volume: TSDFVolume, slots: np.ndarray):
     return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:M] for k in range(4))
 
 
+@functools.lru_cache(maxsize=4)
+def _bit_table(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(count [2^width], bits [2^width, width]): set bits of every word, lowest first."""
+    w = np.arange(1 << width)[:, None]
+    on = (w >> np.arange(width)) & 1
+    return on.sum(1), np.argsort(1 - on, axis=1, kind="stable")
+
+
 def _set_bits(words: np.ndarray, width: int) -> np.ndarray:
-    """Sorted flat indices word * width + bit of the set bits of words (uint8/uint16)."""
+    """Sorted flat indices word * width + bit of the set bits of words (< 2^width)."""
     w = words.reshape(-1)
     nz = np.flatnonzero(w)
-    bits = np.unpackbits(w[nz].view(np.uint8).reshape(len(nz), -1), axis=1, bitorder="little")
-    row, bit = np.nonzero(bits)  # little-endian bytes: bit k of the word is column k
-    return nz[row] * width + bit
+    if width > 12:  # no table: unpack (little-endian bytes: bit k of the word is column k)
+        bits = np.unpackbits(w[nz].view(np.uint8).reshape(len(nz), -1), axis=1,
+                             bitorder="little")
+        row, bit = np.nonzero(bits)
+        return nz[row] * width + bit
+    count, bits = _bit_table(width)
+    val = w[nz]
+    n = count[val]
+    k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)  # k-th set bit of its word
+    return np.repeat(nz * width, n) + bits[np.repeat(val, n), k]
 
 
 def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
@@ -209,7 +226,7 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     keep[sh[first]] = True
     vid = np.cumsum(keep) - 1
     vid[sh] = vid[sh[first]][inv]
-    vmap = np.full(len(slots) * E, -1, np.int32)
+    vmap = np.empty(len(slots) * E, np.int32)  # read only at needed edges, all set here
     vmap[eid] = vid
     # Vertices of the kept edges: interpolate the pool's voxels at the edge's two ends.
     kb, kr = blk[keep], r[keep]
@@ -222,7 +239,7 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     f0, f1 = pool[at0].astype(np.float64), pool[at1].astype(np.float64)
     den = f0 - f1
     t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
-    pos = (coords[kb] * B + tb["g"][kr]).astype(np.float64)
+    pos = (coords * B).astype(np.float64)[kb] + tb["g"][kr]  # integers: exact
     pos[np.arange(len(kr)), tb["axis"][kr]] += t
     c0 = np.stack([pool[at0 + k * V] for k in range(2, 5)], -1)
     c1 = np.stack([pool[at1 + k * V] for k in range(2, 5)], -1)
@@ -242,8 +259,7 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
         conf |= ((c & 1) << (dx + 2 * dy)) | ((c >> 1 & 1) << (dx + 2 * dy + 4))
     # Triangles of the meshed cubes, as indices into the vertices.
     n = tb["count"][conf]
-    cube = np.repeat(np.arange(len(cid)), n)
-    slot = np.arange(len(cube)) - np.repeat(np.cumsum(n) - n, n)
-    at = (cblk * E + tb["cube"][cell])[cube]
-    faces = vmap[at[:, None] + tb["tri"][conf[cube], slot]].astype(np.int64)
-    return BlockMesh(pos, colour, key, faces, cblk[cube])
+    row = np.arange(n.sum()) + np.repeat(tb["tri_start"][conf] - (np.cumsum(n) - n), n)
+    at = np.repeat((cblk * E + tb["cube"][cell]).astype(np.int32), n)
+    faces = vmap[tb["tri"][row] + at[:, None]].astype(np.int64)
+    return BlockMesh(pos, colour, key, faces, np.repeat(cblk, n))
