@@ -41,9 +41,15 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
         t0 = time.perf_counter()
         slam.track(g, seq.timestamps[i])
         wall += time.perf_counter() - t0
+    t0 = time.perf_counter()
+    slam.flush()  # a mapping thread finishes its queue
+    wall += time.perf_counter() - t0
     mapping = [s["seconds"] for s in slam.mapper.stats]
     t, T, st = slam.trajectory()
-    return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=wall - sum(mapping),
+    # synchronous mapping: tracking's own time is the rest; threaded: the tracking thread's
+    track_s = wall if cfg.threads else wall - sum(mapping)
+    return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=track_s,
+                system_s=wall,
                 keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),
                 keyframe_median_s=float(np.median(mapping)) if mapping else float("nan"),
                 keyframes=len(slam.keyframes))
@@ -163,7 +169,7 @@ def run_orbslam3(seq, gray, vocab: str, settings: str) -> dict:
     finally:
         os.dup2(saved, 1)
         os.close(saved)
-    return dict(T=T, ok=ok, track_s=wall, keyframe_s=float("nan"),
+    return dict(T=T, ok=ok, track_s=wall, system_s=wall, keyframe_s=float("nan"),
                 keyframe_median_s=float("nan"), keyframes=-1)
 
 
@@ -172,6 +178,7 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
     ok, n = out["ok"], len(out["ok"])
     rows = [("tracked_fraction", float(ok.mean()), "fraction"),
             ("track_fps", n / out["track_s"], "frames/s"),
+            ("system_fps", n / out["system_s"], "frames/s"),  # tracking and mapping, end to end
             ("keyframe_s", out["keyframe_s"], "s"),  # mean, new BA size buckets compile in it
             ("keyframe_median_s", out["keyframe_median_s"], "s"),
             ("keyframes", out["keyframes"], "count")]
@@ -251,9 +258,9 @@ def main() -> None:
                 base = _metrics(seq, run_orbslam3(seq, gray, a.vocab, settings))
             except Exception as e:  # the peer is optional: say why it is missing
                 emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
-        for flow in (True, False):
-            out = run_gr_jax(seq, gray, SlamConfig(flow_prior=flow))
-            report(f"{name}/{'flow' if flow else 'plain'}", seq, out, base)
+        for case, cfg in (("flow", SlamConfig()), ("plain", SlamConfig(flow_prior=False)),
+                          ("flow_threads", SlamConfig(threads=True))):
+            report(f"{name}/{case}", seq, run_gr_jax(seq, gray, cfg), base)
         if base is not None:
             for metric, value in base.items():
                 emit(BENCH, f"{name}/orbslam3", metric, value, "", load_per_core=_load())

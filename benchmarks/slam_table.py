@@ -4,7 +4,8 @@
     ../.venv/bin/python slam_table.py slam.jsonl
 
 Columns: tracked fraction, ATE RMSE (Sim3), ATE over the largest map, maps, RPE (1 frame),
-tracking frames/s and mean / median local-mapping seconds per keyframe, with the load per core
+tracking frames/s, whole-system frames/s (tracking and local mapping, end to end) and mean /
+median local-mapping seconds per keyframe, with the load per core
 at which each row was measured (above 1 the rates are upper bounds of the cost).
 """
 
@@ -17,9 +18,11 @@ from collections import defaultdict
 COLUMNS = [("tracked_fraction", "tracked", "{:.3f}"), ("ate_rmse", "ATE (m)", "{:.3f}"),
            ("ate_rmse_largest_map", "ATE largest map (m)", "{:.3f}"), ("maps", "maps", "{}"),
            ("rpe_trans", "RPE (m)", "{:.4f}"), ("rpe_rot", "RPE (deg)", "{:.2f}"),
-           ("track_fps", "track fps", "{:.1f}"), ("keyframe_s", "mapping s/KF mean", "{:.2f}"),
+           ("track_fps", "track fps", "{:.1f}"), ("system_fps", "system fps", "{:.1f}"),
+           ("keyframe_s", "mapping s/KF mean", "{:.2f}"),
            ("keyframe_median_s", "median", "{:.2f}"), ("keyframes", "KFs", "{}")]
-SYSTEMS = {"flow": "gr_jax flow", "plain": "gr_jax plain", "orbslam3": "ORB-SLAM3"}
+SYSTEMS = {"flow": "gr_jax flow", "plain": "gr_jax plain", "flow_threads": "gr_jax flow, threads",
+           "orbslam3": "ORB-SLAM3"}
 
 
 def main() -> None:

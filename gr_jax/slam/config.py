@@ -65,6 +65,9 @@ class SlamConfig:
     cull_min_found_ratio: float = 0.25
     cull_min_keyframes: int = 3  # a point seen by fewer, 2 keyframes after creation, goes
     local_ba_iterations: int = 10
+    # local mapping on its own thread (gr_jax/slam/mapping_thread.py): faster, but results then
+    # depend on timing; off, a run is deterministic
+    threads: bool = False
     # failure handling
     relocalize_keyframes: int = 10  # recent keyframes searched for relocalisation
     relocalize_min_inliers: int = 50

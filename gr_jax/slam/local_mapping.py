@@ -8,6 +8,7 @@ observations with chi2 above threshold afterwards are removed from the map.
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -33,6 +34,7 @@ class BundleAdjuster:
         # start at a bucket that holds a typical local window (two compiles at most on a clip)
         self.sizes: dict[str, int] = dict(INITIAL_SIZES)
         self.last: dict | None = None  # summary of the latest solve
+        self.unlocked = contextlib.nullcontext  # set by a MappingThread
 
     def __call__(self, mp: Map, free: list[int], fixed: list[int] | None = None) -> dict:
         """Optimise free keyframes and their points; keyframes in `fixed` (default: the
@@ -85,9 +87,11 @@ class BundleAdjuster:
                             weight=np.asarray(w, np.float32), fixed_cam=fixed_cam,
                             min_sizes=self.sizes)
         self.sizes = {k: max(v, self.sizes.get(k, 0)) for k, v in problem_sizes(prob).items()}
-        out, info = solve(prob, self.ba)
-        T_new = np.asarray(out.T_wc, np.float64)[: len(cams)]  # numpy slices: no jit per size
-        X_new = np.asarray(out.points, np.float64)[: len(pts)]
+        with self.unlocked():  # a mapping thread lets tracking run during the solve
+            out, info = solve(prob, self.ba)
+            T_new = np.asarray(out.T_wc, np.float64)[: len(cams)]  # numpy slices: no jit
+            X_new = np.asarray(out.points, np.float64)[: len(pts)]
+            chi2, z = (np.asarray(a)[: len(ci)] for a in observation_chi2(out, self.ba))
         if not (np.all(np.isfinite(T_new)) and np.all(np.isfinite(X_new))):
             return {}
         for i, k in enumerate(cams):
@@ -95,7 +99,6 @@ class BundleAdjuster:
                 T_new[i, :3, 3] += origin
                 mp.keyframes[k].T_wc = T_new[i]
         mp.xyz[pts] = X_new + origin
-        chi2, z = (np.asarray(a)[: len(ci)] for a in observation_chi2(out, self.ba))
         bad = (chi2 > self.cfg.chi2_threshold) | (z <= 0)
         for p, k in zip(obs_p[bad].tolist(), obs_k[bad].tolist(), strict=True):
             mp.erase_observation(p, k)
@@ -181,7 +184,6 @@ class LocalMapper:
 
     def __init__(self, K: np.ndarray, cfg: SlamConfig, ba: BundleAdjuster):
         self.K, self.cfg, self.ba = K, cfg, ba
-        self.recent: list[int] = []  # points still on probation
         self.stats: list[dict] = []
 
     def process(self, mp: Map, kf: KeyFrame, origin: np.ndarray | None = None) -> dict:
@@ -197,7 +199,7 @@ class LocalMapper:
         before = mp.size
         from_tracks, keep = (0, np.zeros(len(kf.features), bool)) if origin is None else \
             self.triangulate_tracks(mp, kf, origin)
-        self.recent.extend(range(before, mp.size))
+        mp.recent.extend(range(before, mp.size))
         created = from_tracks
         for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
             other = mp.keyframes[nb]
@@ -207,7 +209,7 @@ class LocalMapper:
                 continue  # too little baseline for depth (ORB-SLAM's ratio test)
             before = mp.size
             created += triangulate_pair(mp, kf, other, self.K, cfg)
-            self.recent.extend(range(before, mp.size))
+            mp.recent.extend(range(before, mp.size))
         free = [kf.id] + mp.covisible(kf.id, cfg.local_keyframes)
         # the first keyframe is the gauge of the whole map; other keyframes that see the
         # window's points are held too
@@ -255,7 +257,7 @@ class LocalMapper:
         """ORB-SLAM's recent-point test: found / visible >= ratio, and seen by enough keyframes
         two keyframes after creation; a point surviving three keyframes leaves probation."""
         keep, culled = [], 0
-        for pid in self.recent:
+        for pid in mp.recent:
             if not mp.valid[pid]:
                 continue
             age = kf.id - mp.first_kf[pid]
@@ -265,5 +267,5 @@ class LocalMapper:
                 culled += 1
             elif age < 3:
                 keep.append(pid)
-        self.recent = keep
+        mp.recent = keep
         return culled

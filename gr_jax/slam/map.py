@@ -45,6 +45,7 @@ class Map:
         self.size = 0
         self.keyframes: dict[int, KeyFrame] = {}
         self._next_kf = 0
+        self.recent: list[int] = []  # points on probation (local mapping's culling test)
 
     def _grow(self, need: int) -> None:
         cap = len(self.valid)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import threading
 
 import cv2
 import numpy as np
@@ -22,6 +23,7 @@ from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
 from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
 from gr_jax.slam.map import KeyFrame, Map
+from gr_jax.slam.mapping_thread import MappingThread
 from gr_jax.slam.relocalization import candidate_keyframes, relocalize
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
 from gr_jax.slam.tracks import FlowTracks, follow_tracks, start_tracks, track_endpoints
@@ -89,19 +91,29 @@ class Slam:
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
         self._map_index = 0  # maps started so far - 1 (a new one after a reset)
         self._frame_map: list[int] = []  # per frame: the map its pose is in, -1 if unposed
+        self._lock = threading.RLock()  # the map, shared with a mapping thread
+        self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
     # -- public views ------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Wait until local mapping has processed every keyframe (threads on; else a no-op)."""
+        if self._worker is not None:
+            self._worker.wait()
+
     @property
     def keyframes(self) -> list[KeyFrame]:
+        self.flush()
         return [self.map.keyframes[k] for k in sorted(self.map.keyframes)]
 
     @property
     def map_points(self) -> np.ndarray:
         """[M, 3] world positions of the valid map points."""
+        self.flush()
         return self.map.all_points()[1]
 
     def trajectory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(timestamps [N] float64, T_wc [N, 4, 4], state [N] int) of every frame so far."""
+        self.flush()
         t = np.array([f[0] for f in self._frames], np.float64)
         states = np.array([int(f[1]) for f in self._frames], np.int64)
         T = np.stack([self._world_pose(kf, T_rc) for _, _, kf, T_rc in self._frames]) \
@@ -120,6 +132,12 @@ class Slam:
     # -- the per-frame entry point -----------------------------------------------------------
     def track(self, image: np.ndarray, timestamp: float) -> TrackResult:
         """Track one frame ([H, W] / [H, W, 3], uint8 or float in [0, 1]) at `timestamp` s."""
+        if self._worker is not None:
+            self._worker.raise_error()
+        with self._lock:
+            return self._track_frame(image, timestamp)
+
+    def _track_frame(self, image: np.ndarray, timestamp: float) -> TrackResult:
         t = float(timestamp)
         if not np.isfinite(t) or t <= self._last_t:
             raise ValueError(f"timestamp {timestamp!r}: expected finite and after "
@@ -152,6 +170,10 @@ class Slam:
     def initialize_from_depth(self, image: np.ndarray, timestamp: float, depth: np.ndarray,
                               T_wc: np.ndarray | None = None) -> TrackResult:
         """Start the map from one frame with depth [H, W] metres (pRGBD / RGB-D start)."""
+        with self._lock:
+            return self._initialize_from_depth(image, timestamp, depth, T_wc)
+
+    def _initialize_from_depth(self, image, timestamp, depth, T_wc) -> TrackResult:
         t = float(timestamp)
         gray = to_gray(image, (self.width, self.height))
         d = np.asarray(depth, np.float64)
@@ -319,7 +341,6 @@ class Slam:
                     self._frame_map[i] = -1
         self.map = Map()
         self._map_index += 1
-        self.mapper.recent = []
         self.initializer.restart()
         self._ref_kf = None
         self._last = None
@@ -334,6 +355,8 @@ class Slam:
         otherwise stop growing)."""
         _, pid = self.map.keyframe_points(self._ref_kf)
         ref_tracked = sum(len(self.map.obs[p]) >= 2 for p in pid)
+        if self._worker is not None and not self._worker.idle():
+            return False  # mapping busy: ORB-SLAM's monocular tracking inserts none either
         since = frame.index - self._last_kf_index
         weak = n < self.cfg.keyframe_min_ratio * ref_tracked and n > 15
         return since >= self.cfg.keyframe_max_frames or \
@@ -347,6 +370,12 @@ class Slam:
             frame.sync()
         kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
                                    frame.point_ids)
+        if self._worker is not None:  # its new points reach tracking through the local map
+            self._worker.submit(self.map, kf, origin)
+            self._start_tracks(frame, kf)
+            self._ref_kf = kf
+            self._last_kf_index = frame.index
+            return
         out = self.mapper.process(self.map, kf, origin)
         frame.T_wc = kf.T_wc.copy()
         frame.point_ids = kf.point_ids.copy()

@@ -85,3 +85,12 @@ def test_runs_are_deterministic(handheld_clip, handheld_gray, run_slam):
     assert np.array_equal(sa, sb)
     np.testing.assert_allclose(Ta, Tb, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a.map_points, b.map_points, rtol=0, atol=1e-9)
+
+
+def test_local_mapping_on_its_own_thread(handheld_clip, handheld_gray, run_slam):
+    """threads: true runs local mapping beside tracking (no keyframe while it is busy); the
+    run is as accurate as the synchronous one within the same bounds."""
+    slam, results = run_slam(handheld_clip, handheld_gray, SlamConfig(threads=True))
+    _check_run(handheld_clip, slam, results, 0.95, 0.03)
+    assert slam._worker is not None and slam._worker.idle()  # trajectory() waited for it
+    assert len(slam.mapper.stats) == len(slam.keyframes) - 2  # every keyframe was processed
