@@ -164,20 +164,21 @@ def _bucket(n: int) -> int:
 
 
 def classify(volume: TSDFVolume, slots: np.ndarray):
-    """(inside, meshed, need, nslot) of `_classify` for the blocks at pool slots [M] (host)."""
+    """Yields (first block, `_classify`'s outputs on host) per chunk of the blocks at pool
+    slots [M]. Every chunk is dispatched first: the host works on one while the next runs."""
     M = len(slots)
     coords = np.asarray(volume.block_coords)[slots]
     N = _bucket(M)
     outs = []
-    for lo in range(0, max(M, 1), N):  # every chunk dispatched before any is read
+    for lo in range(0, M, N):
         c = np.zeros((N, 3), np.int32)
         n = min(N, M - lo)
         c[:n] = coords[lo:lo + n]
-        outs.append(_classify(volume.voxels, volume.table, volume.block_coords, jnp.asarray(c),
-                              jnp.asarray(np.arange(N) < n), block_size=volume.block_size))
-    if len(outs) == 1:
-        return tuple(np.asarray(a)[:M] for a in outs[0])
-    return tuple(np.concatenate([np.asarray(o[k]) for o in outs])[:M] for k in range(4))
+        outs.append((lo, n, _classify(volume.voxels, volume.table, volume.block_coords,
+                                      jnp.asarray(c), jnp.asarray(np.arange(N) < n),
+                                      block_size=volume.block_size)))
+    for lo, n, out in outs:
+        yield lo, tuple(np.asarray(x)[:n] for x in out)
 
 
 @functools.lru_cache(maxsize=4)
@@ -204,6 +205,21 @@ def _set_bits(words: np.ndarray, width: int) -> np.ndarray:
     return np.repeat(nz * width, n) + bits[np.repeat(val, n), k]
 
 
+def _configs(inside: np.ndarray, cid: np.ndarray, B: int) -> np.ndarray:
+    """[K] int64 configurations of the meshed cubes cid [K] (block * B^3 + cell) from the
+    inside words [M, S, S] of their four (x, y) columns: bits z and z + 1 of each."""
+    S = B + 1
+    blk, cell = np.divmod(cid, B**3)
+    x, y, z = cell // (B * B), cell // B % B, cell % B
+    col = inside.reshape(-1).astype(np.int32)
+    w = blk * (S * S) + x * S + y
+    conf = np.zeros(len(cid), np.int64)
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        c = col[w + dx * S + dy] >> z
+        conf |= ((c & 1) << (dx + 2 * dy)) | ((c >> 1 & 1) << (dx + 2 * dy + 4))
+    return conf
+
+
 def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     """Meshes of the blocks at pool slots [M], vertices welded within the set."""
     slots = np.asarray(slots, np.int64)
@@ -212,11 +228,17 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     B = volume.block_size
     S = B + 1
     tb = _tables(B)
-    inside, meshed, need, nslot = classify(volume, slots)
-    E = 3 * S**3
+    E, V = 3 * S**3, B**3
+    eid, cid, conf, nslot = [], [], [], []
+    for lo, (inside, meshed, need, ns) in classify(volume, slots):
+        eid.append(_set_bits(need, S) + lo * E)
+        c = _set_bits(meshed, B)
+        conf.append(_configs(inside, c, B))
+        cid.append(c + lo * V)
+        nslot.append(ns)
+    eid, cid, conf, nslot = map(np.concatenate, (eid, cid, conf, nslot))
     coords = np.asarray(volume.block_coords)[slots].astype(np.int64)
     # Needed edges (block, window edge); shared ones welded by key, the first copy kept.
-    eid = _set_bits(need, S)
     blk, r = np.divmod(eid, E)
     bkey = edge_key(coords * B + (1 << (_KEY_BITS - 1)), 0)
     sh = np.flatnonzero(tb["shared"][r])
@@ -226,11 +248,8 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     keep[sh[first]] = True
     vid = np.cumsum(keep) - 1
     vid[sh] = vid[sh[first]][inv]
-    vmap = np.empty(len(slots) * E, np.int32)  # read only at needed edges, all set here
-    vmap[eid] = vid
     # Vertices of the kept edges: interpolate the pool's voxels at the edge's two ends.
     kb, kr = blk[keep], r[keep]
-    V = B**3
     pool = np.asarray(volume.voxels).reshape(-1)
     base = nslot.astype(np.int64).reshape(-1) * (CHANNELS * V)
     w0, w1 = tb["w0"][kr], tb["w1"][kr]
@@ -247,19 +266,22 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     key = np.full(len(kr), -1, np.int64)
     ks = tb["shared"][kr]
     key[ks] = bkey[kb[ks]] + tb["lkey"][kr[ks]]
-    # Meshed cubes (block, x, y, z), their configurations from the four columns' words.
-    cid = _set_bits(meshed, B)
-    cblk, cell = np.divmod(cid, V)
-    x, y, z = cell // (B * B), cell // B % B, cell % B
-    col = inside.reshape(-1).astype(np.int32)
-    w = cblk * (S * S) + x * S + y
-    conf = np.zeros(len(cid), np.int32)
-    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
-        c = col[w + dx * S + dy] >> z
-        conf |= ((c & 1) << (dx + 2 * dy)) | ((c >> 1 & 1) << (dx + 2 * dy + 4))
-    # Triangles of the meshed cubes, as indices into the vertices.
+    # Triangles of the meshed cubes, as indices into the vertices; a group of blocks at a
+    # time, as its cubes use only its edges (a small map from edge to vertex).
     n = tb["count"][conf]
-    row = np.arange(n.sum()) + np.repeat(tb["tri_start"][conf] - (np.cumsum(n) - n), n)
-    at = np.repeat((cblk * E + tb["cube"][cell]).astype(np.int32), n)
-    faces = vmap[tb["tri"][row] + at[:, None]].astype(np.int64)
+    cblk = cid // V
+    cut_e = np.searchsorted(blk, np.arange(0, len(slots) + CHUNK, CHUNK))
+    cut_c = np.searchsorted(cblk, np.arange(0, len(slots) + CHUNK, CHUNK))
+    vmap = np.empty(CHUNK * E, np.int32)  # read only at needed edges, all set
+    faces = []
+    for g in range(len(cut_e) - 1):
+        e0, e1, c0, c1 = cut_e[g], cut_e[g + 1], cut_c[g], cut_c[g + 1]
+        if c1 == c0:
+            continue
+        vmap[eid[e0:e1] - g * CHUNK * E] = vid[e0:e1]
+        ng, cg = n[c0:c1], conf[c0:c1]
+        row = np.arange(ng.sum()) + np.repeat(tb["tri_start"][cg] - (np.cumsum(ng) - ng), ng)
+        at = (cid[c0:c1] - g * CHUNK * V) // V * E + tb["cube"][cid[c0:c1] % V]
+        faces.append(vmap[tb["tri"][row] + np.repeat(at.astype(np.int32), ng)[:, None]])
+    faces = np.concatenate(faces).astype(np.int64) if faces else np.zeros((0, 3), np.int64)
     return BlockMesh(pos, colour, key, faces, np.repeat(cblk, n))
