@@ -99,9 +99,9 @@ def _pack(x: jax.Array) -> jax.Array:
 
 @functools.partial(jax.jit, static_argnames=("block_size",))
 def _classify(voxels, table, block_coords, coords, valid, *, block_size: int):
-    """Bit words per block (bit z along the window's last axis, S = B + 1):
+    """Cube configurations and bit words per block (bit z along the window's last axis):
 
-    inside [N, S, S] uint16 (TSDF < 0); meshed [N, B, B] uint8 (the cube is meshed: all eight
+    config [N, B^3] uint8 (bit i: corner i inside, TSDF < 0); meshed [N, B, B] uint8 (all eight
     corners observed, some inside, some not); need [N, 3, S, S] uint16: the window edge along
     axis a crosses the zero level and a meshed cube of the block uses it (words of edges that
     leave the window are 0); nslot [N, 8] pool slots of the block and its seven upper
@@ -144,6 +144,12 @@ def _classify(voxels, table, block_coords, coords, valid, *, block_size: int):
     all_seen = s00 & s10 & s01 & s11
     meshed = all_seen & (all_seen >> 1) & (any_in | (any_in >> 1)) & ~(all_in & (all_in >> 1))
     meshed = meshed & ((1 << B) - 1)
+    # Configurations of the B^3 cubes (bit i: corner i = (dx, dy, dz) inside).
+    z = jnp.arange(B, dtype=jnp.int32)
+    config = jnp.zeros((N, B, B, B), jnp.int32)
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        w = inside[:, dx:dx + B, dy:dy + B, None] >> z
+        config = config | ((w & 1) << (dx + 2 * dy)) | ((w >> 1 & 1) << (dx + 2 * dy + 4))
     # Edge (g, a) is used by the cubes g - d, d in {0, 1} on the two other axes.
     mp = jnp.pad(meshed, ((0, 0), (1, 1), (1, 1)))
     m_y = mp[:, 1:-1, 1:] | mp[:, 1:-1, :-1]  # [N, B, S]: x-edges, cubes at y, y - 1
@@ -154,8 +160,8 @@ def _classify(voxels, table, block_coords, coords, valid, *, block_size: int):
     need_z = (inside ^ (inside >> 1)) & m_xy
     need = jnp.stack([jnp.pad(need_x, ((0, 0), (0, 1), (0, 0))),
                       jnp.pad(need_y, ((0, 0), (0, 0), (0, 1))), need_z], 1)
-    return (inside.astype(jnp.uint16), meshed.astype(jnp.uint8), need.astype(jnp.uint16),
-            nslot)
+    return (config.astype(jnp.uint8).reshape(N, -1), meshed.astype(jnp.uint8),
+            need.astype(jnp.uint16), nslot)
 
 
 def _bucket(n: int) -> int:
@@ -205,21 +211,6 @@ def _set_bits(words: np.ndarray, width: int) -> np.ndarray:
     return np.repeat(nz * width, n) + bits[np.repeat(val, n), k]
 
 
-def _configs(inside: np.ndarray, cid: np.ndarray, B: int) -> np.ndarray:
-    """[K] int64 configurations of the meshed cubes cid [K] (block * B^3 + cell) from the
-    inside words [M, S, S] of their four (x, y) columns: bits z and z + 1 of each."""
-    S = B + 1
-    blk, cell = np.divmod(cid, B**3)
-    x, y, z = cell // (B * B), cell // B % B, cell % B
-    col = inside.reshape(-1).astype(np.int32)
-    w = blk * (S * S) + x * S + y
-    conf = np.zeros(len(cid), np.int64)
-    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
-        c = col[w + dx * S + dy] >> z
-        conf |= ((c & 1) << (dx + 2 * dy)) | ((c >> 1 & 1) << (dx + 2 * dy + 4))
-    return conf
-
-
 def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     """Meshes of the blocks at pool slots [M], vertices welded within the set."""
     slots = np.asarray(slots, np.int64)
@@ -230,10 +221,10 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     tb = _tables(B)
     E, V = 3 * S**3, B**3
     eid, cid, conf, nslot = [], [], [], []
-    for lo, (inside, meshed, need, ns) in classify(volume, slots):
+    for lo, (config, meshed, need, ns) in classify(volume, slots):
         eid.append(_set_bits(need, S) + lo * E)
         c = _set_bits(meshed, B)
-        conf.append(_configs(inside, c, B))
+        conf.append(config.reshape(-1)[c])
         cid.append(c + lo * V)
         nslot.append(ns)
     eid, cid, conf, nslot = map(np.concatenate, (eid, cid, conf, nslot))
@@ -259,9 +250,9 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     den = f0 - f1
     t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
     pos = (coords * B).astype(np.float64)[kb] + tb["g"][kr]  # integers: exact
-    pos[np.arange(len(kr)), tb["axis"][kr]] += t
-    c0 = np.stack([pool[at0 + k * V] for k in range(2, 5)], -1)
-    c1 = np.stack([pool[at1 + k * V] for k in range(2, 5)], -1)
+    pos.reshape(-1)[3 * np.arange(len(kr)) + tb["axis"][kr]] += t
+    rgb = np.arange(2, 5) * V
+    c0, c1 = pool[at0[:, None] + rgb], pool[at1[:, None] + rgb]
     colour = c0 + t[:, None] * (c1 - c0)  # the difference in float32, as the soup had it
     key = np.full(len(kr), -1, np.int64)
     ks = tb["shared"][kr]
