@@ -3,7 +3,8 @@
 Tracking queues each new keyframe; the worker runs `LocalMapper.process` on it. One lock guards
 the map: tracking holds it for a whole frame, the worker for its bookkeeping, and the worker
 lets go of it while the local BA solves (XLA computes without the GIL), so the next frames
-are tracked meanwhile against the map as it was. Like ORB-SLAM's monocular tracking, no
+are tracked meanwhile against the map as it was; a worker waiting for the lock goes before
+the next frame. Like ORB-SLAM's monocular tracking, no
 keyframe is inserted while the worker is busy. Results then depend on timing; with threads off
 (the default) the system is deterministic.
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import queue
 import threading
+import time
 
 import numpy as np
 
@@ -27,6 +29,7 @@ class MappingThread:
         self.mapper, self.lock = mapper, lock
         self._queue: queue.Queue = queue.Queue()
         self._error: BaseException | None = None
+        self._wanted = threading.Event()  # the worker waits for the lock: tracking lets it in
         self._thread = threading.Thread(target=self._run, name="gr_jax-local-mapping",
                                         daemon=True)
         self._thread.start()
@@ -42,7 +45,18 @@ class MappingThread:
         try:
             yield
         finally:
-            self.lock.acquire()
+            self._acquire()
+
+    def _acquire(self) -> None:
+        self._wanted.set()
+        self.lock.acquire()
+        self._wanted.clear()
+
+    def yield_to_mapping(self) -> None:
+        """Tracking, before it takes the lock for a frame: a waiting worker goes first (the
+        lock is not fair, and tracking takes it again at once after every frame)."""
+        while self._wanted.is_set():
+            time.sleep(1e-4)
 
     def submit(self, mp: Map, kf: KeyFrame, origin: np.ndarray | None) -> None:
         self.raise_error()
@@ -65,8 +79,11 @@ class MappingThread:
         while True:
             mp, kf, origin = self._queue.get()
             try:
-                with self.lock:
+                self._acquire()
+                try:
                     self.mapper.process(mp, kf, origin)
+                finally:
+                    self.lock.release()
             except BaseException as e:  # reported to the tracking thread
                 self._error = e
             finally:

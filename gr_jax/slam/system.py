@@ -134,6 +134,7 @@ class Slam:
         """Track one frame ([H, W] / [H, W, 3], uint8 or float in [0, 1]) at `timestamp` s."""
         if self._worker is not None:
             self._worker.raise_error()
+            self._worker.yield_to_mapping()
         with self._lock:
             return self._track_frame(image, timestamp)
 
