@@ -2,15 +2,16 @@
 assembles each block's mesh with one vertex per crossing edge.
 
 Block b owns the cubes whose lowest corner is one of its voxels; they read the first voxel
-layer of b's upper neighbours, so the kernel gathers a (B+1)^3 window per block (neighbours
-found in the device hash table). A cube is meshed only if all eight corners were observed
-(weight > 0). The kernel returns each cube's configuration (0 = not meshed) and, for each
-lattice edge of the window (start g in [0, B]^3, axis a, g_a < B), whether it crosses the zero
-level and is used by a meshed cube of the block. The host then computes each needed edge's
-vertex once (t = f0 / (f0 - f1) in float64 from the edge's two float32 voxels, measured from
-its lower end, so the same edge seen from two blocks gives bitwise the same vertex) and emits
-triangles as indices into those vertices. Edges off the block's faces are the block's alone;
-those on a face are shared with neighbours and carry a key (global voxel, axis) for welding.
+layer of b's upper neighbours, so the kernel reads a (B+1)^3 window per block (neighbours
+found in the device hash table) as bit words along z (inside, observed). A cube is meshed only
+if all eight corners were observed (weight > 0) and some, not all, are inside. The kernel
+returns the cubes' configurations, which cubes are meshed, and which lattice edges of the
+window (start g in [0, B]^3, axis a, g_a < B) cross the zero level and are used by a meshed
+cube of the block, as bit words. The host computes each needed edge's vertex once (t = f0 /
+(f0 - f1) in float64 from the edge's two float32 voxels, measured from its lower end, so the
+same edge seen from two blocks gives bitwise the same vertex) and emits triangles as indices
+into those vertices. Edges off the block's faces are the block's alone; those on a face are
+shared with neighbours: they carry a key (global voxel, axis) and are welded by it.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from gr_jax.mapping.volume import CHANNELS, TSDFVolume
 
 _KEY_BITS = 20  # per axis, for edge keys: voxel indices within +-2^19
 CHUNK = 512  # blocks per kernel call: a few compiled shapes, bounded device scratch
+MAX_BLOCK = 30  # a window row's S = B + 1 bits in an int32 word
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,8 +103,8 @@ def _pack(x: jax.Array) -> jax.Array:
 def _classify(voxels, table, block_coords, coords, valid, *, block_size: int):
     """Cube configurations and bit words per block (bit z along the window's last axis):
 
-    config [N, B^3] uint8 (bit i: corner i inside, TSDF < 0); meshed [N, B, B] uint8 (all eight
-    corners observed, some inside, some not); need [N, 3, S, S] uint16: the window edge along
+    config [N, B^3] uint8 (bit i: corner i inside, TSDF < 0); meshed [N, B, B] words (all eight
+    corners observed, some inside, some not); need [N, 3, S, S] words: the window edge along
     axis a crosses the zero level and a meshed cube of the block uses it (words of edges that
     leave the window are 0); nslot [N, 8] pool slots of the block and its seven upper
     neighbours (-1 = none). Words keep the kernel's work and output ~B times smaller.
@@ -160,8 +162,13 @@ def _classify(voxels, table, block_coords, coords, valid, *, block_size: int):
     need_z = (inside ^ (inside >> 1)) & m_xy
     need = jnp.stack([jnp.pad(need_x, ((0, 0), (0, 1), (0, 0))),
                       jnp.pad(need_y, ((0, 0), (0, 0), (0, 1))), need_z], 1)
-    return (config.astype(jnp.uint8).reshape(N, -1), meshed.astype(jnp.uint8),
-            need.astype(jnp.uint16), nslot)
+    return (config.astype(jnp.uint8).reshape(N, -1), meshed.astype(_word(B)),
+            need.astype(_word(B + 1)), nslot)
+
+
+def _word(bits: int):
+    """The smallest unsigned dtype holding `bits` bits (host arrays stay small)."""
+    return jnp.uint8 if bits <= 8 else jnp.uint16 if bits <= 16 else jnp.uint32
 
 
 def _bucket(n: int) -> int:
@@ -217,6 +224,8 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     if len(slots) == 0:
         return BlockMesh.empty()
     B = volume.block_size
+    if B > MAX_BLOCK:
+        raise ValueError(f"block_size: extraction supports up to {MAX_BLOCK}, got {B}")
     S = B + 1
     tb = _tables(B)
     E, V = 3 * S**3, B**3
@@ -266,13 +275,13 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     vmap = np.empty(CHUNK * E, np.int32)  # read only at needed edges, all set
     faces = []
     for g in range(len(cut_e) - 1):
-        e0, e1, c0, c1 = cut_e[g], cut_e[g + 1], cut_c[g], cut_c[g + 1]
-        if c1 == c0:
+        e, c = slice(cut_e[g], cut_e[g + 1]), slice(cut_c[g], cut_c[g + 1])
+        if c.stop == c.start:
             continue
-        vmap[eid[e0:e1] - g * CHUNK * E] = vid[e0:e1]
-        ng, cg = n[c0:c1], conf[c0:c1]
+        vmap[eid[e] - g * CHUNK * E] = vid[e]
+        ng, cg = n[c], conf[c]
         row = np.arange(ng.sum()) + np.repeat(tb["tri_start"][cg] - (np.cumsum(ng) - ng), ng)
-        at = (cid[c0:c1] - g * CHUNK * V) // V * E + tb["cube"][cid[c0:c1] % V]
+        at = (cid[c] - g * CHUNK * V) // V * E + tb["cube"][cid[c] % V]
         faces.append(vmap[tb["tri"][row] + np.repeat(at.astype(np.int32), ng)[:, None]])
     faces = np.concatenate(faces).astype(np.int64) if faces else np.zeros((0, 3), np.int64)
     return BlockMesh(pos, colour, key, faces, np.repeat(cblk, n))

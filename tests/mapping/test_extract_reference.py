@@ -70,7 +70,7 @@ def random_field(shape, seed):
     return tsdf, seen, colour
 
 
-def block_volume(tsdf, seen, colour, lo, seed, drop=0.1):
+def block_volume(tsdf, seen, colour, lo, seed, drop=0.1, B=B):
     """The grid (voxel (0, 0, 0) at global voxel lo, a multiple of B) as blocks in shuffled
     slots, a fraction of the blocks never allocated (and cleared in the returned grid)."""
     rng = np.random.default_rng(seed)
@@ -115,12 +115,12 @@ def assert_same_mesh(mesh, ref_verts, ref_cols, ref_faces):
     assert np.abs(got - rgb).max() <= 1
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_block_extraction_equals_reference(seed):
-    shape = (24, 16, 24)
+@pytest.mark.parametrize("seed, block", [(0, 8), (1, 8), (2, 4), (3, 16)])
+def test_block_extraction_equals_reference(seed, block):
+    shape = (32, 16, 32) if block == 16 else (24, 16, 24)
     tsdf, seen, colour = random_field(shape, seed)
-    lo = np.array([-16, 8, -24])  # negative block coordinates too
-    vol, seen = block_volume(tsdf, seen, colour, lo, seed)
+    lo = np.array([-2, 1, -3]) * block  # negative block coordinates too
+    vol, seen = block_volume(tsdf, seen, colour, lo, seed, B=block)
     ref = reference_mesh(tsdf, seen, colour, lo)
     assert len(ref[2]) > 300
     mesh = extract_mesh(vol)
