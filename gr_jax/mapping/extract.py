@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from gr_jax.mapping.mc_blocks import BlockMesh, mesh_blocks
+from gr_jax.mapping.mc_blocks import BlockMesh, groups, mesh_blocks
 from gr_jax.mapping.mc_tables import CORNERS
 from gr_jax.mapping.volume import CHANNELS, DenseTSDF, TSDFVolume, create_volume, from_blocks
 
@@ -31,7 +31,7 @@ def merge(meshes: list[BlockMesh]) -> BlockMesh:
     used[faces] = True
     remap = np.arange(len(key))
     sh = np.flatnonzero(used & (key >= 0))
-    _, first, inv = np.unique(key[sh], return_index=True, return_inverse=True)
+    first, inv = groups(key[sh])
     remap[sh] = sh[first][inv]
     keep = used & (remap == np.arange(len(key)))
     new = np.cumsum(keep) - 1

@@ -218,6 +218,19 @@ def _set_bits(words: np.ndarray, width: int) -> np.ndarray:
     return np.repeat(nz * width, n) + bits[np.repeat(val, n), k]
 
 
+def groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rep [G], inv [K]): one index per distinct key of keys [K] and each key's group, so that
+    keys[rep[inv]] == keys. An unstable sort: which copy represents a group is unspecified."""
+    order = np.argsort(keys)
+    sk = keys[order]
+    new = np.empty(len(keys), bool)
+    new[:1] = True
+    np.not_equal(sk[1:], sk[:-1], out=new[1:])
+    inv = np.empty(len(keys), np.int64)
+    inv[order] = np.cumsum(new) - 1
+    return order[new], inv
+
+
 def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     """Meshes of the blocks at pool slots [M], vertices welded within the set."""
     slots = np.asarray(slots, np.int64)
@@ -238,12 +251,13 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
         nslot.append(ns)
     eid, cid, conf, nslot = map(np.concatenate, (eid, cid, conf, nslot))
     coords = np.asarray(volume.block_coords)[slots].astype(np.int64)
-    # Needed edges (block, window edge); shared ones welded by key, the first copy kept.
+    # Needed edges (block, window edge); shared ones welded by key, one copy kept (copies are
+    # bitwise equal: the same two voxels).
     blk, r = np.divmod(eid, E)
     bkey = edge_key(coords * B + (1 << (_KEY_BITS - 1)), 0)
     sh = np.flatnonzero(tb["shared"][r])
     keys = bkey[blk[sh]] + tb["lkey"][r[sh]]
-    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+    first, inv = groups(keys)
     keep = ~tb["shared"][r]
     keep[sh[first]] = True
     vid = np.cumsum(keep) - 1
