@@ -272,7 +272,8 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
     f0, f1 = pool[at0].astype(np.float64), pool[at1].astype(np.float64)
     den = f0 - f1
     t = np.clip(np.where(den != 0, f0 / np.where(den != 0, den, 1.0), 0.0), 0.0, 1.0)
-    pos = (coords * B).astype(np.float64)[kb] + tb["g"][kr]  # integers: exact
+    # Rows gathered with np.take: several times faster than fancy indexing of 2-d arrays.
+    pos = np.take((coords * B).astype(np.float64), kb, 0) + np.take(tb["g"], kr, 0)  # exact
     pos.reshape(-1)[3 * np.arange(len(kr)) + tb["axis"][kr]] += t
     rgb = np.arange(2, 5) * V
     c0, c1 = pool[at0[:, None] + rgb], pool[at1[:, None] + rgb]
@@ -296,6 +297,6 @@ def mesh_blocks(volume: TSDFVolume, slots: np.ndarray) -> BlockMesh:
         ng, cg = n[c], conf[c]
         row = np.arange(ng.sum()) + np.repeat(tb["tri_start"][cg] - (np.cumsum(ng) - ng), ng)
         at = (cid[c] - g * CHUNK * V) // V * E + tb["cube"][cid[c] % V]
-        faces.append(vmap[tb["tri"][row] + np.repeat(at.astype(np.int32), ng)[:, None]])
+        faces.append(vmap[np.take(tb["tri"], row, 0) + np.repeat(at.astype(np.int32), ng)[:, None]])
     faces = np.concatenate(faces).astype(np.int64) if faces else np.zeros((0, 3), np.int64)
     return BlockMesh(pos, colour, key, faces, np.repeat(cblk, n))
