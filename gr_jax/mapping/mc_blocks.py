@@ -214,8 +214,11 @@ def _set_bits(words: np.ndarray, width: int) -> np.ndarray:
     count, bits = _bit_table(width)
     val = w[nz]
     n = count[val]
-    k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)  # k-th set bit of its word
-    return np.repeat(nz * width, n) + bits[np.repeat(val, n), k]
+    end = np.cumsum(n)
+    # Row val of the bit table, entry k, for the k-th set bit of each word.
+    total = int(end[-1]) if len(n) else 0
+    at = np.repeat(val.astype(np.int64) * width - (end - n), n) + np.arange(total)
+    return np.repeat(nz * width, n) + bits.reshape(-1)[at]
 
 
 def groups(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
