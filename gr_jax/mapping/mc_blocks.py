@@ -28,7 +28,7 @@ from gr_jax.mapping.mc_tables import CORNERS, EDGE_AXIS, EDGES, triangle_table
 from gr_jax.mapping.volume import CHANNELS, TSDFVolume
 
 _KEY_BITS = 20  # per axis, for edge keys: voxel indices within +-2^19
-CHUNK = 512  # blocks per kernel call: a few compiled shapes, bounded device scratch
+CHUNK = 1024  # blocks per kernel call: a few compiled shapes, bounded device scratch
 MAX_BLOCK = 30  # a window row's S = B + 1 bits in an int32 word
 
 
