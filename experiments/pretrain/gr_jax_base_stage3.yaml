@@ -1,6 +1,8 @@
-# Stage 3 of gr_jax_base (candidate): the shipped stage-2 network fine-tuned on twice the
+# Stage 3 of gr_jax_base: the shipped stage-2 network fine-tuned on twice the
 # randomised rooms (640 x 16 views, 320 of them new) plus the 48 train-split rooms x 80 frames,
 # at a lower peak learning rate. Stage 2's val curve was still falling at 2.7 epochs.
+# Shipped as gr_jax_base (picked on val: raw AbsRel 0.253 -> 0.227, median-scaled 0.148 ->
+# 0.134); the run was resumed with --steps 2600 (of the 4000 below) to finish in one session.
 #   python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s3 \
 #       --config experiments/pretrain/gr_jax_base_stage3.yaml \
 #       --init-from gr_jax_base

@@ -65,8 +65,10 @@ class SlamConfig:
     cull_min_found_ratio: float = 0.25
     cull_min_keyframes: int = 3  # a point seen by fewer, 2 keyframes after creation, goes
     local_ba_iterations: int = 10
-    # local mapping on its own thread (gr_jax/slam/mapping_thread.py): faster, but results then
-    # depend on timing; off, a run is deterministic
+    # local mapping on its own thread (gr_jax/slam/mapping_thread.py). Experimental: results
+    # depend on timing, and on val/mav it cost accuracy (ATE 0.06-1.1 m against 0.047 m
+    # synchronous; new points reach tracking only through the local-map search). Off, a run is
+    # deterministic
     threads: bool = False
     # failure handling
     relocalize_keyframes: int = 10  # recent keyframes searched for relocalisation
