@@ -41,13 +41,15 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
         t0 = time.perf_counter()
         slam.track(g, seq.timestamps[i])
         wall += time.perf_counter() - t0
+    mapping = [s["seconds"] for s in slam.mapper.stats]
+    # synchronous mapping: tracking's own time is the rest; threaded: the tracking thread's
+    # (the worker's seconds per keyframe include its waits for the map lock)
+    track_s = wall if cfg.threads else wall - sum(mapping)
     t0 = time.perf_counter()
     slam.flush()  # a mapping thread finishes its queue
     wall += time.perf_counter() - t0
     mapping = [s["seconds"] for s in slam.mapper.stats]
     t, T, st = slam.trajectory()
-    # synchronous mapping: tracking's own time is the rest; threaded: the tracking thread's
-    track_s = wall if cfg.threads else wall - sum(mapping)
     return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=track_s,
                 system_s=wall,
                 keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),

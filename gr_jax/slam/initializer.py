@@ -216,15 +216,18 @@ class Initializer:
             return None
         m = self.follow(cur, flow)
         self.frames += 1
-        if self.moved_px() <= self.cfg.init_static_px:
-            # the camera has not moved yet: the wait (init_max_frames, init_relax_frames)
-            # starts when it does, and the reference is kept so the frames are posed later
-            self.frames, self.tried = 0, self.tried - 1
+        static = self.moved_px() <= self.cfg.init_static_px
+        if static:
+            # the camera has not moved: the frame does not count towards init_max_frames or
+            # init_relax_frames, and the reference is kept so the frames are posed later
+            self.frames, self.tried = self.frames - 1, self.tried - 1
         n = int((m >= 0).sum())
         if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
             self.reset(detected, index, timestamp)
             return None
         self.history.append((index, timestamp, self.last_uv.copy(), self.alive.copy()))
+        if static:
+            return None  # nothing to reconstruct without motion
         ok = np.flatnonzero(m >= 0)
         cfg = self.cfg
         if self.min_parallax() != cfg.init_min_parallax_deg:

@@ -43,6 +43,8 @@ class BundleAdjuster:
         fewer than two held, the oldest free keyframes are held too (two fix the scale).
         Returns the solve summary."""
         pts = np.unique(np.concatenate([mp.keyframe_points(mp.keyframes[k])[1] for k in free]))
+        if pts.size == 0:
+            return {}
         if fixed is None:
             counts = mp.shared_counts(pts)
             outside = sorted((k for k in counts if k not in free), key=lambda k: (-counts[k], k))

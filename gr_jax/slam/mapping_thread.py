@@ -4,9 +4,10 @@ Tracking queues each new keyframe; the worker runs `LocalMapper.process` on it. 
 the map: tracking holds it for a whole frame, the worker for its bookkeeping, and the worker
 lets go of it while the local BA solves (XLA computes without the GIL), so the next frames
 are tracked meanwhile against the map as it was; a worker waiting for the lock goes before
-the next frame. Like ORB-SLAM's monocular tracking, no
-keyframe is inserted while the worker is busy. Results then depend on timing; with threads off
-(the default) the system is deterministic.
+the next frame. Like ORB-SLAM's monocular tracking, no keyframe is inserted while the worker
+is busy (ORB-SLAM also interrupts its BA to take one; an XLA solve cannot be interrupted, and
+the new points reach tracking only through the local-map search: both cost accuracy).
+Results then depend on timing; with threads off (the default) the system is deterministic.
 """
 
 from __future__ import annotations
@@ -59,8 +60,7 @@ class MappingThread:
             time.sleep(1e-4)
 
     def submit(self, mp: Map, kf: KeyFrame, origin: np.ndarray | None) -> None:
-        self.raise_error()
-        self._queue.put((mp, kf, origin))
+        self._queue.put((mp, kf, origin))  # errors surface at the next frame's start
 
     def idle(self) -> bool:
         return self._queue.unfinished_tasks == 0
@@ -87,4 +87,5 @@ class MappingThread:
             except BaseException as e:  # reported to the tracking thread
                 self._error = e
             finally:
+                del mp, kf, origin  # keep no map alive between keyframes
                 self._queue.task_done()

@@ -276,6 +276,10 @@ class Slam:
         if flow is not None and self._tracks is not None:  # before carried features exist
             self._tracks = follow_tracks(self._tracks, flow[0], flow[1], frame.features, cfg,
                                          flow[2])
+        if self._worker is not None:  # points the mapping thread erased since prev
+            tied = prev.point_ids >= 0
+            tied[tied] = ~self.map.valid[prev.point_ids[tied]]
+            prev.point_ids[tied] = -1
         ok = False
         if flow is not None:
             subset = trk.track_flow(prev, frame, flow[0], flow[1], cfg, flow[2])
@@ -351,13 +355,14 @@ class Slam:
 
     def _need_keyframe(self, frame: Frame, n: int) -> bool:
         """ORB-SLAM's monocular rule: fewer tracked points than a fraction of the reference
-        keyframe's, once `keyframe_min_frames` passed (standing in for "mapping is idle"), or
-        `keyframe_max_frames` passed (flow keeps points tracked longer, so the map would
-        otherwise stop growing)."""
+        keyframe's, once `keyframe_min_frames` passed (synchronous mapping: standing in for
+        "mapping is idle"), or `keyframe_max_frames` passed (flow keeps points tracked longer,
+        so the map would otherwise stop growing). With a mapping thread, none while it is busy
+        (ORB-SLAM interrupts its BA instead; an XLA solve cannot be interrupted)."""
+        if self._worker is not None and not self._worker.idle():
+            return False
         _, pid = self.map.keyframe_points(self._ref_kf)
         ref_tracked = sum(len(self.map.obs[p]) >= 2 for p in pid)
-        if self._worker is not None and not self._worker.idle():
-            return False  # mapping busy: ORB-SLAM's monocular tracking inserts none either
         since = frame.index - self._last_kf_index
         weak = n < self.cfg.keyframe_min_ratio * ref_tracked and n > 15
         return since >= self.cfg.keyframe_max_frames or \

@@ -91,7 +91,7 @@ def test_parallax_requirement_relaxes_after_the_configured_frames_and_restarts()
     init = Initializer(K, cfg)
     seen = []
     for i in range(8):  # a camera turning on the spot: no parallax, nothing to reconstruct
-        uv = _views(X, _motion(np.radians(0.5 * i), (0.0, 0.0, 0.0)))[1].astype(np.float32)
+        uv = _views(X, _motion(np.radians(1.0 * i), (0.0, 0.0, 0.0)))[1].astype(np.float32)
         f = Features(uv, np.zeros(300, np.int32), desc.copy())
         assert init.step(f, i, 0.1 * i, None) is None
         seen.append(init.min_parallax())
