@@ -41,14 +41,14 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
         t0 = time.perf_counter()
         slam.track(g, seq.timestamps[i])
         wall += time.perf_counter() - t0
-    mapping = [s["seconds"] for s in slam.mapper.stats]
-    # synchronous mapping: tracking's own time is the rest; threaded: the tracking thread's
-    # (the worker's seconds per keyframe include its waits for the map lock)
-    track_s = wall if cfg.threads else wall - sum(mapping)
+    track_wall = wall
     t0 = time.perf_counter()
     slam.flush()  # a mapping thread finishes its queue
     wall += time.perf_counter() - t0
     mapping = [s["seconds"] for s in slam.mapper.stats]
+    # synchronous mapping: tracking's own time is the rest; threaded: the tracking thread's,
+    # without the final drain (the worker's seconds per keyframe include its lock waits)
+    track_s = track_wall if cfg.threads else track_wall - sum(mapping)
     t, T, st = slam.trajectory()
     return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=track_s,
                 system_s=wall,

@@ -24,7 +24,7 @@ from gr_jax.config import Config
 from gr_jax.config_tree import override
 from gr_jax.data.sequence import cache_dir
 from gr_jax.data.synthetic import load_sequence
-from gr_jax.data.synthetic.dataset import _read, _write, plan_sequence, render_frames
+from gr_jax.data.synthetic.dataset import load_spec
 from gr_jax.data.synthetic.splits import get_spec
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
@@ -58,15 +58,10 @@ def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
 
 def blurred_train(seq_name: str, frames: int | None, exposure: float):
     """A train room re-rendered with `exposure` s of motion blur (5 samples), cached."""
-    spec = get_spec("train", seq_name)
-    spec = dataclasses.replace(spec, exposure=exposure, blur_samples=5)
+    spec = dataclasses.replace(get_spec("train", seq_name), exposure=exposure, blur_samples=5)
     n = spec.num_frames if frames is None else frames
     folder = cache_dir() / "synthetic" / "diagnose" / f"{seq_name}_320x240_{n}_exp{exposure:g}"
-    if (seq := _read(folder, spec)) is not None:
-        return seq
-    plan = plan_sequence(spec, 320, 240, n)
-    _write(folder, plan, *render_frames(plan, False))
-    return _read(folder, spec)
+    return load_spec(spec, folder, num_frames=n, progress=False)
 
 
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0) -> dict:

@@ -215,12 +215,13 @@ class Initializer:
             self.reset(detected, index, timestamp)
             return None
         m = self.follow(cur, flow)
-        self.frames += 1
         static = self.moved_px() <= self.cfg.init_static_px
         if static:
             # the camera has not moved: the frame does not count towards init_max_frames or
             # init_relax_frames, and the reference is kept so the frames are posed later
-            self.frames, self.tried = self.frames - 1, self.tried - 1
+            self.tried -= 1
+        else:
+            self.frames += 1
         n = int((m >= 0).sum())
         if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
             self.reset(detected, index, timestamp)

@@ -201,7 +201,6 @@ class LocalMapper:
         before = mp.size
         from_tracks, keep = (0, np.zeros(len(kf.features), bool)) if origin is None else \
             self.triangulate_tracks(mp, kf, origin)
-        mp.recent.extend(range(before, mp.size))
         created = from_tracks
         for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
             other = mp.keyframes[nb]
@@ -209,9 +208,8 @@ class LocalMapper:
             baseline = np.linalg.norm(kf.T_wc[:3, 3] - other.T_wc[:3, 3])
             if depth > 0 and baseline / depth < 0.01:
                 continue  # too little baseline for depth (ORB-SLAM's ratio test)
-            before = mp.size
             created += triangulate_pair(mp, kf, other, self.K, cfg)
-            mp.recent.extend(range(before, mp.size))
+        mp.recent.extend(range(before, mp.size))  # every new point starts on probation
         free = [kf.id] + mp.covisible(kf.id, cfg.local_keyframes)
         # the first keyframe is the gauge of the whole map; other keyframes that see the
         # window's points are held too

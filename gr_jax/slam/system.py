@@ -376,19 +376,16 @@ class Slam:
             frame.sync()
         kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
                                    frame.point_ids)
+        kept = None
         if self._worker is not None:  # its new points reach tracking through the local map
             self._worker.submit(self.map, kf, origin)
-            self._start_tracks(frame, kf)
-            self._ref_kf = kf
-            self._last_kf_index = frame.index
-            return
-        out = self.mapper.process(self.map, kf, origin)
-        frame.T_wc = kf.T_wc.copy()
-        frame.point_ids = kf.point_ids.copy()
-        kept = None
-        if origin is not None:  # tracks short of parallax go on from their old keyframe
-            keep = out["track_keep"][tracks.snapped] & (kf.point_ids[tracks.snapped] < 0)
-            kept = tracks.subset(keep)
+        else:
+            out = self.mapper.process(self.map, kf, origin)
+            frame.T_wc = kf.T_wc.copy()
+            frame.point_ids = kf.point_ids.copy()
+            if origin is not None:  # tracks short of parallax go on from their old keyframe
+                keep = out["track_keep"][tracks.snapped] & (kf.point_ids[tracks.snapped] < 0)
+                kept = tracks.subset(keep)
         self._start_tracks(frame, kf, kept)
         self._ref_kf = kf
         self._last_kf_index = frame.index

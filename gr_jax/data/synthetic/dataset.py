@@ -235,10 +235,19 @@ def load_sequence(split: str, name: str, *, width: int = 320, height: int = 240,
     """
     spec = get_spec(split, name)
     n = spec.num_frames if num_frames is None else int(num_frames)
+    return load_spec(spec, sequence_folder(split, name, width, height, n), width=width,
+                     height=height, num_frames=n, cache=cache, progress=progress)
+
+
+def load_spec(spec: SequenceSpec, folder: Path, *, width: int = 320, height: int = 240,
+              num_frames: int | None = None, cache: bool = True,
+              progress: bool = True) -> SyntheticSequence:
+    """The sequence of any spec (a variant of a named one, say), rendered on first use and
+    cached in `folder` (its meta names the spec: a different spec renders again)."""
+    n = spec.num_frames if num_frames is None else int(num_frames)
     if n < 1 or width < 8 or height < 8:
         raise ValueError(f"num_frames/width/height: need >= 1 / >= 8 / >= 8, got "
                          f"{n}/{width}/{height}")
-    folder = sequence_folder(split, name, width, height, n)
     if cache and (seq := _read(folder, spec)) is not None:
         return seq
     plan = plan_sequence(spec, width, height, n)
