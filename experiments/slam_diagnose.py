@@ -7,8 +7,10 @@ a drift-free run keeps the three equal), keyframes, map points and observations 
 
 A sequence is `split/name[:frames]`; train rooms are 80 frames by spec, and a longer prefix
 follows the same trajectory generator (`load_sequence(num_frames=...)`). `--exposure S`
-re-renders train rooms with S seconds of motion blur (5 samples, as test/fast; cached under
-the gr_jax cache's `synthetic/diagnose/`). Prints one JSON object per sequence.
+re-renders train rooms with S seconds of motion blur (5 samples, as test/fast) and
+`--style NAME` in another scene style (every train static room is `open`: `--style furnished`
+gives a furnished static stand-in); both are cached under the gr_jax cache's
+`synthetic/diagnose/`. Prints one JSON object per sequence.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from gr_jax.config_tree import override
 from gr_jax.data.sequence import cache_dir
 from gr_jax.data.synthetic import load_sequence
 from gr_jax.data.synthetic.dataset import load_spec
+from gr_jax.data.synthetic.scenes import STYLES
 from gr_jax.data.synthetic.splits import get_spec
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
@@ -56,21 +59,30 @@ def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
     return out
 
 
-def blurred_train(seq_name: str, frames: int | None, exposure: float):
-    """A train room re-rendered with `exposure` s of motion blur (5 samples), cached."""
-    spec = dataclasses.replace(get_spec("train", seq_name), exposure=exposure, blur_samples=5)
+def train_variant(seq_name: str, frames: int | None, exposure: float, style: str | None):
+    """A train room re-rendered with `exposure` s of motion blur (5 samples) and/or in another
+    scene style (same room seed, textures and trajectory), cached."""
+    spec = get_spec("train", seq_name)
+    tag = ""
+    if exposure > 0:
+        spec = dataclasses.replace(spec, exposure=exposure, blur_samples=5)
+        tag += f"_exp{exposure:g}"
+    if style:
+        spec = dataclasses.replace(spec, style=style)
+        tag += f"_{style}"
     n = spec.num_frames if frames is None else frames
-    folder = cache_dir() / "synthetic" / "diagnose" / f"{seq_name}_320x240_{n}_exp{exposure:g}"
+    folder = cache_dir() / "synthetic" / "diagnose" / f"{seq_name}_320x240_{n}{tag}"
     return load_spec(spec, folder, num_frames=n, progress=False)
 
 
-def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0) -> dict:
+def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None
+             ) -> dict:
     spec, _, frames = name.partition(":")
     split, seq_name = spec.split("/")
     n = int(frames) if frames else None
-    if exposure > 0 and split == "train":
-        seq = blurred_train(seq_name, n, exposure)
-        name += f"@exp{exposure:g}"
+    if (exposure > 0 or style) and split == "train":
+        seq = train_variant(seq_name, n, exposure, style)
+        name += (f"@exp{exposure:g}" if exposure > 0 else "") + (f"@{style}" if style else "")
     else:
         seq = load_sequence(split, seq_name, num_frames=n, progress=False)
     slam = Slam(seq.intrinsics, cfg)
@@ -105,13 +117,15 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
     p.add_argument("--exposure", type=float, default=0.0,
                    help="re-render train rooms with this motion blur (s; test/fast: 0.012)")
+    p.add_argument("--style", choices=STYLES,
+                   help="re-render train rooms in this scene style (e.g. furnished)")
     a = p.parse_args()
     root = Config()
     for item in a.set:
         root = override(root, item)
     cfg: SlamConfig = root.slam
     for name in a.sequences:
-        print(json.dumps(diagnose(name, cfg, a.exposure)), flush=True)
+        print(json.dumps(diagnose(name, cfg, a.exposure, a.style)), flush=True)
 
 
 if __name__ == "__main__":

@@ -62,6 +62,13 @@ class SlamConfig:
     min_parallax_deg: float = 1.0
     triangulation_threshold: int = 50  # Hamming distance of a new match (ORB-SLAM's TH_LOW)
     triangulation_ratio: float = 0.6  # best / second best along the epipolar line
+    # duplicate points fused across covisible keyframes after triangulation (ORB-SLAM's
+    # SearchInNeighbors: first-order neighbours, and each one's best second-order ones); 0: off.
+    # Off by default: with 10 (+5 second order) val/mav's ATE rose 0.047 -> 0.072 m, train
+    # room_004 0.059 -> 0.278 m (experiments/slam_diagnose.py); static furnished stand-ins
+    # gained a little (room_017 0.293 -> 0.233 m)
+    fuse_keyframes: int = 0
+    fuse_second_order: int = 5
     cull_min_found_ratio: float = 0.25
     cull_min_keyframes: int = 3  # a point seen by fewer, 2 keyframes after creation, goes
     local_ba_iterations: int = 10

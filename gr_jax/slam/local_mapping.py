@@ -16,7 +16,8 @@ import numpy as np
 from gr_jax.ba import BAConfig, make_problem, observation_chi2, problem_sizes, solve
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.map import KeyFrame, Map
-from gr_jax.slam.matching import best_per_row, hamming_pairs
+from gr_jax.slam.matching import best_per_row, candidate_pairs, hamming_pairs
+from gr_jax.slam.tracking import in_image, project
 from gr_jax.slam.triangulation import checked_points
 
 CHI2_1DOF, CHI2_2DOF = 3.841, 5.991
@@ -180,12 +181,81 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
     return int(good.sum()), low
 
 
+def predicted_octave(mp: Map, pids: np.ndarray, dist: np.ndarray, cfg: SlamConfig
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """ORB-SLAM's scale prediction for points pids [P] seen from distance dist [P]: the level
+    a detection at this distance is expected at (from the reference observation's level and
+    distance), and whether dist lies in the point's scale-invariance range."""
+    ref = np.stack([mp.keyframes[k].T_wc[:3, 3] if k in mp.keyframes else mp.xyz[p]
+                    for p, k in zip(pids.tolist(), mp.first_kf[pids].tolist(), strict=True)])
+    d_ref = np.linalg.norm(mp.xyz[pids] - ref, axis=1)
+    s = cfg.scale_factor
+    d_max = d_ref * s ** mp.octave[pids]
+    d_min = d_max / s ** (cfg.n_levels - 1)
+    ok = (d_ref > 0) & (dist >= 0.8 * d_min) & (dist <= 1.2 * d_max)
+    pred = np.ceil(np.log(np.maximum(d_max, 1e-12) / np.maximum(dist, 1e-12)) / np.log(s))
+    return np.clip(pred, 0, cfg.n_levels - 1).astype(np.int32), ok
+
+
+def fuse_points(mp: Map, kf: KeyFrame, pids: np.ndarray, K: np.ndarray, cfg: SlamConfig,
+                size: tuple[int, int]) -> int:
+    """ORB-SLAM's Fuse: points pids not yet in kf are projected into it and matched to a
+    detection within 3 px x scale at the predicted level (reprojection chi2 at the feature's
+    level, Hamming distance <= triangulation_threshold). A match to a free feature adds the
+    observation; a match to a feature that already has a point merges the two duplicates into
+    the one observed more. Returns the matches applied."""
+    pids = np.unique(pids[mp.valid[pids]])
+    if pids.size:
+        pids = pids[np.fromiter((kf.id not in mp.obs[p] for p in pids.tolist()), bool,
+                                pids.size)]
+    if pids.size == 0:
+        return 0
+    uv, z = project(kf.T_wc, mp.xyz[pids], K)
+    vis = in_image(uv, z, *size)
+    pids, uv = pids[vis], uv[vis]
+    if pids.size == 0:
+        return 0
+    pred, ok = predicted_octave(mp, pids, np.linalg.norm(mp.xyz[pids] - kf.T_wc[:3, 3], axis=1),
+                                cfg)
+    pids, uv, pred = pids[ok], uv[ok], pred[ok]
+    F = kf.features
+    s = cfg.scale_factor
+    rows, cols = candidate_pairs(uv, 3.0 * s ** pred, F.uv)
+    lev = F.octave[cols]
+    e2 = ((F.uv[cols] - uv[rows]) ** 2).sum(1) / s ** (2.0 * lev)
+    keep = (lev >= pred[rows] - 1) & (lev <= pred[rows]) & (e2 < CHI2_2DOF)
+    rows, cols = rows[keep], cols[keep]
+    cost = hamming_pairs(mp.desc[pids[rows]], F.desc[cols])
+    th = cfg.triangulation_threshold
+    good = cost <= th
+    m = best_per_row(rows[good], cols[good], cost[good], pids.size, th, 1.0 + 1e-6)
+    n = 0
+    for r in np.flatnonzero(m >= 0).tolist():
+        pid, f = int(pids[r]), int(m[r])
+        if not mp.valid[pid]:
+            continue
+        q = int(kf.point_ids[f])
+        if q >= 0 and mp.valid[q]:
+            if len(mp.obs[q]) > len(mp.obs[pid]):
+                mp.replace_point(pid, q)
+            else:
+                mp.replace_point(q, pid)
+        else:
+            kf.point_ids[f] = -1
+            mp.add_observation(pid, kf, f)
+        n += 1
+    return n
+
+
 class LocalMapper:
     """Keyframe insertion, point culling, triangulation and local BA (ORB-SLAM's LocalMapping,
     run synchronously after the tracking of a keyframe: deterministic for a given input)."""
 
-    def __init__(self, K: np.ndarray, cfg: SlamConfig, ba: BundleAdjuster):
+    def __init__(self, K: np.ndarray, cfg: SlamConfig, ba: BundleAdjuster,
+                 size: tuple[int, int] | None = None):
         self.K, self.cfg, self.ba = K, cfg, ba
+        # image (width, height); without it, twice the principal point
+        self.size = size or (int(round(2 * K[0, 2])), int(round(2 * K[1, 2])))
         self.stats: list[dict] = []
 
     def process(self, mp: Map, kf: KeyFrame, origin: np.ndarray | None = None) -> dict:
@@ -210,16 +280,38 @@ class LocalMapper:
                 continue  # too little baseline for depth (ORB-SLAM's ratio test)
             created += triangulate_pair(mp, kf, other, self.K, cfg)
         mp.recent.extend(range(before, mp.size))  # every new point starts on probation
+        fused = self.fuse_neighbors(mp, kf) if cfg.fuse_keyframes > 0 else 0
         free = [kf.id] + mp.covisible(kf.id, cfg.local_keyframes)
         # the first keyframe is the gauge of the whole map; other keyframes that see the
         # window's points are held too
         free = [k for k in free if k != min(mp.keyframes)]
         summary = self.ba(mp, free) if free else {}
         out = dict(keyframe=kf.id, culled=culled, created=created, from_tracks=from_tracks,
+                   fused=fused,
                    ba_rmse_px=summary.get("final_rmse_px"), ba_outliers=summary.get("outliers"),
                    seconds=time.perf_counter() - t0)
         self.stats.append(out)
         return dict(out, track_keep=keep)
+
+    def fuse_neighbors(self, mp: Map, kf: KeyFrame) -> int:
+        """ORB-SLAM's SearchInNeighbors: kf's points are fused into its covisible keyframes
+        (and theirs, second order), then those keyframes' points into kf; duplicates made by
+        separate triangulations become one point seen by more keyframes."""
+        cfg = self.cfg
+        targets = mp.covisible(kf.id, cfg.fuse_keyframes)
+        for nb in list(targets):
+            targets += [c for c in mp.covisible(nb, cfg.fuse_second_order)
+                        if c != kf.id and c not in targets]
+        if not targets:
+            return 0
+        n = 0
+        for t in targets:
+            n += fuse_points(mp, mp.keyframes[t], mp.keyframe_points(kf)[1], self.K, cfg,
+                             self.size)
+        cand = np.concatenate([mp.keyframe_points(mp.keyframes[t])[1] for t in targets])
+        n += fuse_points(mp, kf, cand, self.K, cfg, self.size)
+        mp.update_descriptors(mp.keyframe_points(kf)[1])
+        return n
 
     def triangulate_tracks(self, mp: Map, kf: KeyFrame, origin: np.ndarray
                            ) -> tuple[int, np.ndarray]:

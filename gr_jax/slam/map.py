@@ -114,6 +114,24 @@ class Map:
         self.obs[pid] = {}
         self.valid[pid] = False
 
+    def replace_point(self, old: int, new: int) -> None:
+        """Merge point `old` into `new` (a duplicate found by fusion): old's observations move
+        to new where new has none in that keyframe, old's counters add to new's, old is gone."""
+        if old == new or not (self.valid[old] and self.valid[new]):
+            return
+        into = self.obs[new]
+        for kf_id, feat in self.obs[old].items():
+            kf = self.keyframes[kf_id]
+            if kf_id in into:
+                kf.point_ids[feat] = -1
+            else:
+                into[kf_id] = feat
+                kf.point_ids[feat] = new
+        self.n_visible[new] += self.n_visible[old]
+        self.n_found[new] += self.n_found[old]
+        self.obs[old] = {}
+        self.valid[old] = False
+
     def update_descriptor(self, pid: int) -> None:
         """The observation descriptor with the least median distance to the others (ORB-SLAM)."""
         self.update_descriptors([pid])

@@ -72,7 +72,7 @@ class Slam:
         self.orb = OrbExtractor(self.cfg)
         self.opt = PoseOptimizer(self.K, self.cfg, 2 * self.cfg.n_features)
         self.ba = BundleAdjuster(self.K, self.cfg)
-        self.mapper = LocalMapper(self.K, self.cfg, self.ba)
+        self.mapper = LocalMapper(self.K, self.cfg, self.ba, (self.width, self.height))
         self.initializer = Initializer(self.K, self.cfg)
         self.map = Map()
         self.state = TrackingState.NOT_INITIALIZED

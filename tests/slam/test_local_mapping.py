@@ -9,6 +9,7 @@ from gr_jax.slam.local_mapping import (
     LocalMapper,
     epipolar_sq,
     fundamental,
+    fuse_points,
     triangulate_pair,
 )
 from gr_jax.slam.map import Map
@@ -153,3 +154,45 @@ def test_flow_tracks_triangulate_without_descriptor_matches_and_keep_low_paralla
     np.testing.assert_allclose(P[np.isin(ids, new)], X[f], atol=1e-4)
     assert np.array_equal(order[np.array([mp.obs[i][kf2.id] for i in new])], f)
     assert set(order[keep]) == set(range(50))
+
+
+def test_fusion_merges_duplicates_and_adds_missing_observations():
+    """Three keyframes see one scene; points 0-99 exist twice (made from keyframes 0 and 2
+    separately), points 100-199 once and not yet observed by keyframe 2. Fusing keyframe 0's
+    points into keyframe 2 leaves one point per scene point, seen by all three keyframes."""
+    X = _scene(200) * [0.5, 0.5, 1.0]  # inside every view
+    rng = np.random.default_rng(6)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    mp = Map()
+    poses = [_pose(0.0), _pose(0.2, 0.02), _pose(0.4, 0.04)]
+    kfs = [mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc), np.full(len(X), -1))
+           for i, T in enumerate(poses)]
+    a = mp.add_points(X, kfs[0], np.arange(200))
+    for pid, f in zip(a, range(200), strict=True):
+        mp.add_observation(int(pid), kfs[1], f)
+    b = mp.add_points(X[:100], kfs[2], np.arange(100))  # duplicates of a[:100]
+    n = fuse_points(mp, kfs[2], a, K, SlamConfig(), (320, 240))
+    assert n == 200
+    ids, P = mp.all_points()
+    assert len(ids) == 200
+    for pid in ids:
+        assert set(mp.obs[pid]) == {0, 1, 2}
+        f = mp.obs[pid][0]
+        assert mp.obs[pid][1] == f and mp.obs[pid][2] == f
+        assert all(mp.keyframes[k].point_ids[f] == pid for k in range(3))
+    np.testing.assert_allclose(P, X[[mp.obs[i][0] for i in ids]], atol=1e-9)
+
+
+def test_fusion_leaves_a_point_whose_descriptor_differs():
+    """A projected point lands on a feature with an unrelated descriptor: nothing is fused."""
+    X = _scene(100)
+    rng = np.random.default_rng(7)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    other = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    mp = Map()
+    T1, T2 = _pose(0.0), _pose(0.3, 0.03)
+    kf1 = mp.add_keyframe(0, 0.0, T1, _observe(T1, X, desc), np.full(len(X), -1))
+    kf2 = mp.add_keyframe(1, 0.1, T2, _observe(T2, X, other), np.full(len(X), -1))
+    a = mp.add_points(X, kf1, np.arange(100))
+    assert fuse_points(mp, kf2, a, K, SlamConfig(), (320, 240)) == 0
+    assert (kf2.point_ids < 0).all()
