@@ -80,7 +80,11 @@ class SlamConfig:
     # failure handling
     relocalize_keyframes: int = 10  # recent keyframes searched for relocalisation
     relocalize_min_inliers: int = 50
-    reinit_after_lost: int = 30  # frames lost before a new map is started (0: never)
+    # frames lost before a new map is started (0: never). 10, not 30: on the train rotation
+    # and blurred rooms a new map sooner tracked 0.775-0.925 -> 0.923-0.975 of the frames, at
+    # ATE -4 % to +28 % (more maps, each with its own scale); relocalisation that has not
+    # succeeded in 10 frames rarely did later (experiments/slam_diagnose.py)
+    reinit_after_lost: int = 10
     reinit_max_keyframes: int = 5  # a map this small is dropped at once on loss (ORB-SLAM)
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
