@@ -1,6 +1,8 @@
 # Stage 4 of gr_jax_base: the shipped stage-3 network fine-tuned on 800 randomised rooms
 # (0-639 as stage 3, 160 new) plus the 48 train-split rooms x 80 frames, at a lower peak
 # learning rate again. Stage 3's val curve was still falling at 2600 steps.
+# Not shipped: val raw / median-scaled AbsRel 0.226 / 0.133 at step 2080 and 0.251 / 0.139 at
+# 3000, against stage 3's 0.228 / 0.134 (one val sequence; the recipe has plateaued).
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s4 \
 #       --config experiments/pretrain/gr_jax_base_stage4.yaml --init-from gr_jax_base
 net:
