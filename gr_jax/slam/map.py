@@ -137,23 +137,32 @@ class Map:
         self.update_descriptors([pid])
 
     def update_descriptors(self, pids) -> None:
-        """update_descriptor for many points at once: points with the same number of
-        observations share one batched distance computation (the first minimum on ties)."""
-        groups: dict[int, tuple[list[int], list[np.ndarray]]] = {}
-        for pid in np.asarray(pids, np.int64).tolist():
-            obs = self.obs[pid]
-            if len(obs) < 2:
-                continue
-            ids, rows = groups.setdefault(len(obs), ([], []))
-            ids.append(pid)
-            rows.append(np.stack([self.keyframes[k].features.desc[f] for k, f in obs.items()]))
-        for ids, rows in groups.values():
-            d = np.stack(rows)  # [P, n, 32]
+        """update_descriptor for many points at once: the observations' descriptors are
+        gathered per keyframe, and points with the same number of observations share one
+        batched distance computation (the first minimum on ties)."""
+        obs = self.obs
+        pids = [p for p in np.asarray(pids, np.int64).tolist() if len(obs[p]) >= 2]
+        if not pids:
+            return
+        counts = np.fromiter((len(obs[p]) for p in pids), np.int64, len(pids))
+        total = int(counts.sum())
+        kf_ids = np.fromiter((k for p in pids for k in obs[p]), np.int64, total)
+        feats = np.fromiter((f for p in pids for f in obs[p].values()), np.int64, total)
+        desc = np.empty((total, 32), np.uint8)
+        order = np.argsort(kf_ids, kind="stable")
+        cut = np.flatnonzero(np.diff(kf_ids[order])) + 1
+        for sel in np.split(order, cut):  # one gather per keyframe
+            desc[sel] = self.keyframes[int(kf_ids[sel[0]])].features.desc[feats[sel]]
+        start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        ids = np.asarray(pids)
+        for n in np.unique(counts).tolist():
+            rows = np.flatnonzero(counts == n)
+            d = desc[start[rows, None] + np.arange(n)]  # [P, n, 32]
             bits = np.unpackbits(d, axis=2).astype(np.float32)  # [P, n, 256]
             ones = bits.sum(2)
             D = ones[:, :, None] + ones[:, None, :] - 2.0 * np.einsum("pik,pjk->pij", bits, bits)
             best = np.argmin(np.median(np.rint(D), axis=2), axis=1)
-            self.desc[np.asarray(ids)] = d[np.arange(len(ids)), best]
+            self.desc[ids[rows]] = d[np.arange(len(rows)), best]
 
     def covisible(self, kf_id: int, n: int | None = None, min_shared: int = 1) -> list[int]:
         """Keyframes sharing >= min_shared points with kf_id, most shared first (at most n)."""
