@@ -70,3 +70,24 @@ def test_map_ids_mark_posed_frames(lost_run):
     assert ids.shape == st.shape
     assert np.all((ids >= 0) == (st == TrackingState.OK))
     assert set(ids[ids >= 0]) == {0}  # relocalised into the same map
+
+
+def test_a_new_map_starts_after_reinit_after_lost_frames(handheld_clip, handheld_gray):
+    """Eight black frames with reinit_after_lost = 5: LOST for four frames, the fifth starts
+    a new map (NOT_INITIALIZED); the frames after the dark spell initialise it as map 1, and
+    the first map's frames keep their poses and map id 0 (reinit_max_keyframes = 0: the
+    30-frame map is not dropped as too small)."""
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0)
+    slam = Slam(handheld_clip.intrinsics, cfg)
+    states = []
+    for i in range(60):
+        img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
+        states.append(slam.track(img, handheld_clip.timestamps[i]).state)
+    assert states[29] == TrackingState.OK
+    assert states[30:34] == [TrackingState.LOST] * 4
+    assert states[34:38] == [TrackingState.NOT_INITIALIZED] * 4
+    ids = slam.map_ids()
+    assert set(ids[:30]) == {0}
+    assert TrackingState.OK in states[38:] and set(ids[38:][ids[38:] >= 0]) == {1}
+    _, T, _ = slam.trajectory()
+    assert np.all(np.isfinite(T))
