@@ -54,9 +54,9 @@ def _project(g, origin, voxel_size: float, T_wc, K, shape):
     H, W = shape
     x, y, z = _camera_xyz(g, origin, voxel_size, T_wc)
     in_front = z > EPS_Z
-    z_safe = jnp.where(in_front, z, 1.0)
-    u = jnp.floor(K[0, 0] * x / z_safe + K[0, 2] + 0.5)
-    v = jnp.floor(K[1, 1] * y / z_safe + K[1, 2] + 0.5)
+    inv_z = 1.0 / jnp.where(in_front, z, 1.0)  # one division per voxel, not two
+    u = jnp.floor(K[0, 0] * x * inv_z + K[0, 2] + 0.5)
+    v = jnp.floor(K[1, 1] * y * inv_z + K[1, 2] + 0.5)
     inside = in_front & (u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1)
     pix = jnp.where(inside, v.astype(jnp.int32) * W + u.astype(jnp.int32), H * W)
     return pix, z
