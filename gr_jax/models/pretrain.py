@@ -66,8 +66,14 @@ class PretrainConfig:
     train_sequences: int = 0  # 0: every sequence of list_sequences("train")
     train_frames: int = 80  # frames rendered per train sequence
     mixed_split_frames: int = 80
-    # a model (name or path, same network) whose weights start the run instead of cfg.seed's
+    # a model (name or path) whose weights start the run instead of cfg.seed's: the same
+    # network, or a base network grown deeper (more blocks per stage, nothing else changed;
+    # the new blocks start as identities, so step 0 computes the start model's function)
     init_from: str = ""
+    # validate every val_every steps (0: once per epoch); select_best: export the parameters
+    # with the lowest val raw + median-scaled AbsRel instead of the last step's
+    val_every: int = 0
+    select_best: bool = False
     val_stride: int = 5
     test_stride: int = 5
     seed: int = 0
@@ -211,12 +217,20 @@ def _default_source(cfg: PretrainConfig):
 
 
 def _init_params(cfg: PretrainConfig, params):
-    """cfg.init_from's weights, checked against the run's network (shapes and config)."""
+    """cfg.init_from's weights, checked against the run's network (shapes and config).
+
+    A base network with more blocks per stage (same widths and everything else) is a grown
+    start: the start model's parameters are copied by name and every new block's last
+    GroupNorm scale is zeroed, so the block returns its (ReLU-ed, hence unchanged) input and
+    the grown network computes the start model's function."""
     from gr_jax.models.depth_model import DepthModel
     start = DepthModel.load(cfg.init_from)
-    if start.network.config != cfg.net:
-        raise ValueError(f"init_from {cfg.init_from}: its network config differs from the "
-                         "run's net section")
+    have = start.network.config
+    if have != cfg.net:
+        if not _grown(have, cfg.net):
+            raise ValueError(f"init_from {cfg.init_from}: its network config differs from "
+                             "the run's net section (other than more blocks per stage)")
+        return _grow_params(start.params, params, cfg.init_from)
     want = jax.tree_util.tree_structure(params)
     if jax.tree_util.tree_structure(start.params) != want or any(
             np.shape(a) != np.shape(b) for a, b in zip(jax.tree.leaves(params),
@@ -224,6 +238,41 @@ def _init_params(cfg: PretrainConfig, params):
                                                       strict=True)):
         raise ValueError(f"init_from {cfg.init_from}: its weights do not fit the network")
     return jax.tree.map(jnp.asarray, start.params)
+
+
+def _grown(have, want) -> bool:
+    """want is have with more blocks in some stages (base networks only)."""
+    if not (isinstance(have, BaseNetConfig) and isinstance(want, BaseNetConfig)):
+        return False
+    if dataclasses.replace(want, stage_blocks=have.stage_blocks) != have:
+        return False
+    return all(b >= a for a, b in zip(have.stage_blocks, want.stage_blocks, strict=True))
+
+
+def _grow_params(start, fresh, where: str):
+    """fresh's tree with start's leaves copied by path; new blocks' GroupNorm_1 scale = 0."""
+    start_flat = {jax.tree_util.keystr(k): v
+                  for k, v in jax.tree_util.tree_leaves_with_path(start)}
+    used = set()
+
+    def pick(path, leaf):
+        key = jax.tree_util.keystr(path)
+        if key in start_flat:
+            if np.shape(start_flat[key]) != np.shape(leaf):
+                raise ValueError(f"init_from {where}: {key} has shape "
+                                 f"{np.shape(start_flat[key])}, the run needs {np.shape(leaf)}")
+            used.add(key)
+            return jnp.asarray(start_flat[key])
+        names = [getattr(p, "key", str(p)) for p in path]
+        if names[-2:] == ["GroupNorm_1", "scale"]:
+            return jnp.zeros_like(leaf)
+        return leaf
+
+    out = jax.tree_util.tree_map_with_path(pick, fresh)
+    if used != set(start_flat):
+        raise ValueError(f"init_from {where}: parameters {sorted(set(start_flat) - used)[:3]} "
+                         "have no place in the run's network")
+    return out
 
 
 def train_sequence_names(cfg: PretrainConfig, source) -> list[str]:
@@ -277,8 +326,12 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
+        best_step = (saved.get("best") or {}).get("step") if cfg.select_best else None
+        if best_step is not None:
+            state = state.replace(params=checkpoint.load(out / "best_params.msgpack",
+                                                         state.params))
         return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
-                            wall_before, evaluate_test)
+                            wall_before, evaluate_test, best_step=best_step)
     h, w = cfg.net.height, cfg.net.width
     rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
     val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
@@ -299,7 +352,12 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     def save_progress(state: TrainState, wall: float) -> None:
         checkpoint.save(state_path, state)
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
-                                    "config": cfg.to_dict(), "train_frames": len(rgb)})
+                                    "config": cfg.to_dict(), "train_frames": len(rgb),
+                                    "best": best})
+
+    best_path = out / "best_params.msgpack"
+    best = (saved.get("best") if resume else None) or {"step": None, "score": float("inf")}
+    val_every = cfg.val_every or per_epoch
 
     t0 = time.perf_counter()
     start = int(state.step)
@@ -317,12 +375,16 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         bar.update(1)
         bar.set_postfix(loss=f"{ema:.4f}", refresh=False)
         done = s + 1
-        if done % per_epoch == 0 or done == cfg.steps:
+        if done % val_every == 0 or done == cfg.steps:
             m = validate(apply, state.params, val_rgb, val_depth, cfg.net)
             row = {"step": done, "epoch": done / per_epoch, "loss_ema": ema,
                    "val_abs_rel": m["raw"]["abs_rel"],
                    "val_abs_rel_median": m["median_scaled"]["abs_rel"],
                    "wall_s": wall_before + time.perf_counter() - t0}
+            score = row["val_abs_rel"] + row["val_abs_rel_median"]
+            if cfg.select_best and score < best["score"]:
+                checkpoint.save(best_path, state.params)
+                best = {"step": done, "score": score}
             history.write(json.dumps(row) + "\n")
             history.flush()
             bar.write(f"step {done} epoch {row['epoch']:.1f} loss {ema:.4f} val AbsRel "
@@ -334,14 +396,15 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     wall = wall_before + time.perf_counter() - t0 if start < end else wall_before
     if end < cfg.steps:
         return None
-
+    if cfg.select_best and best["step"] is not None:
+        state = state.replace(params=checkpoint.load(best_path, state.params))
     return export_model(out, name, cfg, source, state, train_names, len(rgb), wall,
-                        evaluate_test)
+                        evaluate_test, best_step=best["step"] if cfg.select_best else None)
 
 
 def export_model(out: Path, name: str, cfg: PretrainConfig, source, state: TrainState,
                  train_names: list[str], train_frames: int, wall_s: float,
-                 evaluate_test: bool) -> DepthModel:
+                 evaluate_test: bool, best_step: int | None = None) -> DepthModel:
     """Evaluate state.params on val (and test); write OUT/<name>.msgpack + manifest."""
     model = DepthModel(FlaxDepthNetwork(cfg.net), state.params)
     metrics = final_metrics(model, source, cfg, evaluate_test)
@@ -350,5 +413,6 @@ def export_model(out: Path, name: str, cfg: PretrainConfig, source, state: Train
                  "frames": train_frames,
                  "frames_per_sequence": cfg.train_frames, "seed": cfg.seed},
         "pretrain_config": cfg.to_dict(), "steps": int(state.step),
+        **({"selected_step": best_step} if best_step is not None else {}),
         "wall_s": round(wall_s, 1), "git_commit": _git_commit()}, metrics=metrics)
     return model

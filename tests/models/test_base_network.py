@@ -10,6 +10,7 @@ import numpy as np
 import optax
 import pytest
 
+from gr_jax.models import checkpoint
 from gr_jax.models.base_network import (
     BaseNetConfig,
     convex_upsample,
@@ -147,3 +148,49 @@ def test_tiny_training_run_lowers_loss(tmp_path, fake_source):
     assert rows[-1]["loss_ema"] < 0.8 * rows[0]["loss_ema"]
     assert model.manifest["training"]["steps"] == 40
     assert isinstance(DepthModel.load(tmp_path / "tiny_base").network.config, BaseNetConfig)
+
+
+def test_grown_start_computes_the_start_model(tmp_path, fake_source, params):
+    """init_from a base network with fewer blocks per stage: the shared weights are copied, the
+    new blocks start as identities (so the grown network predicts what the start model does),
+    and any other architecture change is refused."""
+    DepthModel(NET, params).save(tmp_path / "start", name="start")
+    grown = dataclasses.replace(TINY_BASE, stage_blocks=(1, 2, 1, 3))
+    cfg = PretrainConfig(net=grown, init_from=str(tmp_path / "start"), steps=1, lr=0.0,
+                         warmup_steps=0, batch_size=4, train_frames=6, val_stride=2)
+    model = pretrain(tmp_path / "run", cfg, source=fake_source, name="grown",
+                     evaluate_test=False, progress=False)
+    assert model.network.config == grown
+    np.testing.assert_array_equal(model.params["encoder"]["stage3_0"]["Conv_0"]["kernel"],
+                                  params["encoder"]["stage3_0"]["Conv_0"]["kernel"])
+    assert not np.any(model.params["encoder"]["stage3_2"]["GroupNorm_1"]["scale"])
+    x = jnp.asarray(_images(2, 5))
+    # separately compiled programs: equal up to float32 rounding, not bit for bit
+    np.testing.assert_allclose(model.network.apply(model.params, x), NET.apply(params, x),
+                               rtol=1e-5)
+    wider = dataclasses.replace(grown, stage_widths=(8, 8, 16, 24))
+    with pytest.raises(ValueError, match="init_from"):
+        pretrain(tmp_path / "bad", dataclasses.replace(cfg, net=wider), source=fake_source,
+                 progress=False)
+    fewer = dataclasses.replace(TINY_BASE, stage_blocks=(1, 1, 1, 1), stem_width=8)
+    DepthModel(FlaxDepthNetwork(grown), model.params).save(tmp_path / "big", name="big")
+    with pytest.raises(ValueError, match="init_from"):
+        pretrain(tmp_path / "bad2", dataclasses.replace(cfg, net=fewer,
+                                                        init_from=str(tmp_path / "big")),
+                 source=fake_source, progress=False)
+
+
+def test_select_best_exports_the_best_val_step(tmp_path, fake_source):
+    cfg = PretrainConfig(net=TINY_BASE, steps=12, batch_size=4, warmup_steps=2,
+                         train_frames=6, val_stride=2, checkpoint_every=4, lr=3e-3,
+                         val_every=3, select_best=True)
+    model = pretrain(tmp_path, cfg, source=fake_source, name="best", evaluate_test=False,
+                     progress=False)
+    rows = [json.loads(r) for r in (tmp_path / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [3, 6, 9, 12]
+    scores = [r["val_abs_rel"] + r["val_abs_rel_median"] for r in rows]
+    picked = rows[int(np.argmin(scores))]["step"]
+    assert model.manifest["training"]["selected_step"] == picked
+    best = checkpoint.load(tmp_path / "best_params.msgpack", model.params)
+    for a, b in zip(jax.tree.leaves(best), jax.tree.leaves(model.params), strict=True):
+        np.testing.assert_array_equal(a, b)
