@@ -51,11 +51,15 @@ def motion_chi2(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
 def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
                 weight: jax.Array | None = None, mask: jax.Array | None = None,
                 depth: jax.Array | None = None, bf: jax.Array | None = None,
+                prior_center: jax.Array | None = None, prior_info: jax.Array | float = 0.0,
                 config: BAConfig = DEFAULT_CONFIG) -> tuple[jax.Array, SolveInfo]:
     """Refine T_wc [4, 4] from world points [O, 3] seen at uv [O, 2] with K [3, 3].
 
     weight: [O] information; mask: [O] bool (padding); depth: [O] z-depth prior (virtual
     right point, with bf). Observations behind the camera at the start are masked.
+    prior_center: [3] a Gaussian prior on the camera centre (e.g. from a motion model) with
+    information prior_info (a scalar, per squared world unit; 0: no prior). It adds
+    0.5 * prior_info * |c - prior_center|^2 to the cost (not robustified).
     """
     check_trailing("T_wc", T_wc, (4, 4))
     check_trailing("points", points, (3,))
@@ -72,10 +76,14 @@ def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
     valid, info = _information(T_wc, points, weight, mask, depth, config)
     live = info > 0
     jac = res.analytic_jacobians if config.jacobian == "analytic" else res.autodiff_jacobians
+    c0 = T_wc[:3, 3] if prior_center is None else jnp.asarray(prior_center, T_wc.dtype)
+    lam_c = jnp.asarray(prior_info if prior_center is not None else 0.0, T_wc.dtype)
 
     def cost_fn(T):
         r = res.residuals(*_terms(T, points, uv, K, depth, bf, config))
-        return robust_cost(jnp.where(live, r, 0.0), info, config)[0]
+        dc = T[:3, 3] - c0
+        return robust_cost(jnp.where(live, r, 0.0), info, config)[0] + \
+            0.5 * lam_c * jnp.sum(dc * dc)
 
     def linearize(T):
         r, J, _ = jac(*_terms(T, points, uv, K, depth, bf, config))
@@ -84,6 +92,9 @@ def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
         wJ = J * w[..., None]
         H = jnp.einsum("ori,orj->ij", wJ, J)
         g = jnp.einsum("ori,or->i", wJ, r)
+        # the centre moves by R v under the right perturbation exp((v, omega)): J_c = [R, 0]
+        H = H.at[:3, :3].add(lam_c * jnp.eye(3, dtype=H.dtype))
+        g = g.at[:3].add(lam_c * (T[:3, :3].T @ (T[:3, 3] - c0)))
         return (H, g), jnp.max(jnp.abs(g))
 
     def solve_damped(system, lam):

@@ -30,6 +30,12 @@ class SlamConfig:
     # tracking
     chi2_threshold: float = 5.991  # 95 % for 2 dof
     min_tracked: int = 30  # inliers after local-map tracking, else lost
+    # weak prior of each frame's camera centre at the constant-velocity prediction, worth this
+    # many 1-px observations (scale-free; see Slam._motion_prior); 0: none (ORB-SLAM has none).
+    # Off: mixed on train (blurred fast rooms, furnished) and val (experiments/slam_diagnose.py,
+    # ATE m, 0 -> 5 -> 20): val/mav 0.047 -> 0.043 -> 0.064; room_038 0.862 (scale collapse)
+    # -> 0.875 -> 0.019; room_002 0.356 -> 0.108 -> 0.091; room_044 0.200 -> 0.582 -> 0.725
+    motion_prior: float = 0.0
     local_keyframes: int = 10  # covisible keyframes whose points form the local map
     # initialisation
     init_min_features: int = 100

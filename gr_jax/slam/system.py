@@ -281,14 +281,15 @@ class Slam:
             tied[tied] = ~self.map.valid[prev.point_ids[tied]]
             prev.point_ids[tied] = -1
         ok = False
+        prior = self._motion_prior(prev, T_pred)
         if flow is not None:
             subset = trk.track_flow(prev, frame, flow[0], flow[1], cfg, flow[2])
-            ok = optimize_frame(frame, self.map, self.opt, pose_only=subset) >= 10
+            ok = optimize_frame(frame, self.map, self.opt, pose_only=subset, prior=prior) >= 10
         if not ok and self._velocity is not None:
             frame.point_ids[:], frame.T_wc = -1, T_pred.copy()
             if trk.track_motion_model(prev, frame, self.map, self.K, cfg, self.width,
                                   self.height) >= 20:
-                ok = optimize_frame(frame, self.map, self.opt) >= 10
+                ok = optimize_frame(frame, self.map, self.opt, prior=prior) >= 10
         if not ok and self._ref_kf is not None:
             frame.point_ids[:], frame.T_wc = -1, prev.T_wc.copy()
             if trk.track_reference(self._ref_kf.features, self._ref_kf.point_ids, frame, self.map,
@@ -297,17 +298,37 @@ class Slam:
         if not ok:
             frame.point_ids[:] = -1
             return 0
-        n = self._track_local_map(frame)
+        n = self._track_local_map(frame, prior)
         if n >= cfg.min_tracked and self._need_keyframe(frame, n):
             self._insert_keyframe(frame)
         return n
 
-    def _track_local_map(self, frame: Frame) -> int:
+    def _motion_prior(self, prev: Frame, T_pred: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The constant-velocity model's camera centre as a weak prior of the pose (None when
+        slam.motion_prior is 0 or there is no velocity yet). Its information is motion_prior
+        observations' worth: a centre error e at the median depth d of prev's points moves
+        them by about fx * e / d pixels, so info = motion_prior * (fx / d)^2 per squared map
+        unit, which keeps the prior independent of the map's (monocular) scale."""
+        if self.cfg.motion_prior <= 0 or self._velocity is None:
+            return None
+        t = prev.tied()
+        if t.size < 3:
+            return None
+        R_cw = prev.T_wc[:3, :3].T
+        z = (self.map.xyz[prev.point_ids[t]] - prev.T_wc[:3, 3]) @ R_cw[2]
+        z = z[z > 0]
+        if z.size < 3:
+            return None
+        d = float(np.median(z))
+        return T_pred[:3, 3].copy(), self.cfg.motion_prior * (self.K[0, 0] / d) ** 2
+
+    def _track_local_map(self, frame: Frame, prior: tuple[np.ndarray, float] | None = None
+                         ) -> int:
         """Project the local map, match in windows, optimise; returns the inlier count."""
         cfg = self.cfg
         kfs = trk.local_keyframes(self.map, frame, cfg.local_keyframes)
         trk.search_local_points(frame, self.map, kfs, self.K, cfg, self.width, self.height)
-        n = optimize_frame(frame, self.map, self.opt)
+        n = optimize_frame(frame, self.map, self.opt, prior=prior)
         self.map.n_found[frame.point_ids[frame.tied()]] += 1
         if kfs:
             self._ref_kf = self.map.keyframes[kfs[0]]

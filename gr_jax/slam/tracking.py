@@ -63,7 +63,8 @@ def in_image(uv: np.ndarray, z: np.ndarray, width: int, height: int) -> np.ndarr
 
 @functools.partial(jax.jit, static_argnames=("rounds", "chi2", "config"))
 def pose_rounds(T_wc: jax.Array, X: jax.Array, uv: jax.Array, K: jax.Array, weight: jax.Array,
-                mask: jax.Array, rounds: int, chi2: float, config: BAConfig
+                mask: jax.Array, rounds: int, chi2: float, config: BAConfig,
+                prior_center: jax.Array | None = None, prior_info: jax.Array | float = 0.0
                 ) -> tuple[jax.Array, jax.Array]:
     """ORB-SLAM's pose optimisation: `rounds` x (motion-only BA on the inliers, then mark
     chi2 > threshold or behind-camera observations outliers). T_wc [4, 4]; X [O, 3]; uv [O, 2];
@@ -71,7 +72,8 @@ def pose_rounds(T_wc: jax.Array, X: jax.Array, uv: jax.Array, K: jax.Array, weig
 
     def one(_, carry):
         T, inlier = carry
-        T_new, _ = motion_only(T, X, uv, K, weight, inlier, config=config)
+        T_new, _ = motion_only(T, X, uv, K, weight, inlier, prior_center=prior_center,
+                               prior_info=prior_info, config=config)
         T_new = jnp.where(jnp.all(jnp.isfinite(T_new)), T_new, T)
         e = motion_chi2(T_new, X, uv, K, weight)
         z = (X - T_new[:3, 3]) @ T_new[:3, 2]
@@ -93,8 +95,12 @@ class PoseOptimizer:
         self.ba = BAConfig(max_iterations=10)
 
     def __call__(self, T_wc: np.ndarray, X: np.ndarray, uv: np.ndarray, octave: np.ndarray,
-                 rounds: int = 4) -> tuple[np.ndarray, np.ndarray]:
-        """(T_wc [4, 4] float64, inlier [O] bool) from world points X [O, 3] seen at uv."""
+                 rounds: int = 4, prior: tuple[np.ndarray, float] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """(T_wc [4, 4] float64, inlier [O] bool) from world points X [O, 3] seen at uv.
+
+        prior: (camera centre [3] world, information per squared world unit), a Gaussian prior
+        on the centre (the motion model's prediction)."""
         O = len(uv)
         if O < 3:
             return T_wc, np.zeros(O, bool)
@@ -106,11 +112,13 @@ class PoseOptimizer:
         T0 = T_wc.copy()
         T0[:3, 3] -= origin
         w = (self.cfg.scale_factor ** (-2.0 * octave)).astype(np.float32)
+        c, info = (np.zeros(3), 0.0) if prior is None else (prior[0] - origin, prior[1])
         T, inlier = pose_rounds(jnp.asarray(T0, jnp.float32),
                                 jnp.asarray(pad((X - origin).astype(np.float32))),
                                 jnp.asarray(pad(uv.astype(np.float32))), self.K,
                                 jnp.asarray(pad(w)), jnp.asarray(pad(np.ones(O, bool))),
-                                rounds, self.cfg.chi2_threshold, self.ba)
+                                rounds, self.cfg.chi2_threshold, self.ba,
+                                jnp.asarray(c, jnp.float32), jnp.float32(info))
         out = np.asarray(T, np.float64)
         if not np.all(np.isfinite(out)):
             return T_wc, np.zeros(O, bool)
@@ -118,15 +126,16 @@ class PoseOptimizer:
         return out, np.asarray(inlier)[:O]
 
 
-def optimize_frame(frame: Frame, mp: Map, opt: PoseOptimizer, pose_only: np.ndarray | None = None
-                   ) -> int:
+def optimize_frame(frame: Frame, mp: Map, opt: PoseOptimizer, pose_only: np.ndarray | None = None,
+                   prior: tuple[np.ndarray, float] | None = None) -> int:
     """Refine frame.T_wc from its tied points (or the subset `pose_only` of feature indices),
-    drop outlier ties, and return the inlier count."""
+    drop outlier ties, and return the inlier count. prior: see `PoseOptimizer`."""
     f = frame.tied() if pose_only is None else pose_only
     if f.size == 0:
         return 0
     pid = frame.point_ids[f]
-    T, inl = opt(frame.T_wc, mp.xyz[pid], frame.features.uv[f], frame.features.octave[f])
+    T, inl = opt(frame.T_wc, mp.xyz[pid], frame.features.uv[f], frame.features.octave[f],
+                 prior=prior)
     if inl.sum() < 6:
         return int(inl.sum())
     frame.T_wc = T

@@ -77,3 +77,32 @@ def test_bad_shapes_raise(frame):
     _, T0, X, uv, _, _ = frame
     with pytest.raises(ValueError, match="points"):
         _run(T0, X[:10], uv)
+
+
+def test_centre_prior(frame):
+    """prior_info 0 changes nothing; a very strong prior pins the centre; on a far, narrow scene
+    where translation and rotation are nearly ambiguous, a weak prior at the true centre
+    (worth ~20 one-pixel observations) removes most of the centre error that noise causes."""
+    T, T0, X, uv, _, rng = frame
+    ref, _ = _run(T0, X, uv)
+    zero, _ = _run(T0, X, uv, prior_center=jnp.asarray(T0[:3, 3], jnp.float32), prior_info=0.0)
+    np.testing.assert_allclose(np.asarray(zero), np.asarray(ref), atol=1e-6)
+    c_p = T[:3, 3] + np.array([0.05, 0.0, -0.05])
+    pinned, _ = _run(T0, X, uv, prior_center=jnp.asarray(c_p, jnp.float32), prior_info=1e9)
+    np.testing.assert_allclose(np.asarray(pinned)[:3, 3], c_p, atol=1e-3)
+
+    # far wall patch: 60 units away, 4 units wide -> a centre shift is nearly a rotation
+    Tw = look_at(np.array([0.0, -60.0, 0.0]), np.zeros(3))
+    Xw = np.stack([rng.uniform(-2, 2, 300), rng.normal(0, 0.3, 300), rng.uniform(-2, 2, 300)], 1)
+    uvw, _ = project_np(Tw, Xw, K_DEFAULT)
+    noisy = uvw + rng.normal(0, 1.0, uvw.shape)
+    Tw0 = Tw.copy()
+    Tw0[:3, 3] += [0.5, 0.5, -0.5]
+    free, _ = _run(Tw0, Xw, noisy)
+    d = 60.0
+    info = 20.0 * (K_DEFAULT[0, 0] / d) ** 2
+    held, _ = _run(Tw0, Xw, noisy, prior_center=jnp.asarray(Tw[:3, 3], jnp.float32),
+                   prior_info=info)
+    err_free = np.linalg.norm(np.asarray(free)[:3, 3] - Tw[:3, 3])
+    err_held = np.linalg.norm(np.asarray(held)[:3, 3] - Tw[:3, 3])
+    assert err_free > 0.2 and err_held < 0.5 * err_free

@@ -48,6 +48,19 @@ def test_frame_points_are_the_frames_own_filtered_observations(handheld_run):
     assert seen > 10
 
 
+def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam):
+    """slam.motion_prior > 0 (constant-velocity centre prior in every pose optimisation)
+    tracks the clip as accurately; its information follows the map's scale."""
+    slam, results = run_slam(handheld_clip, handheld_gray, SlamConfig(motion_prior=20.0))
+    _check_run(handheld_clip, slam, results, 0.95, 0.03)
+    c, info = slam._motion_prior(slam._last, slam._last.T_wc)
+    np.testing.assert_array_equal(c, slam._last.T_wc[:3, 3])
+    slam.map.xyz[: slam.map.size] *= 2.0  # twice the depths: a quarter of the information
+    slam._last.T_wc[:3, 3] *= 2.0
+    _, info2 = slam._motion_prior(slam._last, slam._last.T_wc)
+    np.testing.assert_allclose(info2, info / 4.0, rtol=1e-9)
+
+
 @pytest.mark.slow
 def test_plain_matching_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam):
     slam, results = run_slam(handheld_clip, handheld_gray, SlamConfig(flow_prior=False))
