@@ -170,7 +170,7 @@ def test_fusion_merges_duplicates_and_adds_missing_observations():
     a = mp.add_points(X, kfs[0], np.arange(200))
     for pid, f in zip(a, range(200), strict=True):
         mp.add_observation(int(pid), kfs[1], f)
-    b = mp.add_points(X[:100], kfs[2], np.arange(100))  # duplicates of a[:100]
+    mp.add_points(X[:100], kfs[2], np.arange(100))  # duplicates of a[:100]
     n = fuse_points(mp, kfs[2], a, K, SlamConfig(), (320, 240))
     assert n == 200
     ids, P = mp.all_points()
