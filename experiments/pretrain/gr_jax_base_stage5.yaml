@@ -5,6 +5,12 @@
 # 0.065-0.178 on six train-split rooms it trained on), so the network, not the data, is short;
 # blocks at 1/16 and 1/32 add capacity and context for little compute (a step costs ~1.25x).
 # Validated every 250 steps; the best val step (raw + median-scaled AbsRel) is exported.
+# Not shipped: run resumed with --steps 2500 (of 4000; 62 min of training on the shared
+# machine). Best val at step 1500: raw / median-scaled AbsRel 0.222 / 0.133 against stage 3's
+# 0.227 / 0.134, inside the step-to-step noise of the val curve (sum 0.358-0.419 over steps
+# 750-2500). Nor did it fit its own training rooms better (median-scaled AbsRel on train
+# room_003 / 005 / 009: 0.192 / 0.087 / 0.081 against stage 3's 0.178 / 0.075 / 0.080): at ~1
+# epoch per stage the recipe is short of optimisation steps, not of capacity.
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s5 \
 #       --config experiments/pretrain/gr_jax_base_stage5.yaml --init-from gr_jax_base
 net:

@@ -32,9 +32,12 @@ class SlamConfig:
     min_tracked: int = 30  # inliers after local-map tracking, else lost
     # weak prior of each frame's camera centre at the constant-velocity prediction, worth this
     # many 1-px observations (scale-free; see Slam._motion_prior); 0: none (ORB-SLAM has none).
-    # Off: mixed on train (blurred fast rooms, furnished) and val (experiments/slam_diagnose.py,
-    # ATE m, 0 -> 5 -> 20): val/mav 0.047 -> 0.043 -> 0.064; room_038 0.862 (scale collapse)
-    # -> 0.875 -> 0.019; room_002 0.356 -> 0.108 -> 0.091; room_044 0.200 -> 0.582 -> 0.725
+    # Off: mixed on val and a 12-sequence train panel (experiments/slam_diagnose.py; blurred
+    # fast rooms 002/038/044/014 at exposure 0.012 s, furnished). At 20 the panel's geometric-
+    # mean ATE fell 0.179 -> 0.130 m, from a blurred pan's scale collapse fixed (room_038
+    # 0.862 -> 0.019 m) and room_002 0.356 -> 0.091, but 6 of 12 got worse (room_044 0.201 ->
+    # 0.725, room_005 0.070 -> 0.126, val/mav 0.046 -> 0.064); at 5, val 0.043 and room_038
+    # collapses again (0.875)
     motion_prior: float = 0.0
     local_keyframes: int = 10  # covisible keyframes whose points form the local map
     # initialisation
@@ -70,9 +73,10 @@ class SlamConfig:
     triangulation_ratio: float = 0.6  # best / second best along the epipolar line
     # duplicate points fused across covisible keyframes after triangulation (ORB-SLAM's
     # SearchInNeighbors: first-order neighbours, and each one's best second-order ones); 0: off.
-    # Off by default: with 10 (+5 second order) val/mav's ATE rose 0.047 -> 0.072 m, train
-    # room_004 0.059 -> 0.278 m (experiments/slam_diagnose.py); static furnished stand-ins
-    # gained a little (room_017 0.293 -> 0.233 m)
+    # Off by default: with 10 (+5 second order) val/mav's ATE rose 0.047 -> 0.072 m
+    # (experiments/slam_diagnose.py); static furnished stand-ins gained a little (room_017
+    # 0.293 -> 0.233 m), train room_004:400 0.489 -> 0.472 m (re-measured; the 0.059 -> 0.278
+    # first reported for it could not be reproduced at any commit since)
     fuse_keyframes: int = 0
     fuse_second_order: int = 5
     cull_min_found_ratio: float = 0.25
