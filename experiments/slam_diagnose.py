@@ -4,13 +4,24 @@ a drift-free run keeps the three equal), keyframes, map points and observations 
 
     python experiments/slam_diagnose.py                        # val/mav + four train rooms
     python experiments/slam_diagnose.py train/room_000:400 --set slam.flow_prior=false
+    python experiments/slam_diagnose.py --panel --jobs 2 --set slam.motion_prior=20 > a.jsonl
+    python experiments/slam_diagnose.py --compare base.jsonl a.jsonl
 
-A sequence is `split/name[:frames]`; train rooms are 80 frames by spec, and a longer prefix
-follows the same trajectory generator (`load_sequence(num_frames=...)`). `--exposure S`
-re-renders train rooms with S seconds of motion blur (5 samples, as test/fast) and
-`--style NAME` in another scene style (every train static room is `open`: `--style furnished`
-gives a furnished static stand-in); both are cached under the gr_jax cache's
-`synthetic/diagnose/`. Prints one JSON object per sequence.
+A sequence is `split/name[:frames][@expS][@style]`; train rooms are 80 frames by spec, and a
+longer prefix follows the same trajectory generator (`load_sequence(num_frames=...)`).
+`@exp0.012` (or `--exposure S` for every train room) re-renders a train room with S seconds of
+motion blur (5 samples, as test/fast) and `@furnished` (or `--style NAME`) in another scene
+style (every train static room is `open`: furnished gives a furnished static stand-in); both
+are cached under the gr_jax cache's `synthetic/diagnose/`. Prints one JSON object per
+sequence, then (for more than one) a summary: the geometric mean of the ATE (the largest map's
+where a run made several) and the lowest tracked fraction.
+
+`--panel` is the tuning panel: val/mav and 12 train stand-ins for the test motions (hand-held,
+low texture, rotation, blurred fast pans in furnished rooms, furnished static). One
+sequence's ATE moves by tens of percent under any change (monocular runs are chaotic), so
+decide on the panel's geometric mean and its per-sequence spread, not on one sequence.
+`--jobs N` runs N sequences at a time (one process each; results are the same as serial).
+`--compare A.jsonl B.jsonl ...` tabulates earlier outputs side by side.
 """
 
 from __future__ import annotations
@@ -35,6 +46,11 @@ from gr_jax.slam.frontend import to_gray
 
 DEFAULT = ["val/mav", "train/room_000:400", "train/room_002:300", "train/room_003:300",
            "train/room_004:400"]
+PANEL = ["val/mav", "train/room_000:400", "train/room_001:400", "train/room_004:400",
+         "train/room_010:400", "train/room_003:400",
+         "train/room_002:300@exp0.012@furnished", "train/room_038:300@exp0.012@furnished",
+         "train/room_044:300@exp0.012@furnished", "train/room_014:300@exp0.012@furnished",
+         "train/room_017:400@furnished", "train/room_005:400@furnished"]
 
 
 def largest_map(ok: np.ndarray, maps: np.ndarray) -> np.ndarray:
@@ -75,11 +91,28 @@ def train_variant(seq_name: str, frames: int | None, exposure: float, style: str
     return load_spec(spec, folder, num_frames=n, progress=False)
 
 
+def parse_name(name: str, exposure: float = 0.0, style: str | None = None
+               ) -> tuple[str, str, int | None, float, str | None]:
+    """`split/name[:frames][@expS][@style]` -> (split, name, frames, exposure, style); the
+    name's own @ tags win over the given defaults."""
+    base, *tags = name.split("@")
+    for tag in tags:
+        if tag.startswith("exp"):
+            exposure = float(tag[3:])
+        elif tag in STYLES:
+            style = tag
+        else:
+            raise ValueError(f"sequence {name!r}: unknown tag @{tag} (expected @expS or a style "
+                             f"of {STYLES})")
+    spec, _, frames = base.partition(":")
+    split, seq_name = spec.split("/")
+    return split, seq_name, int(frames) if frames else None, exposure, style
+
+
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None
              ) -> dict:
-    spec, _, frames = name.partition(":")
-    split, seq_name = spec.split("/")
-    n = int(frames) if frames else None
+    split, seq_name, n, exposure, style = parse_name(name, exposure, style)
+    name = f"{split}/{seq_name}" + (f":{n}" if n else "")
     if (exposure > 0 or style) and split == "train":
         seq = train_variant(seq_name, n, exposure, style)
         name += (f"@exp{exposure:g}" if exposure > 0 else "") + (f"@{style}" if style else "")
@@ -110,22 +143,87 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     return out
 
 
+def run_ate(row: dict) -> float | None:
+    """The ATE a run is judged by: its largest map's where it made several."""
+    return row.get("ate_largest_map", row.get("ate_rmse"))
+
+
+def summary(rows: list[dict]) -> dict:
+    ates = [run_ate(r) for r in rows]
+    ok = [a for a in ates if a is not None and a > 0]
+    return {"summary": {"sequences": len(rows), "with_ate": len(ok),
+                        "geomean_ate": round(float(np.exp(np.mean(np.log(ok)))), 4)
+                        if ok else None,
+                        "min_tracked": min(r["tracked"] for r in rows) if rows else None}}
+
+
+def compare(paths: list[str]) -> str:
+    """Markdown table of earlier outputs: ATE / tracked per sequence, geometric means."""
+    runs = []
+    for path in paths:
+        with open(path) as f:
+            rows = [json.loads(line) for line in f if line.strip()]
+        runs.append({r["sequence"]: r for r in rows if "sequence" in r})
+    names = list(dict.fromkeys(k for run in runs for k in run))
+    lines = ["| sequence | " + " | ".join(paths) + " |", "|---" * (len(paths) + 1) + "|"]
+    for n in names:
+        cells = []
+        for run in runs:
+            r = run.get(n)
+            a = None if r is None else run_ate(r)
+            cells.append("" if a is None else f"{a:.3f} / {r['tracked']:.2f}")
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    shared = [n for n in names if all(n in run and run_ate(run[n]) for run in runs)]
+    means = [summary([run[n] for n in shared])["summary"]["geomean_ate"] for run in runs]
+    lines.append(f"| geometric mean ATE ({len(shared)} shared) | "
+                 + " | ".join("" if m is None else f"{m:.4f}" for m in means) + " |")
+    return "\n".join(lines)
+
+
+def _one(job: tuple[str, tuple, float, str | None]) -> dict:
+    name, overrides, exposure, style = job
+    root = Config()
+    for item in overrides:
+        root = override(root, item)
+    return diagnose(name, root.slam, exposure, style)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("sequences", nargs="*", default=DEFAULT)
+    p.add_argument("sequences", nargs="*")
+    p.add_argument("--panel", action="store_true", help="the tuning panel (see above)")
+    p.add_argument("--jobs", type=int, default=1, help="sequences run at a time")
+    p.add_argument("--compare", nargs="+", metavar="JSONL", help="tabulate earlier outputs")
     p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
     p.add_argument("--exposure", type=float, default=0.0,
                    help="re-render train rooms with this motion blur (s; test/fast: 0.012)")
     p.add_argument("--style", choices=STYLES,
                    help="re-render train rooms in this scene style (e.g. furnished)")
     a = p.parse_args()
+    if a.compare:
+        print(compare(a.compare))
+        return
     root = Config()
-    for item in a.set:
+    for item in a.set:  # checked here, before any process starts
         root = override(root, item)
-    cfg: SlamConfig = root.slam
-    for name in a.sequences:
-        print(json.dumps(diagnose(name, cfg, a.exposure, a.style)), flush=True)
+    names = a.sequences + (PANEL if a.panel else []) or DEFAULT
+    jobs = [(n, tuple(a.set), a.exposure, a.style) for n in names]
+    rows = []
+    if a.jobs > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        ctx = multiprocessing.get_context("spawn")  # JAX does not survive fork
+        with ProcessPoolExecutor(a.jobs, mp_context=ctx) as ex:
+            for row in ex.map(_one, jobs):
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    else:
+        for job in jobs:
+            rows.append(_one(job))
+            print(json.dumps(rows[-1]), flush=True)
+    if len(rows) > 1:
+        print(json.dumps(summary(rows)), flush=True)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,44 @@
+"""experiments/slam_diagnose.py's bookkeeping: sequence names with tags, the summary, compare."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_PATH = Path(__file__).resolve().parents[2] / "experiments" / "slam_diagnose.py"
+_spec = importlib.util.spec_from_file_location("slam_diagnose", _PATH)
+sd = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(sd)
+
+
+def test_parse_name_tags_override_defaults():
+    assert sd.parse_name("val/mav") == ("val", "mav", None, 0.0, None)
+    assert sd.parse_name("train/room_038:300@exp0.012@furnished") == \
+        ("train", "room_038", 300, 0.012, "furnished")
+    assert sd.parse_name("train/room_005:400", 0.01, "open") == \
+        ("train", "room_005", 400, 0.01, "open")
+    assert sd.parse_name("train/room_005@lowtex", 0.0, "open")[4] == "lowtex"
+    with pytest.raises(ValueError, match="unknown tag"):
+        sd.parse_name("train/room_005@bogus")
+    for name in sd.PANEL:  # every panel entry parses, and only train rooms carry variants
+        split, _, _, exposure, style = sd.parse_name(name)
+        assert split in ("train", "val") and (split == "train" or not (exposure or style))
+
+
+def test_summary_and_compare(tmp_path):
+    a = [{"sequence": "s1", "tracked": 1.0, "ate_rmse": 0.1},
+         {"sequence": "s2", "tracked": 0.9, "ate_rmse": 2.0, "ate_largest_map": 0.4}]
+    b = [{"sequence": "s1", "tracked": 1.0, "ate_rmse": 0.2},
+         {"sequence": "s3", "tracked": 1.0, "ate_rmse": 0.3}]
+    s = sd.summary(a)["summary"]
+    assert s["min_tracked"] == 0.9 and s["with_ate"] == 2
+    np.testing.assert_allclose(s["geomean_ate"], np.sqrt(0.1 * 0.4), atol=1e-4)  # largest map
+    pa, pb = tmp_path / "a.jsonl", tmp_path / "b.jsonl"
+    pa.write_text("\n".join(json.dumps(r) for r in a + [sd.summary(a)]) + "\n")
+    pb.write_text("\n".join(json.dumps(r) for r in b) + "\n")
+    table = sd.compare([str(pa), str(pb)]).splitlines()
+    assert table[2] == "| s1 | 0.100 / 1.00 | 0.200 / 1.00 |"
+    assert table[3] == "| s2 | 0.400 / 0.90 |  |"
+    assert table[-1].startswith("| geometric mean ATE (1 shared) | 0.1000 | 0.2000")
