@@ -326,7 +326,9 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
-        best_step = (saved.get("best") or {}).get("step") if cfg.select_best else None
+        info = out / "best_params.json"
+        best_step = json.loads(info.read_text())["step"] if cfg.select_best and \
+            info.is_file() else None
         if best_step is not None:
             state = state.replace(params=checkpoint.load(out / "best_params.msgpack",
                                                          state.params))
@@ -352,11 +354,13 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     def save_progress(state: TrainState, wall: float) -> None:
         checkpoint.save(state_path, state)
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
-                                    "config": cfg.to_dict(), "train_frames": len(rgb),
-                                    "best": best})
+                                    "config": cfg.to_dict(), "train_frames": len(rgb)})
 
-    best_path = out / "best_params.msgpack"
-    best = (saved.get("best") if resume else None) or {"step": None, "score": float("inf")}
+    best_path, best_info = out / "best_params.msgpack", out / "best_params.json"
+    # the best val step so far (select_best; written next to its parameters, so the two agree
+    # whenever the run stops); score None until the first validation
+    best = json.loads(best_info.read_text()) if resume and best_info.is_file() else \
+        {"step": None, "score": None}
     val_every = cfg.val_every or per_epoch
 
     t0 = time.perf_counter()
@@ -382,9 +386,10 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
                    "val_abs_rel_median": m["median_scaled"]["abs_rel"],
                    "wall_s": wall_before + time.perf_counter() - t0}
             score = row["val_abs_rel"] + row["val_abs_rel_median"]
-            if cfg.select_best and score < best["score"]:
+            if cfg.select_best and (best["score"] is None or score < best["score"]):
                 checkpoint.save(best_path, state.params)
                 best = {"step": done, "score": score}
+                _write_json(best_info, best)
             history.write(json.dumps(row) + "\n")
             history.flush()
             bar.write(f"step {done} epoch {row['epoch']:.1f} loss {ema:.4f} val AbsRel "

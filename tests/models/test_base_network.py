@@ -194,3 +194,19 @@ def test_select_best_exports_the_best_val_step(tmp_path, fake_source):
     best = checkpoint.load(tmp_path / "best_params.msgpack", model.params)
     for a, b in zip(jax.tree.leaves(best), jax.tree.leaves(model.params), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_select_best_survives_a_resume(tmp_path, fake_source):
+    """Stopped after the second validation and resumed: the pick spans both parts."""
+    cfg = PretrainConfig(net=TINY_BASE, steps=12, batch_size=4, warmup_steps=2,
+                         train_frames=6, val_stride=2, checkpoint_every=1, lr=3e-3,
+                         val_every=3, select_best=True)
+    assert pretrain(tmp_path, cfg, source=fake_source, stop_at=7, evaluate_test=False,
+                    progress=False) is None
+    assert json.loads((tmp_path / "best_params.json").read_text())["step"] in (3, 6)
+    model = pretrain(tmp_path, None, resume=True, source=fake_source, name="best",
+                     evaluate_test=False, progress=False)
+    rows = [json.loads(r) for r in (tmp_path / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [3, 6, 9, 12]
+    scores = [r["val_abs_rel"] + r["val_abs_rel_median"] for r in rows]
+    assert model.manifest["training"]["selected_step"] == rows[int(np.argmin(scores))]["step"]
