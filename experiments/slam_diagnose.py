@@ -16,11 +16,13 @@ are cached under the gr_jax cache's `synthetic/diagnose/`. Prints one JSON objec
 sequence, then (for more than one) a summary: the geometric mean of the ATE (the largest map's
 where a run made several) and the lowest tracked fraction.
 
-`--panel` is the tuning panel: val/mav and 12 train stand-ins for the test motions (hand-held,
-low texture, rotation, blurred fast pans in furnished rooms, furnished static). One
+`--panel` is the tuning panel, 12 sequences: val/mav and 11 train stand-ins for the test
+motions (hand-held, low texture, rotation, blurred fast pans in furnished rooms, furnished
+static). One
 sequence's ATE moves by tens of percent under any change (monocular runs are chaotic), so
 decide on the panel's geometric mean and its per-sequence spread, not on one sequence.
-`--jobs N` runs N sequences at a time (one process each; results are the same as serial).
+`--jobs N` runs N sequences at a time (one process each; the same results as serial, but
+wall_s and mapping_s_per_kf are then taken under each other's load).
 `--compare A.jsonl B.jsonl ...` tabulates earlier outputs side by side.
 """
 
@@ -97,7 +99,7 @@ def parse_name(name: str, exposure: float = 0.0, style: str | None = None
     name's own @ tags win over the given defaults."""
     base, *tags = name.split("@")
     for tag in tags:
-        if tag.startswith("exp"):
+        if tag.startswith("exp") and tag[3:]:
             exposure = float(tag[3:])
         elif tag in STYLES:
             style = tag
@@ -106,6 +108,8 @@ def parse_name(name: str, exposure: float = 0.0, style: str | None = None
                              f"of {STYLES})")
     spec, _, frames = base.partition(":")
     split, seq_name = spec.split("/")
+    if tags and split != "train":
+        raise ValueError(f"sequence {name!r}: @ tags re-render train rooms only")
     return split, seq_name, int(frames) if frames else None, exposure, style
 
 
@@ -150,7 +154,7 @@ def run_ate(row: dict) -> float | None:
 
 def summary(rows: list[dict]) -> dict:
     ates = [run_ate(r) for r in rows]
-    ok = [a for a in ates if a is not None and a > 0]
+    ok = [a for a in ates if a is not None and np.isfinite(a) and a > 0]
     return {"summary": {"sequences": len(rows), "with_ate": len(ok),
                         "geomean_ate": round(float(np.exp(np.mean(np.log(ok)))), 4)
                         if ok else None,
@@ -212,12 +216,18 @@ def main() -> None:
     rows = []
     if a.jobs > 1:
         import multiprocessing
+        import os
         from concurrent.futures import ProcessPoolExecutor
+        # each child would otherwise take most of a GPU's memory at start
+        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
         ctx = multiprocessing.get_context("spawn")  # JAX does not survive fork
-        with ProcessPoolExecutor(a.jobs, mp_context=ctx) as ex:
+        ex = ProcessPoolExecutor(a.jobs, mp_context=ctx)
+        try:
             for row in ex.map(_one, jobs):
                 rows.append(row)
                 print(json.dumps(row), flush=True)
+        finally:  # on an error, do not wait for the rest of the panel
+            ex.shutdown(wait=True, cancel_futures=True)
     else:
         for job in jobs:
             rows.append(_one(job))

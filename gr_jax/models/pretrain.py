@@ -327,11 +327,10 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
         info = out / "best_params.json"
-        best_step = json.loads(info.read_text())["step"] if cfg.select_best and \
-            info.is_file() else None
+        best = json.loads(info.read_text()) if cfg.select_best and info.is_file() else {}
+        best_step = best.get("step")
         if best_step is not None:
-            state = state.replace(params=checkpoint.load(out / "best_params.msgpack",
-                                                         state.params))
+            state = state.replace(params=checkpoint.load(out / best["file"], state.params))
         return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
                             wall_before, evaluate_test, best_step=best_step)
     h, w = cfg.net.height, cfg.net.width
@@ -356,11 +355,15 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
                                     "config": cfg.to_dict(), "train_frames": len(rgb)})
 
-    best_path, best_info = out / "best_params.msgpack", out / "best_params.json"
-    # the best val step so far (select_best; written next to its parameters, so the two agree
-    # whenever the run stops); score None until the first validation
-    best = json.loads(best_info.read_text()) if resume and best_info.is_file() else \
-        {"step": None, "score": None}
+    # the best val step so far (select_best): its parameters go to a file named by the step,
+    # then best_params.json points at it, so the two agree whenever the run stops; a best
+    # from beyond the checkpoint a resume starts at (a step replayed since) is dropped
+    best_info = out / "best_params.json"
+    best = {"step": None, "score": None, "file": None}
+    if resume and best_info.is_file():
+        saved_best = json.loads(best_info.read_text())
+        if saved_best["step"] <= int(state.step):
+            best = saved_best
     val_every = cfg.val_every or per_epoch
 
     t0 = time.perf_counter()
@@ -386,10 +389,14 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
                    "val_abs_rel_median": m["median_scaled"]["abs_rel"],
                    "wall_s": wall_before + time.perf_counter() - t0}
             score = row["val_abs_rel"] + row["val_abs_rel_median"]
-            if cfg.select_best and (best["score"] is None or score < best["score"]):
-                checkpoint.save(best_path, state.params)
-                best = {"step": done, "score": score}
+            if cfg.select_best and np.isfinite(score) and (best["score"] is None
+                                                           or score < best["score"]):
+                name_ = f"best_params_{done}.msgpack"
+                checkpoint.save(out / name_, state.params)
+                old_file, best = best["file"], {"step": done, "score": score, "file": name_}
                 _write_json(best_info, best)
+                if old_file and old_file != name_:
+                    (out / old_file).unlink(missing_ok=True)
             history.write(json.dumps(row) + "\n")
             history.flush()
             bar.write(f"step {done} epoch {row['epoch']:.1f} loss {ema:.4f} val AbsRel "
@@ -402,7 +409,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if end < cfg.steps:
         return None
     if cfg.select_best and best["step"] is not None:
-        state = state.replace(params=checkpoint.load(best_path, state.params))
+        state = state.replace(params=checkpoint.load(out / best["file"], state.params))
     return export_model(out, name, cfg, source, state, train_names, len(rgb), wall,
                         evaluate_test, best_step=best["step"] if cfg.select_best else None)
 

@@ -32,7 +32,9 @@ class SlamConfig:
     min_tracked: int = 30  # inliers after local-map tracking, else lost
     # weak prior of each frame's camera centre at the constant-velocity prediction, worth this
     # many 1-px observations (scale-free; see Slam._motion_prior); 0: none (ORB-SLAM has none).
-    # Off: mixed on val and a 12-sequence train panel (experiments/slam_diagnose.py; blurred
+    # Used in every pose optimisation of normal tracking (also the local-map step after a
+    # reference-keyframe fallback), not in relocalisation.
+    # Off: mixed on the 12-sequence panel, val/mav + 11 train rooms (slam_diagnose.py; blurred
     # fast rooms 002/038/044/014 at exposure 0.012 s, furnished). At 20 the panel's geometric-
     # mean ATE fell 0.179 -> 0.130 m, from a blurred pan's scale collapse fixed (room_038
     # 0.862 -> 0.019 m) and room_002 0.356 -> 0.091, but 6 of 12 got worse (room_044 0.201 ->

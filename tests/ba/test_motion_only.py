@@ -83,7 +83,8 @@ def test_centre_prior(frame):
     """prior_info 0 changes nothing; a very strong prior pins the centre; on a far, narrow scene
     where translation and rotation are nearly ambiguous, a weak prior at the true centre
     (worth ~20 one-pixel observations) removes most of the centre error that noise causes."""
-    T, T0, X, uv, _, rng = frame
+    T, T0, X, uv, _, _ = frame
+    rng = np.random.default_rng(7)  # its own: the fixture's generator depends on test order
     ref, _ = _run(T0, X, uv)
     zero, _ = _run(T0, X, uv, prior_center=jnp.asarray(T0[:3, 3], jnp.float32), prior_info=0.0)
     np.testing.assert_allclose(np.asarray(zero), np.asarray(ref), atol=1e-6)

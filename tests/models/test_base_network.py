@@ -180,33 +180,48 @@ def test_grown_start_computes_the_start_model(tmp_path, fake_source, params):
                  source=fake_source, progress=False)
 
 
-def test_select_best_exports_the_best_val_step(tmp_path, fake_source):
-    cfg = PretrainConfig(net=TINY_BASE, steps=12, batch_size=4, warmup_steps=2,
-                         train_frames=6, val_stride=2, checkpoint_every=4, lr=3e-3,
-                         val_every=3, select_best=True)
-    model = pretrain(tmp_path, cfg, source=fake_source, name="best", evaluate_test=False,
+def _scripted_validation(monkeypatch, scores):
+    """pretrain's validation returns these raw AbsRel values in turn (median-scaled 0), so the
+    best step is known in advance and is not the last."""
+    import gr_jax.models.pretrain as pt
+    it = iter(scores)
+    monkeypatch.setattr(pt, "validate", lambda *a, **k: {"raw": {"abs_rel": next(it)},
+                                                          "median_scaled": {"abs_rel": 0.0}})
+
+
+def _leaves_equal(a, b) -> bool:
+    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b),
+                                                   strict=True))
+
+
+SELECT = PretrainConfig(net=TINY_BASE, steps=12, batch_size=4, warmup_steps=2, train_frames=6,
+                        val_stride=2, checkpoint_every=1, lr=3e-3, val_every=3,
+                        select_best=True)
+
+
+def test_select_best_exports_the_best_val_step(tmp_path, fake_source, monkeypatch):
+    _scripted_validation(monkeypatch, [0.5, 0.2, 0.4, 0.3])
+    model = pretrain(tmp_path, SELECT, source=fake_source, name="best", evaluate_test=False,
                      progress=False)
     rows = [json.loads(r) for r in (tmp_path / "history.jsonl").read_text().splitlines()]
     assert [r["step"] for r in rows] == [3, 6, 9, 12]
-    scores = [r["val_abs_rel"] + r["val_abs_rel_median"] for r in rows]
-    picked = rows[int(np.argmin(scores))]["step"]
-    assert model.manifest["training"]["selected_step"] == picked
-    best = checkpoint.load(tmp_path / "best_params.msgpack", model.params)
-    for a, b in zip(jax.tree.leaves(best), jax.tree.leaves(model.params), strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert model.manifest["training"]["selected_step"] == 6
+    best = json.loads((tmp_path / "best_params.json").read_text())
+    assert best["step"] == 6 and sorted(p.name for p in tmp_path.glob("best_params_*")) == \
+        ["best_params_6.msgpack"]
+    saved = checkpoint.load(tmp_path / best["file"], model.params)
+    assert _leaves_equal(saved, model.params)
+    last = checkpoint.load(tmp_path / "state.msgpack")["params"]
+    assert not _leaves_equal(jax.tree.leaves(last), jax.tree.leaves(model.params))
 
 
-def test_select_best_survives_a_resume(tmp_path, fake_source):
-    """Stopped after the second validation and resumed: the pick spans both parts."""
-    cfg = PretrainConfig(net=TINY_BASE, steps=12, batch_size=4, warmup_steps=2,
-                         train_frames=6, val_stride=2, checkpoint_every=1, lr=3e-3,
-                         val_every=3, select_best=True)
-    assert pretrain(tmp_path, cfg, source=fake_source, stop_at=7, evaluate_test=False,
+def test_select_best_survives_a_resume_and_skips_non_finite(tmp_path, fake_source, monkeypatch):
+    """Stopped after the second validation and resumed: the pick (step 6, before the stop) is
+    kept; a NaN validation is never picked."""
+    _scripted_validation(monkeypatch, [float("nan"), 0.2, 0.4, 0.3])
+    assert pretrain(tmp_path, SELECT, source=fake_source, stop_at=7, evaluate_test=False,
                     progress=False) is None
-    assert json.loads((tmp_path / "best_params.json").read_text())["step"] in (3, 6)
+    assert json.loads((tmp_path / "best_params.json").read_text())["step"] == 6
     model = pretrain(tmp_path, None, resume=True, source=fake_source, name="best",
                      evaluate_test=False, progress=False)
-    rows = [json.loads(r) for r in (tmp_path / "history.jsonl").read_text().splitlines()]
-    assert [r["step"] for r in rows] == [3, 6, 9, 12]
-    scores = [r["val_abs_rel"] + r["val_abs_rel_median"] for r in rows]
-    assert model.manifest["training"]["selected_step"] == rows[int(np.argmin(scores))]["step"]
+    assert model.manifest["training"]["selected_step"] == 6

@@ -22,6 +22,10 @@ def test_parse_name_tags_override_defaults():
     assert sd.parse_name("train/room_005@lowtex", 0.0, "open")[4] == "lowtex"
     with pytest.raises(ValueError, match="unknown tag"):
         sd.parse_name("train/room_005@bogus")
+    with pytest.raises(ValueError, match="unknown tag"):
+        sd.parse_name("train/room_005@exp")
+    with pytest.raises(ValueError, match="train rooms only"):
+        sd.parse_name("val/mav@exp0.012")
     for name in sd.PANEL:  # every panel entry parses, and only train rooms carry variants
         split, _, _, exposure, style = sd.parse_name(name)
         assert split in ("train", "val") and (split == "train" or not (exposure or style))

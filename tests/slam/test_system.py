@@ -48,13 +48,25 @@ def test_frame_points_are_the_frames_own_filtered_observations(handheld_run):
     assert seen > 10
 
 
-def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam):
+def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam,
+                                                monkeypatch):
     """slam.motion_prior > 0 (constant-velocity centre prior in every pose optimisation)
     tracks the clip as accurately; its information follows the map's scale."""
+    from gr_jax.slam.tracking import PoseOptimizer
+    seen = []
+    call = PoseOptimizer.__call__
+
+    def spy(self, *args, prior=None, **kw):
+        seen.append(prior)
+        return call(self, *args, prior=prior, **kw)
+
+    monkeypatch.setattr(PoseOptimizer, "__call__", spy)
     slam, results = run_slam(handheld_clip, handheld_gray, SlamConfig(motion_prior=20.0))
     _check_run(handheld_clip, slam, results, 0.95, 0.03)
+    with_prior = [p for p in seen if p is not None]
+    assert len(with_prior) > len(seen) // 2  # it reaches the pose optimisations
+    assert all(np.all(np.isfinite(c)) and info > 0 for c, info in with_prior)
     c, info = slam._motion_prior(slam._last, slam._last.T_wc)
-    np.testing.assert_array_equal(c, slam._last.T_wc[:3, 3])
     slam.map.xyz[: slam.map.size] *= 2.0  # twice the depths: a quarter of the information
     slam._last.T_wc[:3, 3] *= 2.0
     _, info2 = slam._motion_prior(slam._last, slam._last.T_wc)
