@@ -38,6 +38,8 @@ from gr_jax.models.network import DepthNetConfig
 from gr_jax.models.supervised_loss import pretrain_loss
 
 TRAIN_DATA = ("synthetic", "randomized", "mixed")
+BEST_INFO = "best_params.json"  # select_best: which step-named parameter file is the best
+_NO_BEST = {"step": None, "score": None, "file": None}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -326,13 +328,12 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
-        info = out / "best_params.json"
-        best = json.loads(info.read_text()) if cfg.select_best and info.is_file() else {}
-        best_step = best.get("step")
-        if best_step is not None:
+        best = _saved_best(out, int(state.step))
+        if cfg.select_best and best["step"] is not None:
             state = state.replace(params=checkpoint.load(out / best["file"], state.params))
         return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
-                            wall_before, evaluate_test, best_step=best_step)
+                            wall_before, evaluate_test,
+                            best_step=best["step"] if cfg.select_best else None)
     h, w = cfg.net.height, cfg.net.width
     rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
     val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
@@ -355,15 +356,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
                                     "config": cfg.to_dict(), "train_frames": len(rgb)})
 
-    # the best val step so far (select_best): its parameters go to a file named by the step,
-    # then best_params.json points at it, so the two agree whenever the run stops; a best
-    # from beyond the checkpoint a resume starts at (a step replayed since) is dropped
-    best_info = out / "best_params.json"
-    best = {"step": None, "score": None, "file": None}
-    if resume and best_info.is_file():
-        saved_best = json.loads(best_info.read_text())
-        if saved_best["step"] <= int(state.step):
-            best = saved_best
+    best = _saved_best(out, int(state.step)) if resume else dict(_NO_BEST)
     val_every = cfg.val_every or per_epoch
 
     t0 = time.perf_counter()
@@ -394,7 +387,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
                 name_ = f"best_params_{done}.msgpack"
                 checkpoint.save(out / name_, state.params)
                 old_file, best = best["file"], {"step": done, "score": score, "file": name_}
-                _write_json(best_info, best)
+                _write_json(out / BEST_INFO, best)
                 if old_file and old_file != name_:
                     (out / old_file).unlink(missing_ok=True)
             history.write(json.dumps(row) + "\n")
@@ -412,6 +405,20 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         state = state.replace(params=checkpoint.load(out / best["file"], state.params))
     return export_model(out, name, cfg, source, state, train_names, len(rgb), wall,
                         evaluate_test, best_step=best["step"] if cfg.select_best else None)
+
+
+def _saved_best(out: Path, step: int) -> dict:
+    """The best val step so far (select_best) of the run in out, as of checkpoint `step`.
+
+    Its parameters go to a file named by the step, then BEST_INFO points at it, so the two
+    agree whenever a run stops; a best from beyond `step` (a step a resume replays) is dropped.
+    """
+    path = out / BEST_INFO
+    if path.is_file():
+        best = json.loads(path.read_text())
+        if best["step"] <= step:
+            return best
+    return dict(_NO_BEST)
 
 
 def export_model(out: Path, name: str, cfg: PretrainConfig, source, state: TrainState,

@@ -314,8 +314,7 @@ class Slam:
         t = prev.tied()
         if t.size < 3:
             return None
-        R_cw = prev.T_wc[:3, :3].T
-        z = (self.map.xyz[prev.point_ids[t]] - prev.T_wc[:3, 3]) @ R_cw[2]
+        z = trk.project(prev.T_wc, self.map.xyz[prev.point_ids[t]], self.K)[1]
         z = z[z > 0]
         if z.size < 3:
             return None
