@@ -107,7 +107,10 @@ def parse_name(name: str, exposure: float = 0.0, style: str | None = None
             raise ValueError(f"sequence {name!r}: unknown tag @{tag} (expected @expS or a style "
                              f"of {STYLES})")
     spec, _, frames = base.partition(":")
+    if spec.count("/") != 1 or not (frames.isdigit() or not frames):
+        raise ValueError(f"sequence {name!r}: expected split/name[:frames][@expS][@style]")
     split, seq_name = spec.split("/")
+    get_spec(split, seq_name)  # a one-line error for an unknown split or name
     if tags and split != "train":
         raise ValueError(f"sequence {name!r}: @ tags re-render train rooms only")
     return split, seq_name, int(frames) if frames else None, exposure, style
@@ -206,12 +209,20 @@ def main() -> None:
                    help="re-render train rooms in this scene style (e.g. furnished)")
     a = p.parse_args()
     if a.compare:
-        print(compare(a.compare))
+        try:
+            print(compare(a.compare))
+        except (OSError, ValueError, KeyError) as e:
+            p.error(f"--compare: {e}")
         return
-    root = Config()
-    for item in a.set:  # checked here, before any process starts
-        root = override(root, item)
     names = a.sequences + (PANEL if a.panel else []) or DEFAULT
+    try:  # checked here, before any sequence renders or any process starts
+        root = Config()
+        for item in a.set:
+            root = override(root, item)
+        for n in names:
+            parse_name(n)
+    except ValueError as e:
+        p.error(str(e))
     jobs = [(n, tuple(a.set), a.exposure, a.style) for n in names]
     rows = []
     if a.jobs > 1:

@@ -26,6 +26,11 @@ def test_parse_name_tags_override_defaults():
         sd.parse_name("train/room_005@exp")
     with pytest.raises(ValueError, match="train rooms only"):
         sd.parse_name("val/mav@exp0.012")
+    for bad in ("mav", "train/room_000:x"):
+        with pytest.raises(ValueError, match="expected split/name"):
+            sd.parse_name(bad)
+    with pytest.raises(ValueError, match="no sequence"):
+        sd.parse_name("train/room_999")
     for name in sd.PANEL:  # every panel entry parses, and only train rooms carry variants
         split, _, _, exposure, style = sd.parse_name(name)
         assert split in ("train", "val") and (split == "train" or not (exposure or style))
