@@ -110,3 +110,6 @@ class SlamConfig:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
+        if not self.motion_prior >= 0:
+            raise ValueError(f"SlamConfig.motion_prior: expected >= 0 (0: off), got "
+                             f"{self.motion_prior}")

@@ -71,6 +71,9 @@ def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, ru
     slam._last.T_wc[:3, 3] *= 2.0
     _, info2 = slam._motion_prior(slam._last, slam._last.T_wc)
     np.testing.assert_allclose(info2, info / 4.0, rtol=1e-9)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="motion_prior"):
+            SlamConfig(motion_prior=bad)
 
 
 @pytest.mark.slow
