@@ -28,6 +28,8 @@ from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
 
 BENCH = "slam"
+SYSTEMS = {"flow": SlamConfig(), "plain": SlamConfig(flow_prior=False),
+           "flow_threads": SlamConfig(threads=True)}
 
 
 def _load():
@@ -237,6 +239,8 @@ def main() -> None:
     p.add_argument("--vocab", default=None, help="DBoW2 text vocabulary for ORB-SLAM3 "
                    "(default: built from train renders into the cache)")
     p.add_argument("--orb-settings", default=None, help="ORB-SLAM3 settings YAML")
+    p.add_argument("--systems", nargs="*", default=list(SYSTEMS), choices=list(SYSTEMS),
+                   help="gr_jax variants to run (default all)")
     a = p.parse_args()
     from gr_jax.cli import enable_compilation_cache
     enable_compilation_cache()  # BA buckets compile once across runs
@@ -260,9 +264,8 @@ def main() -> None:
                 base = _metrics(seq, run_orbslam3(seq, gray, a.vocab, settings))
             except Exception as e:  # the peer is optional: say why it is missing
                 emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
-        for case, cfg in (("flow", SlamConfig()), ("plain", SlamConfig(flow_prior=False)),
-                          ("flow_threads", SlamConfig(threads=True))):
-            report(f"{name}/{case}", seq, run_gr_jax(seq, gray, cfg), base)
+        for case in a.systems:
+            report(f"{name}/{case}", seq, run_gr_jax(seq, gray, SYSTEMS[case]), base)
         if base is not None:
             for metric, value in base.items():
                 emit(BENCH, f"{name}/orbslam3", metric, value, "", load_per_core=_load())

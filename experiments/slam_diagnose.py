@@ -14,7 +14,9 @@ motion blur (5 samples, as test/fast) and `@furnished` (or `--style NAME`) in an
 style (every train static room is `open`: furnished gives a furnished static stand-in); both
 are cached under the gr_jax cache's `synthetic/diagnose/`. Prints one JSON object per
 sequence, then (for more than one) a summary: the geometric mean of the ATE (the largest map's
-where a run made several) and the lowest tracked fraction.
+where a run made several: then `--compare` shows the map count and the largest map's share of
+the frames, since splitting a run into maps can lower that figure) and the lowest tracked
+fraction.
 
 `--panel` is the tuning panel, 12 sequences: val/mav and 11 train stand-ins for the test
 motions (hand-held, low texture, rotation, blurred fast pans in furnished rooms, furnished
@@ -147,6 +149,7 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
                                       3) if slam.mapper.stats else None)
     if big.sum() >= 3 and out["maps"] > 1:
         out["ate_largest_map"] = round(ate(T[big], gt[big])["rmse"], 4)
+        out["largest_map_fraction"] = round(float(big.mean()), 3)
     return out
 
 
@@ -178,7 +181,11 @@ def compare(paths: list[str]) -> str:
         for run in runs:
             r = run.get(n)
             a = None if r is None else run_ate(r)
-            cells.append("" if a is None else f"{a:.3f} / {r['tracked']:.2f}")
+            cell = "" if a is None else f"{a:.3f} / {r['tracked']:.2f}"
+            if a is not None and r.get("maps", 1) > 1:  # judged on its largest map alone
+                frac = r.get("largest_map_fraction")
+                cell += f" ({r['maps']} maps" + (f", largest {frac:.2f})" if frac else ")")
+            cells.append(cell)
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     shared = [n for n in names if all(n in run and run_ate(run[n]) for run in runs)]
     means = [summary([run[n] for n in shared])["summary"]["geomean_ate"] for run in runs]

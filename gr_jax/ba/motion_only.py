@@ -35,6 +35,40 @@ def _information(T_wc, points, weight, mask, depth, config):
     return valid, jnp.stack(rows, -1)
 
 
+def _prior_matrix(prior_info, dtype) -> jax.Array:
+    """The centre prior's information as a [3, 3] matrix (a scalar: times the identity)."""
+    p = jnp.asarray(prior_info, dtype)
+    if p.shape == ():
+        return p * jnp.eye(3, dtype=dtype)
+    if p.shape != (3, 3):
+        raise ValueError(f"prior_info: expected a scalar or [3, 3], got shape {p.shape}")
+    return p
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def translation_information(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
+                            weight: jax.Array | None = None, mask: jax.Array | None = None,
+                            config: BAConfig = DEFAULT_CONFIG) -> jax.Array:
+    """[3, 3] information the observations carry on the camera centre once the rotation is
+    marginalised out (the Schur complement of the pose Hessian's translation block), in world
+    axes, per squared world unit. Its small eigenvalues are the directions in which the
+    translation is unobservable (a pure rotation, a distant or flat scene, a narrow view where
+    a sideways step looks like a turn). Reprojection terms only, without robust weights."""
+    O = uv.shape[0]
+    weight = jnp.ones(O, uv.dtype) if weight is None else weight
+    mask = jnp.ones(O, bool) if mask is None else mask
+    _, info = _information(T_wc, points, weight, mask, None, config)
+    jac = res.analytic_jacobians if config.jacobian == "analytic" else res.autodiff_jacobians
+    _, J, _ = jac(*_terms(T_wc, points, uv, K, None, None, config))
+    H = jnp.einsum("ori,orj->ij", J * info[..., None], J)
+    Htt, Htr, Hrr = H[:3, :3], H[:3, 3:], H[3:, 3:]
+    Hrr = Hrr + 1e-9 * (jnp.trace(Hrr) + 1.0) * jnp.eye(3, dtype=H.dtype)
+    S = Htt - Htr @ jnp.linalg.solve(Hrr, Htr.T)
+    S = 0.5 * (S + S.T)
+    R = T_wc[:3, :3]  # the centre moves by R v: world information R S R^T
+    return R @ S @ R.T
+
+
 def motion_chi2(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
                 weight: jax.Array | None = None, depth: jax.Array | None = None,
                 bf: jax.Array | None = None, config: BAConfig = DEFAULT_CONFIG) -> jax.Array:
@@ -58,8 +92,10 @@ def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
     weight: [O] information; mask: [O] bool (padding); depth: [O] z-depth prior (virtual
     right point, with bf). Observations behind the camera at the start are masked.
     prior_center: [3] a Gaussian prior on the camera centre (e.g. from a motion model) with
-    information prior_info (a scalar, per squared world unit; 0: no prior). It adds
-    0.5 * prior_info * |c - prior_center|^2 to the cost (not robustified).
+    information prior_info: a scalar (isotropic, per squared world unit; 0: no prior) or a
+    [3, 3] symmetric PSD matrix in world axes (e.g. only along weakly observed directions,
+    see `translation_information`). It adds 0.5 * dc^T prior_info dc, dc = c - prior_center,
+    to the cost (not robustified).
     """
     check_trailing("T_wc", T_wc, (4, 4))
     check_trailing("points", points, (3,))
@@ -77,13 +113,13 @@ def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
     live = info > 0
     jac = res.analytic_jacobians if config.jacobian == "analytic" else res.autodiff_jacobians
     c0 = T_wc[:3, 3] if prior_center is None else jnp.asarray(prior_center, T_wc.dtype)
-    lam_c = jnp.asarray(prior_info if prior_center is not None else 0.0, T_wc.dtype)
+    lam_c = _prior_matrix(prior_info if prior_center is not None else 0.0, T_wc.dtype)
 
     def cost_fn(T):
         r = res.residuals(*_terms(T, points, uv, K, depth, bf, config))
         dc = T[:3, 3] - c0
         return robust_cost(jnp.where(live, r, 0.0), info, config)[0] + \
-            0.5 * lam_c * jnp.sum(dc * dc)
+            0.5 * dc @ lam_c @ dc
 
     def linearize(T):
         r, J, _ = jac(*_terms(T, points, uv, K, depth, bf, config))
@@ -93,8 +129,9 @@ def motion_only(T_wc: jax.Array, points: jax.Array, uv: jax.Array, K: jax.Array,
         H = jnp.einsum("ori,orj->ij", wJ, J)
         g = jnp.einsum("ori,or->i", wJ, r)
         # the centre moves by R v under the right perturbation exp((v, omega)): J_c = [R, 0]
-        H = H.at[:3, :3].add(lam_c * jnp.eye(3, dtype=H.dtype))
-        g = g.at[:3].add(lam_c * (T[:3, :3].T @ (T[:3, 3] - c0)))
+        R = T[:3, :3]
+        H = H.at[:3, :3].add(R.T @ lam_c @ R)
+        g = g.at[:3].add(R.T @ (lam_c @ (T[:3, 3] - c0)))
         return (H, g), jnp.max(jnp.abs(g))
 
     def solve_damped(system, lam):

@@ -41,6 +41,10 @@ class SlamConfig:
     # 0.725, room_005 0.070 -> 0.126, val/mav 0.046 -> 0.064); at 5, val 0.043 and room_038
     # collapses again (0.875)
     motion_prior: float = 0.0
+    # > 0: the prior acts only along the directions in which the previous frame's points held
+    # its centre with less information than this many 1-px observations (rotation
+    # marginalised out; unit (fx / d)^2 as motion_prior): where a step looks like a turn
+    motion_prior_gate: float = 0.0
     local_keyframes: int = 10  # covisible keyframes whose points form the local map
     # initialisation
     init_min_features: int = 100
@@ -73,6 +77,13 @@ class SlamConfig:
     min_parallax_deg: float = 1.0
     triangulation_threshold: int = 50  # Hamming distance of a new match (ORB-SLAM's TH_LOW)
     triangulation_ratio: float = 0.6  # best / second best along the epipolar line
+    # a new point nearer than this fraction of either keyframe's median scene depth is
+    # dropped (0: off; ORB-SLAM has no such test): on repetitive texture a match one period
+    # off along the epipolar line triangulates at a few percent of the true depth with small
+    # reprojection error, and such near points carry so much translation information that they
+    # pin the following poses in place (train room_017, furnished: 16 of a frame's 645 points
+    # at 0.03-0.3x their depth held the camera still over 35 frames of a 1.5 cm/frame walk)
+    triangulation_min_depth_ratio: float = 0.0
     # duplicate points fused across covisible keyframes after triangulation (ORB-SLAM's
     # SearchInNeighbors: first-order neighbours, and each one's best second-order ones); 0: off.
     # Off by default: with 10 (+5 second order) val/mav's ATE rose 0.047 -> 0.072 m
@@ -110,6 +121,9 @@ class SlamConfig:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
+        if not self.motion_prior_gate >= 0:
+            raise ValueError(f"SlamConfig.motion_prior_gate: expected >= 0 (0: no gate), got "
+                             f"{self.motion_prior_gate}")
         if not self.motion_prior >= 0:
             raise ValueError(f"SlamConfig.motion_prior: expected >= 0 (0: off), got "
                              f"{self.motion_prior}")

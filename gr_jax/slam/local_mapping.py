@@ -170,6 +170,12 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
     ratio_octave = cfg.scale_factor ** (F1.octave[i1] - F2.octave[i2]).astype(np.float64)
     factor = 1.5 * cfg.scale_factor
     good &= (ratio_dist * factor >= ratio_octave) & (ratio_dist <= ratio_octave * factor)
+    if cfg.triangulation_min_depth_ratio > 0:
+        for kf in (kf1, kf2):  # far nearer than the keyframe's scene: see SlamConfig
+            med = median_depth(mp, kf)
+            if med > 0:
+                good &= (X - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2] >= \
+                    cfg.triangulation_min_depth_ratio * med
     wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
     low = good & ~wide
     good &= wide
@@ -179,6 +185,14 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
     for pid, f in zip(ids, i2[good], strict=True):
         mp.add_observation(int(pid), kf2, int(f))
     return int(good.sum()), low
+
+
+def median_depth(mp: Map, kf: KeyFrame) -> float:
+    """Median camera depth of the keyframe's map points (-1 without any)."""
+    _, pid = mp.keyframe_points(kf)
+    if pid.size == 0:
+        return -1.0
+    return float(np.median((mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2]))
 
 
 def predicted_octave(mp: Map, pids: np.ndarray, dist: np.ndarray, cfg: SlamConfig
@@ -339,11 +353,7 @@ class LocalMapper:
         return created, keep
 
     def _median_depth(self, mp: Map, kf: KeyFrame) -> float:
-        _, pid = mp.keyframe_points(kf)
-        if pid.size == 0:
-            return -1.0
-        z = (mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2]
-        return float(np.median(z))
+        return median_depth(mp, kf)
 
     def _cull(self, mp: Map, kf: KeyFrame) -> int:
         """ORB-SLAM's recent-point test: found / visible >= ratio, and seen by enough keyframes

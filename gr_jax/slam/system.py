@@ -303,26 +303,40 @@ class Slam:
             self._insert_keyframe(frame)
         return n
 
-    def _motion_prior(self, prev: Frame, T_pred: np.ndarray) -> tuple[np.ndarray, float] | None:
+    def _motion_prior(self, prev: Frame, T_pred: np.ndarray
+                      ) -> tuple[np.ndarray, float | np.ndarray] | None:
         """The constant-velocity model's camera centre as a weak prior of the pose (None when
         slam.motion_prior is 0 or there is no velocity yet). Its information is motion_prior
         observations' worth: a centre error e at the median depth d of prev's points moves
         them by about fx * e / d pixels, so info = motion_prior * (fx / d)^2 per squared map
-        unit, which keeps the prior independent of the map's (monocular) scale."""
+        unit, which keeps the prior independent of the map's (monocular) scale.
+
+        slam.motion_prior_gate > 0 confines it to the directions in which prev's own points
+        held its centre with less information than motion_prior_gate observations' worth
+        (same unit; rotation marginalised out), as a [3, 3] matrix; None when there are none."""
         if self.cfg.motion_prior <= 0 or self._velocity is None:
             return None
         t = prev.tied()
         if t.size < 3:
             return None
-        z = trk.project(prev.T_wc, self.map.xyz[prev.point_ids[t]], self.K)[1]
-        z = z[z > 0]
-        if z.size < 3:
+        X = self.map.xyz[prev.point_ids[t]]
+        z = trk.project(prev.T_wc, X, self.K)[1]
+        front = z > 0
+        if front.sum() < 3:
             return None
-        d = float(np.median(z))
-        return T_pred[:3, 3].copy(), self.cfg.motion_prior * (self.K[0, 0] / d) ** 2
+        unit = (self.K[0, 0] / float(np.median(z[front]))) ** 2
+        info = self.cfg.motion_prior * unit
+        if self.cfg.motion_prior_gate <= 0:
+            return T_pred[:3, 3].copy(), info
+        S = self.opt.translation_information(prev.T_wc, X[front],
+                                             prev.features.octave[t][front])
+        ev, V = np.linalg.eigh(S)
+        weak = ev < self.cfg.motion_prior_gate * unit
+        if not weak.any():
+            return None
+        return T_pred[:3, 3].copy(), (V[:, weak] * info) @ V[:, weak].T
 
-    def _track_local_map(self, frame: Frame, prior: tuple[np.ndarray, float] | None = None
-                         ) -> int:
+    def _track_local_map(self, frame: Frame, prior: tuple | None = None) -> int:
         """Project the local map, match in windows, optimise; returns the inlier count."""
         cfg = self.cfg
         kfs = trk.local_keyframes(self.map, frame, cfg.local_keyframes)

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gr_jax.ba import BAConfig, bucket_size, motion_chi2, motion_only
+from gr_jax.ba import BAConfig, bucket_size, motion_chi2, motion_only, translation_information
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import Features, flow_associate
 from gr_jax.slam.map import Map
@@ -68,7 +68,8 @@ def pose_rounds(T_wc: jax.Array, X: jax.Array, uv: jax.Array, K: jax.Array, weig
                 ) -> tuple[jax.Array, jax.Array]:
     """ORB-SLAM's pose optimisation: `rounds` x (motion-only BA on the inliers, then mark
     chi2 > threshold or behind-camera observations outliers). T_wc [4, 4]; X [O, 3]; uv [O, 2];
-    weight [O] information; mask [O] -> (T_wc, inlier [O])."""
+    weight [O] information; mask [O] -> (T_wc, inlier [O]). prior_info: a scalar or [3, 3]
+    (see `motion_only`)."""
 
     def one(_, carry):
         T, inlier = carry
@@ -99,8 +100,9 @@ class PoseOptimizer:
                  ) -> tuple[np.ndarray, np.ndarray]:
         """(T_wc [4, 4] float64, inlier [O] bool) from world points X [O, 3] seen at uv.
 
-        prior: (camera centre [3] world, information per squared world unit), a Gaussian prior
-        on the centre (the motion model's prediction)."""
+        prior: (camera centre [3] world, information per squared world unit: a scalar or
+        [3, 3] in world axes), a Gaussian prior on the centre (the motion model's
+        prediction)."""
         O = len(uv)
         if O < 3:
             return T_wc, np.zeros(O, bool)
@@ -113,12 +115,13 @@ class PoseOptimizer:
         T0[:3, 3] -= origin
         w = (self.cfg.scale_factor ** (-2.0 * octave)).astype(np.float32)
         c, info = (np.zeros(3), 0.0) if prior is None else (prior[0] - origin, prior[1])
+        info = np.broadcast_to(info, (3, 3)) * (np.eye(3) if np.ndim(info) == 0 else 1.0)
         T, inlier = pose_rounds(jnp.asarray(T0, jnp.float32),
                                 jnp.asarray(pad((X - origin).astype(np.float32))),
                                 jnp.asarray(pad(uv.astype(np.float32))), self.K,
                                 jnp.asarray(pad(w)), jnp.asarray(pad(np.ones(O, bool))),
                                 rounds, self.cfg.chi2_threshold, self.ba,
-                                jnp.asarray(c, jnp.float32), jnp.float32(info))
+                                jnp.asarray(c, jnp.float32), jnp.asarray(info, jnp.float32))
         out = np.asarray(T, np.float64)
         if not np.all(np.isfinite(out)):
             return T_wc, np.zeros(O, bool)
@@ -126,8 +129,33 @@ class PoseOptimizer:
         return out, np.asarray(inlier)[:O]
 
 
+    def translation_information(self, T_wc: np.ndarray, X: np.ndarray, octave: np.ndarray
+                                ) -> np.ndarray:
+        """[3, 3] float64 information of the centre of T_wc from world points X [O, 3] at
+        their levels (rotation marginalised; `gr_jax.ba.translation_information`)."""
+        O = len(X)
+        self.capacity = max(self.capacity, bucket_size(O, 64))
+        n = self.capacity
+        pad = lambda a: np.concatenate([a, np.zeros((n - O,) + a.shape[1:], a.dtype)])
+        origin = T_wc[:3, 3]
+        T0 = T_wc.copy()
+        T0[:3, 3] = 0.0
+        w = (self.cfg.scale_factor ** (-2.0 * octave)).astype(np.float32)
+        S = _translation_information(jnp.asarray(T0, jnp.float32),
+                                     jnp.asarray(pad((X - origin).astype(np.float32))),
+                                     self.K, jnp.asarray(pad(w)),
+                                     jnp.asarray(pad(np.ones(O, bool))))
+        return np.asarray(S, np.float64)
+
+
+@jax.jit
+def _translation_information(T_wc, X, K, weight, mask):
+    return translation_information(T_wc, X, jnp.zeros(X.shape[:1] + (2,), X.dtype), K, weight,
+                                   mask)
+
+
 def optimize_frame(frame: Frame, mp: Map, opt: PoseOptimizer, pose_only: np.ndarray | None = None,
-                   prior: tuple[np.ndarray, float] | None = None) -> int:
+                   prior: tuple | None = None) -> int:
     """Refine frame.T_wc from its tied points (or the subset `pose_only` of feature indices),
     drop outlier ties, and return the inlier count. prior: see `PoseOptimizer`."""
     f = frame.tied() if pose_only is None else pose_only

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gr_jax.ba import BAConfig, motion_chi2, motion_only, pad_observations
+from gr_jax.ba import BAConfig, motion_chi2, motion_only, pad_observations, translation_information
 from gr_jax.ba.synthetic import K_DEFAULT, look_at, project_np
 
 # float32: the default function_tolerance (1e-6) is resolvable; 1e-10 is below float32 resolution
@@ -107,3 +107,78 @@ def test_centre_prior(frame):
     err_free = np.linalg.norm(np.asarray(free)[:3, 3] - Tw[:3, 3])
     err_held = np.linalg.norm(np.asarray(held)[:3, 3] - Tw[:3, 3])
     assert err_free > 0.2 and err_held < 0.5 * err_free
+
+
+def _schur_world_np(T, X, uv_unused=None, eps=1e-6):
+    """Reference: the centre information with rotation marginalised, from central differences
+    of the projection (float64) under c' = c + R v, R' = R exp(w) (first order, camera frame)."""
+
+    def proj(v):
+        R = T[:3, :3] @ Rotation.from_rotvec(v[3:]).as_matrix()
+        Tp = np.eye(4)
+        Tp[:3, :3], Tp[:3, 3] = R, T[:3, 3] + T[:3, :3] @ v[:3]
+        return project_np(Tp, X, K_DEFAULT)[0].reshape(-1)
+
+    J = np.stack([(proj(eps * e) - proj(-eps * e)) / (2 * eps) for e in np.eye(6)], 1)
+    H = J.T @ J
+    S = H[:3, :3] - H[:3, 3:] @ np.linalg.solve(H[3:, 3:], H[3:, :3])
+    return T[:3, :3] @ S @ T[:3, :3].T
+
+
+def test_translation_information_matches_finite_differences(frame):
+    T, _, X, uv, _, _ = frame
+    args = [jnp.asarray(a, jnp.float32) for a in (T, X, uv, K_DEFAULT)]
+    S = np.asarray(translation_information(*args), np.float64)
+    ref = _schur_world_np(T, X)
+    # float32 Hessian of 400 points: relative error ~1e-5 of its largest entries
+    np.testing.assert_allclose(S, ref, atol=1e-3 * np.abs(ref).max())
+    # masked observations carry nothing: half the points masked = the other half's information
+    mask = np.arange(len(X)) % 2 == 0
+    S_half = np.asarray(translation_information(*args, mask=jnp.asarray(mask)), np.float64)
+    ref_half = _schur_world_np(T, X[mask])
+    np.testing.assert_allclose(S_half, ref_half, atol=1e-3 * np.abs(ref_half).max())
+
+
+def test_translation_information_sees_a_step_that_looks_like_a_turn():
+    """A far, narrow wall patch: a sideways step of the camera is nearly a rotation, so the
+    weakest direction carries far less information per observation than in a deep scene."""
+    rng = np.random.default_rng(3)
+    n = 300
+    unit = lambda d: (K_DEFAULT[0, 0] / d) ** 2  # one 1-px observation's worth at depth d
+
+    def weakest(T, X, d):
+        uv, _ = project_np(T, X, K_DEFAULT)
+        args = [jnp.asarray(a, jnp.float32) for a in (T, X, uv, K_DEFAULT)]
+        ev, V = np.linalg.eigh(np.asarray(translation_information(*args), np.float64))
+        return ev[0] / unit(d), V[:, 0]
+
+    Tw = look_at(np.array([0.0, -60.0, 0.0]), np.zeros(3))
+    Xw = np.stack([rng.uniform(-2, 2, n), rng.normal(0, 0.3, n), rng.uniform(-2, 2, n)], 1)
+    s_far, v_far = weakest(Tw, Xw, 60.0)
+    Td = look_at(np.array([0.0, -3.0, 0.0]), np.zeros(3))
+    Xd = np.stack([rng.uniform(-1.5, 1.5, n), rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n)], 1)
+    s_deep, _ = weakest(Td, Xd, 3.0)
+    # the patch's depth spread is 1 % of its distance: its weakest direction holds a tiny
+    # fraction of one observation per point; the deep scene's several times more than that
+    assert s_far < 0.01 * n and s_deep > 0.05 * n and s_deep > 20 * s_far
+    assert abs(v_far[1]) < 0.2  # the weak direction is sideways, not along the view (world y)
+
+
+def test_centre_prior_as_a_matrix(frame):
+    """A scalar prior equals the same times the identity; a prior along one world axis pins
+    that coordinate of the centre only, the others follow the observations."""
+    T, T0, X, uv, _, _ = frame
+    c_p = T[:3, 3] + np.array([0.05, 0.04, -0.05])
+    c = jnp.asarray(c_p, jnp.float32)
+    iso, _ = _run(T0, X, uv, prior_center=c, prior_info=300.0)
+    mat, _ = _run(T0, X, uv, prior_center=c, prior_info=jnp.eye(3) * 300.0)
+    np.testing.assert_allclose(np.asarray(mat), np.asarray(iso), atol=1e-5)
+    axis = jnp.zeros((3, 3)).at[0, 0].set(1e9)
+    pinned, _ = _run(T0, X, uv, prior_center=c, prior_info=axis)
+    out = np.asarray(pinned)[:3, 3]
+    assert abs(out[0] - c_p[0]) < 1e-3
+    # y, z: pulled only through the coupling with x; they stay far nearer the data's centre
+    # than the prior's offset (4 and 5 cm)
+    assert abs(out[1] - T[1, 3]) < 0.01 and abs(out[2] - T[2, 3]) < 0.01
+    with pytest.raises(ValueError, match="prior_info"):
+        _run(T0, X, uv, prior_center=c, prior_info=jnp.ones(3))

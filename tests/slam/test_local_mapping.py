@@ -196,3 +196,32 @@ def test_fusion_leaves_a_point_whose_descriptor_differs():
     a = mp.add_points(X, kf1, np.arange(100))
     assert fuse_points(mp, kf2, a, K, SlamConfig(), (320, 240)) == 0
     assert (kf2.point_ids < 0).all()
+
+
+def test_triangulation_drops_points_far_nearer_than_the_scene():
+    """slam.triangulation_min_depth_ratio: matches that triangulate nearer than that fraction
+    of a keyframe's median scene depth (what a match one texture period off along the
+    epipolar line gives) are dropped; 0 keeps them, and points at the scene's depth stay."""
+    rng = np.random.default_rng(8)
+    scene = np.stack([rng.uniform(-1.5, 1.5, 200), rng.uniform(-1, 1, 200),
+                      rng.uniform(3, 4.5, 200)], 1)
+    near = np.stack([rng.uniform(-0.05, 0.1, 30), rng.uniform(-0.05, 0.05, 30),
+                     rng.uniform(0.25, 0.35, 30)], 1)  # ~0.1 m: under 0.1 x the ~3.7 m median
+    X = np.concatenate([scene, near])
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    T1, T2 = _pose(0.0), _pose(0.12)
+    counts = {}
+    for ratio in (0.0, 0.1):
+        mp = Map()
+        f1, f2 = _observe(T1, X, desc), _observe(T2, X, desc)
+        kf1 = mp.add_keyframe(0, 0.0, T1, f1, np.full(len(X), -1))
+        kf2 = mp.add_keyframe(1, 0.1, T2, f2, np.full(len(X), -1))
+        old = np.arange(100)  # the scene the keyframes already map
+        for pid, f in zip(mp.add_points(X[old], kf1, old), old, strict=True):
+            mp.add_observation(int(pid), kf2, int(f))
+        cfg = SlamConfig(triangulation_min_depth_ratio=ratio)
+        n = triangulate_pair(mp, kf1, kf2, K, cfg)
+        made = {mp.obs[i][kf1.id] for i in mp.all_points()[0]} - set(old.tolist())
+        counts[ratio] = (n, len(made & set(range(100, 200))), len(made & set(range(200, 230))))
+    assert counts[0.0][2] >= 25  # without the test the near points are made
+    assert counts[0.1][2] == 0 and counts[0.1][1] == counts[0.0][1] >= 80

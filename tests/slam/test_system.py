@@ -1,5 +1,7 @@
 """The whole monocular system on a rendered clip: initialisation, keyframes, accuracy."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -65,15 +67,23 @@ def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, ru
     _check_run(handheld_clip, slam, results, 0.95, 0.03)
     with_prior = [p for p in seen if p is not None]
     assert len(with_prior) > len(seen) // 2  # it reaches the pose optimisations
-    assert all(np.all(np.isfinite(c)) and info > 0 for c, info in with_prior)
+    assert all(np.all(np.isfinite(c)) and np.ndim(info) == 0 and info > 0
+               for c, info in with_prior)
     c, info = slam._motion_prior(slam._last, slam._last.T_wc)
     slam.map.xyz[: slam.map.size] *= 2.0  # twice the depths: a quarter of the information
     slam._last.T_wc[:3, 3] *= 2.0
     _, info2 = slam._motion_prior(slam._last, slam._last.T_wc)
     np.testing.assert_allclose(info2, info / 4.0, rtol=1e-9)
-    for bad in (-1.0, float("nan")):
-        with pytest.raises(ValueError, match="motion_prior"):
-            SlamConfig(motion_prior=bad)
+    # gated: none below a tiny gate; a huge gate gives the same prior in every direction
+    slam.cfg = dataclasses.replace(slam.cfg, motion_prior_gate=1e-9)
+    assert slam._motion_prior(slam._last, slam._last.T_wc) is None
+    slam.cfg = dataclasses.replace(slam.cfg, motion_prior_gate=1e9)
+    _, info3 = slam._motion_prior(slam._last, slam._last.T_wc)
+    np.testing.assert_allclose(info3, info2 * np.eye(3), rtol=1e-6, atol=1e-6 * info2)
+    for key in ("motion_prior", "motion_prior_gate"):
+        for bad in (-1.0, float("nan")):
+            with pytest.raises(ValueError, match=key):
+                SlamConfig(**{key: bad})
 
 
 @pytest.mark.slow

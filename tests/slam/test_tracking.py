@@ -30,3 +30,30 @@ def test_tracking_from_a_depth_seeded_map(handheld_clip, handheld_gray, flow_pri
     rot = [np.degrees(np.arccos(np.clip((np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2, -1, 1)))
            for a, b in zip(T, gt, strict=True)]
     assert max(rot) < 1.0
+
+
+
+def test_pose_optimizer_translation_information_pads_and_shifts_correctly():
+    """The tracker's centre information (padded to its bucket, far from the origin) equals the
+    kernel's on the bare observations, and is invariant to where the world origin lies."""
+    import jax.numpy as jnp
+
+    from gr_jax.ba import translation_information
+    from gr_jax.ba.synthetic import K_DEFAULT, look_at
+    from gr_jax.slam.tracking import PoseOptimizer
+
+    rng = np.random.default_rng(2)
+    T = look_at(np.array([0.5, -4.0, 0.3]), np.zeros(3))
+    X = rng.normal(0, 1.0, (150, 3))
+    octave = rng.integers(0, 3, 150)
+    w = 1.2 ** (-2.0 * octave)
+    opt = PoseOptimizer(K_DEFAULT, SlamConfig(), 500)
+    S = opt.translation_information(T, X, octave)
+    ref = np.asarray(translation_information(
+        *(jnp.asarray(a, jnp.float32) for a in (T, X, np.zeros((150, 2)), K_DEFAULT, w))))
+    np.testing.assert_allclose(S, ref, atol=1e-4 * np.abs(ref).max())
+    shift = np.array([300.0, -200.0, 50.0])
+    T2 = T.copy()
+    T2[:3, 3] += shift
+    np.testing.assert_allclose(opt.translation_information(T2, X + shift, octave), S,
+                               atol=1e-4 * np.abs(ref).max())
