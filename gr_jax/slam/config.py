@@ -43,7 +43,12 @@ class SlamConfig:
     motion_prior: float = 0.0
     # > 0: the prior acts only along the directions in which the previous frame's points held
     # its centre with less information than this many 1-px observations (rotation
-    # marginalised out; unit (fx / d)^2 as motion_prior): where a step looks like a turn
+    # marginalised out; unit (fx / d)^2 as motion_prior): where a step looks like a turn.
+    # Off: with motion_prior 20, gate 2 on the panel (triangulation_min_depth_ratio 0.3) the
+    # geometric-mean ATE moved 0.105 -> 0.113 m (at ratio 0.2: 0.122 -> 0.084, room_044 0.460
+    # -> 0.072, but train rotation room_003 split into 4 maps, 0.91 tracked); gate 4 let
+    # room_038 collapse (0.882 m). Applied in every frame's prior instead (re-decided inside
+    # the pose rounds on the initial N_f ties), gate 2 raised val/mav to 0.365 m
     motion_prior_gate: float = 0.0
     local_keyframes: int = 10  # covisible keyframes whose points form the local map
     # initialisation
@@ -78,12 +83,18 @@ class SlamConfig:
     triangulation_threshold: int = 50  # Hamming distance of a new match (ORB-SLAM's TH_LOW)
     triangulation_ratio: float = 0.6  # best / second best along the epipolar line
     # a new point nearer than this fraction of either keyframe's median scene depth is
-    # dropped (0: off; ORB-SLAM has no such test): on repetitive texture a match one period
+    # dropped (0: off; ORB-SLAM has no such test). On repetitive texture a match one period
     # off along the epipolar line triangulates at a few percent of the true depth with small
-    # reprojection error, and such near points carry so much translation information that they
-    # pin the following poses in place (train room_017, furnished: 16 of a frame's 645 points
-    # at 0.03-0.3x their depth held the camera still over 35 frames of a 1.5 cm/frame walk)
-    triangulation_min_depth_ratio: float = 0.0
+    # reprojection error, and such near points carry so much translation information (1/z^2)
+    # that they pin the following poses: on train room_017 (furnished) 16 of a frame's 645
+    # points at 0.03-0.3x their depth held the camera still for 35 frames of a 1.5 cm/frame
+    # walk. Of the points 0.3 drops, 96-100 % lie at the scene's depth in truth (ground-truth
+    # depth 0.95-1.11x the frame median; val/mav and train rooms 000, 017, 044). Panel
+    # (slam_diagnose.py --panel, 12 sequences) geometric-mean ATE 0.196 -> 0.154 / 0.122 /
+    # 0.105 m at 0.1 / 0.2 / 0.3: room_017 0.286 -> 0.042, room_038 0.113 -> 0.021, room_005
+    # 0.106 -> 0.045, no sequence worse beyond 4 %. A real object nearer than 0.3x the median
+    # of a keyframe's points (a close-up in front of a far background) loses its new points.
+    triangulation_min_depth_ratio: float = 0.3
     # duplicate points fused across covisible keyframes after triangulation (ORB-SLAM's
     # SearchInNeighbors: first-order neighbours, and each one's best second-order ones); 0: off.
     # Off by default: with 10 (+5 second order) val/mav's ATE rose 0.047 -> 0.072 m
@@ -121,6 +132,9 @@ class SlamConfig:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
+        if not 0 <= self.triangulation_min_depth_ratio < 1:
+            raise ValueError(f"SlamConfig.triangulation_min_depth_ratio: expected in [0, 1) "
+                             f"(0: off), got {self.triangulation_min_depth_ratio}")
         if not self.motion_prior_gate >= 0:
             raise ValueError(f"SlamConfig.motion_prior_gate: expected >= 0 (0: no gate), got "
                              f"{self.motion_prior_gate}")

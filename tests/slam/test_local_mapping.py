@@ -1,6 +1,7 @@
 """Local mapping kernels: triangulation against a keyframe pair, local BA with a fixed gauge."""
 
 import numpy as np
+import pytest
 
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import Features
@@ -225,3 +226,6 @@ def test_triangulation_drops_points_far_nearer_than_the_scene():
         counts[ratio] = (n, len(made & set(range(100, 200))), len(made & set(range(200, 230))))
     assert counts[0.0][2] >= 25  # without the test the near points are made
     assert counts[0.1][2] == 0 and counts[0.1][1] == counts[0.0][1] >= 80
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="triangulation_min_depth_ratio"):
+            SlamConfig(triangulation_min_depth_ratio=bad)

@@ -19,9 +19,13 @@ def _check_run(clip, slam, results, min_tracked_after_init, max_ate_fraction):
     ok = st == TrackingState.OK
     first = states.index(TrackingState.OK)  # the frame that completed initialisation
     assert ok[first:].mean() >= min_tracked_after_init
-    # the frames before: the reference (keyframe 0) and the frames waited through are posed
-    # after the fact, from the reference features they followed; none of them was OK live
-    assert ok[:first].sum() >= 1 and ok[:first].mean() >= min_tracked_after_init
+    # the frames before: the reference (keyframe 0) and the frames waited through since it are
+    # posed after the fact, from the reference features they followed; none of them was OK
+    # live. Frames before a reference the initializer gave up on stay unposed (which
+    # reference succeeds differs between CPUs: monocular runs are chaotic in the last bit)
+    ref = int(np.argmax(ok))
+    assert ok[ref] and ref < first and ok[ref:first].mean() >= min_tracked_after_init
+    assert np.array_equal(st[:ref], np.full(ref, TrackingState.NOT_INITIALIZED))
     assert len(slam.keyframes) > 2 and len(slam.map_points) > 500
     gt = np.asarray(clip.gt_poses[: len(results)], np.float64)
     e = ate(T[ok], gt[ok], "sim3")
