@@ -28,8 +28,7 @@ from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
 
 BENCH = "slam"
-SYSTEMS = {"flow": SlamConfig(), "plain": SlamConfig(flow_prior=False),
-           "flow_threads": SlamConfig(threads=True)}
+SYSTEMS = {"flow": {}, "plain": {"flow_prior": False}, "flow_threads": {"threads": True}}
 
 
 def _load():
@@ -241,10 +240,23 @@ def main() -> None:
     p.add_argument("--orb-settings", default=None, help="ORB-SLAM3 settings YAML")
     p.add_argument("--systems", nargs="*", default=list(SYSTEMS), choices=list(SYSTEMS),
                    help="gr_jax variants to run (default all)")
+    p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE",
+                   help="config override for every gr_jax variant (an ablation run)")
+    p.add_argument("--no-orbslam3", action="store_true", help="skip the ORB-SLAM3 peer")
     a = p.parse_args()
+    import dataclasses
+
+    from gr_jax.config import Config
+    from gr_jax.config_tree import override
+    root = Config()
+    for item in a.set:
+        root = override(root, item)
+    tag = "" if not a.set else "[" + ",".join(x.removeprefix("slam.") for x in a.set) + "]"
     from gr_jax.cli import enable_compilation_cache
     enable_compilation_cache()  # BA buckets compile once across runs
-    if a.vocab is None:
+    if a.no_orbslam3:
+        a.vocab = None
+    elif a.vocab is None:
         a.vocab = _default_vocab()
     names = a.sequences or ["val/mav"] + [f"test/{n}" for n in list_sequences("test")]
     max_frames = a.max_frames or (120 if a.quick else None)
@@ -265,7 +277,8 @@ def main() -> None:
             except Exception as e:  # the peer is optional: say why it is missing
                 emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
         for case in a.systems:
-            report(f"{name}/{case}", seq, run_gr_jax(seq, gray, SYSTEMS[case]), base)
+            cfg = dataclasses.replace(root.slam, **SYSTEMS[case])
+            report(f"{name}/{case}{tag}", seq, run_gr_jax(seq, gray, cfg), base)
         if base is not None:
             for metric, value in base.items():
                 emit(BENCH, f"{name}/orbslam3", metric, value, "", load_per_core=_load())
