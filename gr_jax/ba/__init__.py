@@ -10,10 +10,10 @@ complement (full and points-only) and motion-only BA for tracking.
 from gr_jax.ba.config import BAConfig
 from gr_jax.ba.lm import REASONS, SolveInfo
 from gr_jax.ba.motion_only import (
-                                   motion_chi2,
-                                   motion_only,
-                                   pad_observations,
-                                   translation_information,
+    motion_chi2,
+    motion_only,
+    pad_observations,
+    translation_information,
 )
 from gr_jax.ba.problem import BAProblem, bucket_size, make_problem, problem_sizes
 from gr_jax.ba.solver import observation_chi2, solve, solve_points
