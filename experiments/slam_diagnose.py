@@ -26,6 +26,9 @@ decide on the panel's geometric mean and its per-sequence spread, not on one seq
 `--jobs N` runs N sequences at a time (one process each; the same results as serial, but
 wall_s and mapping_s_per_kf are then taken under each other's load).
 `--compare A.jsonl B.jsonl ...` tabulates earlier outputs side by side.
+`--dither SEED` adds seeded +-1 grey-level noise to every frame: the same run once more as
+chance would have it (a run moves in the last bit between CPUs, and then by tens of percent),
+so a change can be weighed against the spread of a few seeds.
 """
 
 from __future__ import annotations
@@ -118,8 +121,14 @@ def parse_name(name: str, exposure: float = 0.0, style: str | None = None
     return split, seq_name, int(frames) if frames else None, exposure, style
 
 
-def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None
-             ) -> dict:
+def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """uint8 gray image with -1 / 0 / +1 grey level added per pixel (clipped)."""
+    step = rng.integers(-1, 2, gray.shape, dtype=np.int16)
+    return np.clip(gray.astype(np.int16) + step, 0, 255).astype(np.uint8)
+
+
+def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None,
+             dither: int = 0) -> dict:
     split, seq_name, n, exposure, style = parse_name(name, exposure, style)
     name = f"{split}/{seq_name}" + (f":{n}" if n else "")
     if (exposure > 0 or style) and split == "train":
@@ -128,9 +137,11 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     else:
         seq = load_sequence(split, seq_name, num_frames=n, progress=False)
     slam = Slam(seq.intrinsics, cfg)
+    rng = np.random.default_rng(dither)
     t0 = time.perf_counter()
     for i in range(len(seq)):
-        slam.track(to_gray(seq[i].rgb), seq.timestamps[i])
+        gray = to_gray(seq[i].rgb)
+        slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
     wall = time.perf_counter() - t0
     _, T, st = slam.trajectory()
     ok = st == TrackingState.OK
@@ -139,6 +150,7 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     big = largest_map(ok, maps)
     n_obs = np.array([len(slam.map.obs[p]) for p in slam.map.all_points()[0]])
     out = dict(sequence=name, frames=len(seq), tracked=round(float(ok.mean()), 3),
+               **({"dither": dither} if dither else {}),
                maps=int(maps.max()) + 1 if len(maps) else 0,
                ate_rmse=round(ate(T[ok], gt[ok])["rmse"], 4) if ok.sum() >= 3 else None,
                scale_thirds=thirds_scale(T, gt, big), keyframes=len(slam.keyframes),
@@ -194,12 +206,12 @@ def compare(paths: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _one(job: tuple[str, tuple, float, str | None]) -> dict:
-    name, overrides, exposure, style = job
+def _one(job: tuple[str, tuple, float, str | None, int]) -> dict:
+    name, overrides, exposure, style, dither = job
     root = Config()
     for item in overrides:
         root = override(root, item)
-    return diagnose(name, root.slam, exposure, style)
+    return diagnose(name, root.slam, exposure, style, dither)
 
 
 def main() -> None:
@@ -214,6 +226,9 @@ def main() -> None:
                    help="re-render train rooms with this motion blur (s; test/fast: 0.012)")
     p.add_argument("--style", choices=STYLES,
                    help="re-render train rooms in this scene style (e.g. furnished)")
+    p.add_argument("--dither", type=int, default=0, metavar="SEED",
+                   help="add +-1 grey level of noise (seeded) to every frame: another sample "
+                        "of a chaotic run, to see how far a result moves by chance")
     a = p.parse_args()
     if a.compare:
         try:
@@ -230,7 +245,7 @@ def main() -> None:
             parse_name(n)
     except ValueError as e:
         p.error(str(e))
-    jobs = [(n, tuple(a.set), a.exposure, a.style) for n in names]
+    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither) for n in names]
     rows = []
     if a.jobs > 1:
         import multiprocessing
