@@ -14,6 +14,7 @@ vocabulary (`--vocab`, ORB-SLAM's DBoW2 text format); it is reported as the base
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import time
@@ -244,8 +245,6 @@ def main() -> None:
                    help="config override for every gr_jax variant (an ablation run)")
     p.add_argument("--no-orbslam3", action="store_true", help="skip the ORB-SLAM3 peer")
     a = p.parse_args()
-    import dataclasses
-
     from gr_jax.config import Config
     from gr_jax.config_tree import override
     root = Config()

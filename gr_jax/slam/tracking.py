@@ -95,6 +95,21 @@ class PoseOptimizer:
         self.capacity = bucket_size(capacity, 64)
         self.ba = BAConfig(max_iterations=10)
 
+    def _inputs(self, T_wc: np.ndarray, X: np.ndarray, octave: np.ndarray):
+        """Padded float32 device inputs relative to the camera centre (float32 keeps its
+        digits far from the origin): (origin [3], T0, X - origin, weight, mask, pad)."""
+        O = len(X)
+        self.capacity = max(self.capacity, bucket_size(O, 64))
+        n = self.capacity
+        pad = lambda a: np.concatenate([a, np.zeros((n - O,) + a.shape[1:], a.dtype)])
+        origin = T_wc[:3, 3].copy()
+        T0 = T_wc.copy()
+        T0[:3, 3] -= origin
+        w = (self.cfg.scale_factor ** (-2.0 * octave)).astype(np.float32)
+        return (origin, jnp.asarray(T0, jnp.float32),
+                jnp.asarray(pad((X - origin).astype(np.float32))), jnp.asarray(pad(w)),
+                jnp.asarray(pad(np.ones(O, bool))), pad)
+
     def __call__(self, T_wc: np.ndarray, X: np.ndarray, uv: np.ndarray, octave: np.ndarray,
                  rounds: int = 4, prior: tuple[np.ndarray, float] | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -106,21 +121,11 @@ class PoseOptimizer:
         O = len(uv)
         if O < 3:
             return T_wc, np.zeros(O, bool)
-        self.capacity = max(self.capacity, bucket_size(O, 64))
-        n = self.capacity
-        pad = lambda a: np.concatenate([a, np.zeros((n - O,) + a.shape[1:], a.dtype)])
-        # work relative to the initial camera so float32 keeps its digits far from the origin
-        origin = T_wc[:3, 3].copy()
-        T0 = T_wc.copy()
-        T0[:3, 3] -= origin
-        w = (self.cfg.scale_factor ** (-2.0 * octave)).astype(np.float32)
+        origin, T0, Xd, w, mask, pad = self._inputs(T_wc, X, octave)
         c, info = (np.zeros(3), 0.0) if prior is None else (prior[0] - origin, prior[1])
-        info = np.broadcast_to(info, (3, 3)) * (np.eye(3) if np.ndim(info) == 0 else 1.0)
-        T, inlier = pose_rounds(jnp.asarray(T0, jnp.float32),
-                                jnp.asarray(pad((X - origin).astype(np.float32))),
-                                jnp.asarray(pad(uv.astype(np.float32))), self.K,
-                                jnp.asarray(pad(w)), jnp.asarray(pad(np.ones(O, bool))),
-                                rounds, self.cfg.chi2_threshold, self.ba,
+        info = info * np.eye(3) if np.ndim(info) == 0 else info  # one compiled form
+        T, inlier = pose_rounds(T0, Xd, jnp.asarray(pad(uv.astype(np.float32))), self.K, w,
+                                mask, rounds, self.cfg.chi2_threshold, self.ba,
                                 jnp.asarray(c, jnp.float32), jnp.asarray(info, jnp.float32))
         out = np.asarray(T, np.float64)
         if not np.all(np.isfinite(out)):
@@ -128,30 +133,13 @@ class PoseOptimizer:
         out[:3, 3] += origin
         return out, np.asarray(inlier)[:O]
 
-
     def translation_information(self, T_wc: np.ndarray, X: np.ndarray, octave: np.ndarray
                                 ) -> np.ndarray:
         """[3, 3] float64 information of the centre of T_wc from world points X [O, 3] at
         their levels (rotation marginalised; `gr_jax.ba.translation_information`)."""
-        O = len(X)
-        self.capacity = max(self.capacity, bucket_size(O, 64))
-        n = self.capacity
-        pad = lambda a: np.concatenate([a, np.zeros((n - O,) + a.shape[1:], a.dtype)])
-        origin = T_wc[:3, 3]
-        T0 = T_wc.copy()
-        T0[:3, 3] = 0.0
-        w = (self.cfg.scale_factor ** (-2.0 * octave)).astype(np.float32)
-        S = _translation_information(jnp.asarray(T0, jnp.float32),
-                                     jnp.asarray(pad((X - origin).astype(np.float32))),
-                                     self.K, jnp.asarray(pad(w)),
-                                     jnp.asarray(pad(np.ones(O, bool))))
-        return np.asarray(S, np.float64)
-
-
-@jax.jit
-def _translation_information(T_wc, X, K, weight, mask):
-    return translation_information(T_wc, X, jnp.zeros(X.shape[:1] + (2,), X.dtype), K, weight,
-                                   mask)
+        _, T0, Xd, w, mask, _ = self._inputs(T_wc, X, octave)
+        uv = jnp.zeros(Xd.shape[:1] + (2,), jnp.float32)  # the Hessian does not depend on it
+        return np.asarray(translation_information(T0, Xd, uv, self.K, w, mask), np.float64)
 
 
 def optimize_frame(frame: Frame, mp: Map, opt: PoseOptimizer, pose_only: np.ndarray | None = None,
