@@ -288,7 +288,7 @@ class LocalMapper:
         created = from_tracks
         for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
             other = mp.keyframes[nb]
-            depth = self._median_depth(mp, other)
+            depth = median_depth(mp, other)
             baseline = np.linalg.norm(kf.T_wc[:3, 3] - other.T_wc[:3, 3])
             if depth > 0 and baseline / depth < 0.01:
                 continue  # too little baseline for depth (ORB-SLAM's ratio test)
@@ -351,9 +351,6 @@ class LocalMapper:
             keep[b[low]] = True
             created += n
         return created, keep
-
-    def _median_depth(self, mp: Map, kf: KeyFrame) -> float:
-        return median_depth(mp, kf)
 
     def _cull(self, mp: Map, kf: KeyFrame) -> int:
         """ORB-SLAM's recent-point test: found / visible >= ratio, and seen by enough keyframes
