@@ -248,8 +248,11 @@ def main() -> None:
     from gr_jax.config import Config
     from gr_jax.config_tree import override
     root = Config()
-    for item in a.set:
-        root = override(root, item)
+    try:  # a one-line usage error before anything renders
+        for item in a.set:
+            root = override(root, item)
+    except ValueError as e:
+        p.error(f"--set: {e}")
     tag = "" if not a.set else "[" + ",".join(x.removeprefix("slam.") for x in a.set) + "]"
     from gr_jax.cli import enable_compilation_cache
     enable_compilation_cache()  # BA buckets compile once across runs
