@@ -6,7 +6,8 @@ object per line: integrate_fps (steady state: a fresh volume after a warm-up pas
 the driver's allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the
 ground-truth surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block
 resolution 8, extraction weight threshold 1 = ours) is the baseline when importable; its legacy
-`ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two.
+`ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two,
+each timed pass after 1 s idle.
 
 The machine load (`os.getloadavg()`, per core) is printed with every number. Above 0.5 per
 core a ratio to Open3D is not a ratio of the two systems (Open3D's threads suffer more from a
@@ -133,6 +134,10 @@ class Load:
 
 LOAD = Load()
 MAX_LOAD = 0.5
+# idle seconds before each timed pass: a pass started right after Open3D's ran at 96-116
+# frames/s against 90-159 one second later (its worker threads linger), so each system
+# starts from an idle machine
+SETTLE_S = 1.0
 
 
 def emit(case, metric, value, unit, **extra):
@@ -309,10 +314,12 @@ def main_case(args) -> None:
     LOAD.peak = load_per_core()
     ours_s, o3d_s, legacy_s = [], [], []
     for _ in range(rounds):
+        time.sleep(SETTLE_S)
         s, fusion = run_ours(frames, K)
         ours_s.append(s)
         LOAD.sample()
         if o3d is not None:
+            time.sleep(SETTLE_S)
             s, grid = run_open3d_vbg(o3d, frames, K)
             o3d_s.append(s)
             LOAD.sample()
