@@ -14,6 +14,7 @@ import importlib
 import os
 import sys
 import traceback
+import warnings
 
 from gr_jax.cli_config import run_checks
 
@@ -84,11 +85,25 @@ def _message(e: BaseException) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    with warnings.catch_warnings():  # the one-line form below is undone on return
+        return _main(argv)
+
+
+def _one_line_warnings(prog: str) -> None:
+    """Show warnings as `gr-jax CMD: warning: ...` on one line (not Python's two)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{prog}: warning: {' '.join(str(message).split())}", file=sys.stderr)
+    warnings.showwarning = show
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     prog, debug = "gr-jax", "--debug" in argv
     try:
         args, extra = build_parser().parse_known_args(argv)
         prog, debug = f"gr-jax {args.command}", args.debug
+        if not debug:
+            _one_line_warnings(prog)
         if extra:  # argparse blames the top-level parser; name the subcommand instead
             raise UsageError(prog, f"unrecognized arguments: {' '.join(extra)} "
                                    f"(see {prog} --help)")

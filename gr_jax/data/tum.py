@@ -130,7 +130,7 @@ class TUMSequence(StampedSequence):
 
     def __init__(self, root, *, max_time_diff: float = 0.02, depth_scale: float = 5000.0,
                  interpolate_gt: bool = False, intrinsics: Intrinsics | None = None,
-                 distortion=None, undistort: bool = True):
+                 distortion=None, undistort: bool = True, use_depth: bool = True):
         root = Path(root)
         if not root.is_dir():
             raise FileNotFoundError(f"{FMT}: {root} is not a folder")
@@ -141,12 +141,16 @@ class TUMSequence(StampedSequence):
             raise ValueError(f"{FMT}: rgb.txt in {root} lists no images")
         rgb = [r[0] for r in rows]
         depth = None
-        if (root / "depth.txt").is_file():
+        if use_depth and (root / "depth.txt").is_file():
             t_d, d_rows = read_stamped_table(root / "depth.txt", FMT, 2, "timestamp filename")
             i, j = associate(t, t_d, max_time_diff)
             if not len(i):
                 raise ValueError(f"{FMT}: no stamp of rgb.txt has a depth.txt stamp within "
                                  f"{max_time_diff} s in {root}")
+            if len(i) < len(t):
+                warnings.warn(f"{FMT}: {len(t) - len(i)} of {len(t)} rgb.txt images have no "
+                              f"depth.txt stamp within {max_time_diff} s and are left out",
+                              stacklevel=2)
             t, rgb, depth = t[i], [rgb[k] for k in i], [d_rows[k][0] for k in j]
             _check_files(root, depth, "depth.txt")
         _check_files(root, rgb, "rgb.txt")
@@ -205,11 +209,12 @@ class TUMSequence(StampedSequence):
 
 def read_tum(root, *, max_time_diff: float = 0.02, depth_scale: float = 5000.0,
              interpolate_gt: bool = False, intrinsics: Intrinsics | None = None,
-             distortion=None, undistort: bool = True) -> TUMSequence:
-    """Open a TUM RGB-D folder (see the module docstring for matching and intrinsics)."""
+             distortion=None, undistort: bool = True, use_depth: bool = True) -> TUMSequence:
+    """Open a TUM RGB-D folder (see the module docstring for matching and intrinsics).
+    use_depth=False ignores depth.txt: every rgb.txt image is a frame (monocular input)."""
     return TUMSequence(root, max_time_diff=max_time_diff, depth_scale=depth_scale,
                        interpolate_gt=interpolate_gt, intrinsics=intrinsics,
-                       distortion=distortion, undistort=undistort)
+                       distortion=distortion, undistort=undistort, use_depth=use_depth)
 
 
 def _header(kind: str, name: str, columns: str) -> str:

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gr_jax.geometry.align import umeyama
-from gr_jax.geometry.poses_np import invert_poses
+from gr_jax.geometry.poses_np import invert_poses, orthonormalize, rotation_angle
 
 
 def _check_traj(est: np.ndarray, gt: np.ndarray) -> None:
@@ -51,9 +51,12 @@ def rpe(est, gt, delta: int = 1, scale: float = 1.0, frame_ids=None) -> dict[str
     where the two frames really are `delta` apart, so a gap (lost frames) is never measured as
     one step. Without frame_ids the poses are consecutive frames.
     """
-    est = np.asarray(est, np.float64).copy()
+    est = np.asarray(est, np.float64)
     gt = np.asarray(gt, np.float64)
     _check_traj(est, gt)
+    # rotations as nearest rotation matrices: one solver's float32 drift off SO(3) must not
+    # read as rotation error (the poses written to a TUM file are re-orthonormalised too)
+    est, gt = orthonormalize(est), orthonormalize(gt)
     if delta < 1:
         raise ValueError(f"delta: expected >= 1, got {delta}")
     ids = np.arange(len(est)) if frame_ids is None else np.asarray(frame_ids, np.int64)
@@ -71,8 +74,7 @@ def rpe(est, gt, delta: int = 1, scale: float = 1.0, frame_ids=None) -> dict[str
     rel_g = invert_poses(gt[i]) @ gt[j]
     err = invert_poses(rel_g) @ rel_e
     trans = np.linalg.norm(err[:, :3, 3], axis=1)
-    cos = np.clip((np.trace(err[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    rot = np.degrees(np.arccos(cos))
+    rot = np.degrees(rotation_angle(err[:, :3, :3]))
     return {"trans_rmse": float(np.sqrt(np.mean(trans**2))),
             "rot_rmse_deg": float(np.sqrt(np.mean(rot**2))), "delta": delta, "pairs": len(i)}
 

@@ -32,6 +32,29 @@ def quat_from_pose(T: np.ndarray, order: str) -> tuple[np.ndarray, np.ndarray]:
     return T[:, :3, 3].copy(), q
 
 
+def orthonormalize(T: np.ndarray) -> np.ndarray:
+    """Poses [..., 4, 4] with each rotation replaced by the nearest rotation matrix (polar
+    factor, SVD); translations kept. float32 solvers drift off SO(3) by 1e-5 and more over many
+    updates, and an angle from the trace is off by the square root of that near zero."""
+    T = np.array(T, np.float64)
+    R = T[..., :3, :3]
+    ok = np.isfinite(R).all((-1, -2))  # NaN poses (lost frames) stay NaN
+    U, _, Vt = np.linalg.svd(np.where(ok[..., None, None], R, np.eye(3)))
+    U[..., :, 2] *= np.sign(np.linalg.det(U @ Vt))[..., None]
+    T[..., :3, :3] = np.where(ok[..., None, None], U @ Vt, R)
+    return T
+
+
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """[...] angle (rad) of rotations [..., 3, 3]: atan2 of the skew and the trace parts, well
+    conditioned near 0 and pi (arccos of the trace is not: a 1e-4 error in it reads as 0.8 deg)."""
+    R = np.asarray(R, np.float64)
+    s = 0.5 * np.linalg.norm(np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                                        R[..., 1, 0] - R[..., 0, 1]], -1), axis=-1)
+    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    return np.arctan2(s, c)
+
+
 def invert_poses(T: np.ndarray) -> np.ndarray:
     """Closed-form inverse of rigid transforms [..., 4, 4] in float64 numpy."""
     T = np.asarray(T, np.float64)

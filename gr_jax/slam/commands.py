@@ -5,6 +5,11 @@ observations.txt (`timestamp u v depth` of each frame's filtered map points, the
 `--observations`), trajectory.png (top view, estimate Sim3-aligned to ground truth when
 there is one) and, last, metrics.json (the trajectory block of `gr-jax run`; lost_frames
 counts every untracked frame, not_initialized_frames those before initialisation).
+
+When tracking was lost and a new map started, each map has its own frame and (monocular)
+scale: maps.txt lists `timestamp map` for every tracked frame, metrics.json gives the frames of
+each map and the ATE of the largest alone (`ate_largest_map`), and a warning says so. The ATE
+of trajectory.txt as a whole then aligns unrelated maps as one.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +42,33 @@ def _write_ply(path: Path, xyz: np.ndarray) -> None:
     path.write_text(head + "".join(f"{x:.5f} {y:.5f} {z:.5f}\n" for x, y, z in xyz))
 
 
+def _map_summary(traj: dict, poses, gt, tracked, maps) -> None:
+    """Frames per map and, with several maps and ground truth, the largest map's own ATE."""
+    from gr_jax.eval.trajectory import ate
+
+    ids, counts = np.unique(maps[tracked], return_counts=True)
+    traj["maps"] = len(ids)
+    traj["map_frames"] = counts.tolist()
+    if len(ids) > 1 and gt is not None:
+        big = tracked & (maps == ids[counts.argmax()]) & np.isfinite(gt).all((1, 2))
+        traj["ate_largest_map"] = ate(poses[big], gt[big])["rmse"] if big.sum() >= 3 else None
+
+
+def _warn_about(traj: dict, gt, tracked, n: int) -> None:
+    if not tracked.any():
+        warnings.warn(f"no frame of {n} was tracked: initialisation needs the camera to "
+                      "translate (not only turn) over textured surfaces", stacklevel=2)
+    elif gt is not None and traj["ate_rmse"] is None:
+        both = int((tracked & np.isfinite(gt).all((1, 2))).sum())
+        warnings.warn(f"ground truth exists but only {both} tracked frames have a pose in it "
+                      "(are the ground truth and the images on the same clock?): no ATE",
+                      stacklevel=2)
+    if traj.get("maps", 1) > 1:
+        warnings.warn(f"tracking was lost and the run made {traj['maps']} maps (frames "
+                      f"{traj['map_frames']}), each in its own frame and scale; maps.txt tells "
+                      "them apart, ate_largest_map is the largest alone", stacklevel=2)
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -44,12 +77,15 @@ def run(args: argparse.Namespace) -> int:
     from gr_jax.data import open_sequence
     from gr_jax.eval.figures import save_png, trajectory_top_view
     from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
+    from gr_jax.geometry.poses_np import orthonormalize
     from gr_jax.outputs import start_output, write_metrics, write_tum_trajectory
     from gr_jax.slam import Slam, TrackingState
 
     cfg = config_from_args(args)
     kw = {"num_frames": args.frames} if args.frames and args.sequence.startswith("synthetic:") \
         else {}
+    if (Path(args.sequence) / "rgb.txt").is_file():
+        kw["use_depth"] = False  # monocular: every rgb.txt image, whatever depth.txt holds
     seq = open_sequence(args.sequence, **kw)
     out = start_output(args.out)
     slam = Slam(seq.intrinsics, cfg.slam)
@@ -68,12 +104,17 @@ def run(args: argparse.Namespace) -> int:
     write_tum_trajectory(out / "trajectory.txt", t, poses)
     kfs = slam.keyframes
     write_tum_trajectory(out / "keyframes.txt", np.array([k.timestamp for k in kfs]),
-                         np.array([k.T_wc for k in kfs]).reshape(-1, 4, 4))
+                         orthonormalize(np.array([k.T_wc for k in kfs]).reshape(-1, 4, 4)))
     _write_ply(out / "map_points.ply", slam.map_points)
     (out / "observations.txt").write_text("".join(obs_lines))
     gt = None if seq.gt_poses is None else np.asarray(seq.gt_poses, np.float64)
     traj = trajectory_summary(poses, gt, np.arange(len(seq)), "slam", "sim3")
     traj["not_initialized_frames"] = int((st == TrackingState.NOT_INITIALIZED).sum())
+    maps = slam.map_ids()
+    (out / "maps.txt").write_text("".join(f"{ts:.6f} {m}\n" for ts, m, ok in
+                                          zip(t, maps, tracked, strict=True) if ok))
+    _map_summary(traj, poses, gt, tracked, maps)
+    _warn_about(traj, gt, tracked, len(seq))
     est_xyz, gt_xyz = poses[:, :3, 3], None if gt is None else gt[:, :3, 3]
     if traj["ate_rmse"] is not None:
         ok = tracked & np.isfinite(gt).all((1, 2))

@@ -17,6 +17,7 @@ import numpy as np
 from gr_jax.flow import checked_flow, make_flow
 from gr_jax.flow.base import FlowEstimator
 from gr_jax.geometry.camera import Intrinsics
+from gr_jax.geometry.poses_np import orthonormalize
 from gr_jax.slam import tracking as trk
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import OrbExtractor, to_gray
@@ -112,11 +113,15 @@ class Slam:
         return self.map.all_points()[1]
 
     def trajectory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(timestamps [N] float64, T_wc [N, 4, 4], state [N] int) of every frame so far."""
+        """(timestamps [N] float64, T_wc [N, 4, 4], state [N] int) of every frame so far.
+
+        Rotations are returned as the nearest rotation matrices: the float32 solvers leave them
+        up to ~1e-4 off SO(3), which an evaluation from the trace would read as rotation error."""
         self.flush()
         t = np.array([f[0] for f in self._frames], np.float64)
         states = np.array([int(f[1]) for f in self._frames], np.int64)
-        T = np.stack([self._world_pose(kf, T_rc) for _, _, kf, T_rc in self._frames]) \
+        T = orthonormalize(np.stack([self._world_pose(kf, T_rc)
+                                     for _, _, kf, T_rc in self._frames])) \
             if self._frames else np.zeros((0, 4, 4))
         return t, T, states
 

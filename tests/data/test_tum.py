@@ -113,7 +113,11 @@ def test_association_matches_associate_py_on_offset_unsorted_stamps(tmp_path, an
     t_gt = np.delete(t_gt, np.arange(60, 80))  # a tracking gap
     root = tum_folder(tmp_path / "rgbd_dataset_freiburg1_xyz", t_rgb, t_depth,
                       gt=(t_gt, analytic(t_gt)), shuffle_rng=rng)
-    seq = read_tum(root)
+    with pytest.warns(UserWarning, match=r"of 40 rgb.txt images have no depth.txt stamp"):
+        seq = read_tum(root)
+    mono = read_tum(root, use_depth=False)  # monocular: every rgb image, in stamp order
+    np.testing.assert_allclose(mono.timestamps, np.sort(np.round(t_rgb, 6)), atol=1e-6)
+    assert mono[0].depth is None
     r = {float(f"{t:.6f}"): 0 for t in t_rgb}
     d = {float(f"{t:.6f}"): 0 for t in t_depth}
     ref = associate_reference(r, d, 0.0, 0.02)

@@ -27,3 +27,54 @@ def test_slam_command_writes_trajectory_map_and_metrics(tmp_path, handheld_clip)
     assert m["trajectory"]["align"] == "sim3" and m["trajectory"]["scale"] > 0
     obs = np.loadtxt(tmp_path / "observations.txt")
     assert obs.ndim == 2 and obs.shape[1] == 4 and np.all(obs[:, 3] > 0)
+    maps = np.loadtxt(tmp_path / "maps.txt").reshape(-1, 2)
+    np.testing.assert_array_equal(maps[:, 0], rows[:, 0])  # one line per tracked frame
+    assert m["trajectory"]["maps"] == len(np.unique(maps[:, 1]))
+
+
+def test_map_summary_judges_the_largest_map_alone():
+    rng = np.random.default_rng(0)
+    n = 30
+    gt = np.tile(np.eye(4), (n, 1, 1))
+    gt[:, :3, 3] = np.cumsum(rng.normal(0, 0.05, (n, 3)), 0)
+    poses = gt.copy()
+    poses[20:, :3, 3] = 0.3 * gt[20:, :3, 3] + 5.0  # a second map: its own scale and origin
+    tracked = np.ones(n, bool)
+    tracked[18:20] = False
+    maps = np.where(np.arange(n) < 20, 0, 1)
+    maps[~tracked] = -1
+    traj = {}
+    commands._map_summary(traj, poses, gt, tracked, maps)
+    assert traj["maps"] == 2 and traj["map_frames"] == [18, 10]
+    assert traj["ate_largest_map"] < 1e-9
+    one = {}
+    commands._map_summary(one, poses, gt, tracked, np.where(tracked, 0, -1))
+    assert one["maps"] == 1 and "ate_largest_map" not in one
+
+
+@pytest.mark.parametrize("case", ["none_tracked", "gt_on_another_clock", "two_maps"])
+def test_slam_command_warns_where_its_figures_mislead(case):
+    n = 10
+    gt = np.tile(np.eye(4), (n, 1, 1))
+    tracked = np.ones(n, bool) if case != "none_tracked" else np.zeros(n, bool)
+    traj = {"ate_rmse": 0.1 if case == "two_maps" else None,
+            **({"maps": 2, "map_frames": [6, 4]} if case == "two_maps" else {})}
+    if case == "gt_on_another_clock":
+        gt[:] = np.nan
+    with pytest.warns(UserWarning) as rec:
+        commands._warn_about(traj, gt, tracked, n)
+    text = " ".join(str(r.message) for r in rec)
+    assert {"none_tracked": "no frame of 10", "gt_on_another_clock": "same clock",
+            "two_maps": "2 maps"}[case] in text
+
+
+def test_cli_warnings_are_one_line(capsys):
+    import warnings
+
+    from gr_jax import cli
+
+    with warnings.catch_warnings():
+        cli._one_line_warnings("gr-jax slam")
+        warnings.warn("calibration.txt\n   not found", UserWarning, stacklevel=1)
+    err = capsys.readouterr().err
+    assert err == "gr-jax slam: warning: calibration.txt not found\n"
