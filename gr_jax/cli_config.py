@@ -75,8 +75,9 @@ def add_sequence_args(parser: argparse.ArgumentParser) -> None:
                         "synthetic:SPLIT/NAME")
     parser.add_argument("--trajectory", metavar="FILE",
                         help="TUM trajectory file to use instead of ground-truth poses")
-    parser.add_argument("--points", metavar="NPY",
-                        help=".npy [M, 3] world map points (only with --trajectory)")
+    parser.add_argument("--points", metavar="NPY|PLY",
+                        help=".npy [M, 3] world map points, or an ASCII PLY of them such as "
+                             "gr-jax slam's map_points.ply (only with --trajectory)")
     parser.add_argument("--observations", metavar="FILE",
                         help="per-frame map-point observations, lines 'timestamp u v depth' "
                              "(only with --trajectory; exact, unlike --points)")

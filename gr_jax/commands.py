@@ -12,7 +12,12 @@ DEMO_SEQUENCE = "synthetic:val"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="refine depth, fuse a mesh and evaluate on a sequence")
+    p = sub.add_parser("run", help="refine depth, fuse a mesh and evaluate on a sequence",
+                       description="Refine the depth network online over a sequence (poses and "
+                       "map points from ground truth, or from --trajectory with --observations "
+                       "/ --points, e.g. gr-jax slam's outputs), fuse the refined depth into a "
+                       "TSDF mesh and evaluate what ground truth allows; writes metrics.json, "
+                       "report.md, depth.png, trajectory.txt, depth/ and mesh.ply to --out.")
     add_sequence_args(p)
     p.add_argument("--out", required=True, help="output folder (metrics.json, mesh.ply, ...)")
     add_config_args(p)

@@ -25,7 +25,8 @@ def require_file(root: Path, rel: str, fmt: str) -> Path:
 def read_lines(path: Path, fmt: str) -> list[tuple[int, str]]:
     """(line number, stripped text) of the non-empty, non-`#` lines of a text file."""
     try:
-        text = Path(path).read_text(encoding="utf-8", errors="strict")
+        # utf-8-sig: a byte-order mark (as some editors write) is not part of the first line
+        text = Path(path).read_text(encoding="utf-8-sig", errors="strict")
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"{fmt}: cannot read {path}: {e}") from None
     out = []

@@ -177,10 +177,12 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
     pts = None
     if points is not None:
         try:
-            pts = np.asarray(np.load(points), np.float64)
+            pts = _read_ply_xyz(points) if str(points).lower().endswith(".ply") else \
+                np.asarray(np.load(points), np.float64)
         except (OSError, ValueError, TypeError):
-            raise ValueError(f"points file {points}: not a .npy array of numbers; save the "
-                             "[M, 3] world points with numpy.save") from None
+            raise ValueError(f"points file {points}: not a .npy array of numbers or an ASCII "
+                             "PLY of vertices (gr-jax slam's map_points.ply); save the [M, 3] "
+                             "world points with numpy.save") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
             raise ValueError(f"points file {points}: expected finite [M, 3], got {pts.shape}")
     obs = None
@@ -188,8 +190,31 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
         o_t, o_uv, o_d = read_observations(observations)
         frame_of = nearest_index(stamps, o_t)
         near = np.abs(stamps[frame_of] - o_t) <= max_time_diff
+        if len(o_t) and not near.any():
+            raise ValueError(f"observations {observations}: none lies within {max_time_diff} s "
+                             f"of a frame of {seq.name} (observations {o_t.min():.3f}-"
+                             f"{o_t.max():.3f} s, frames {stamps[0]:.3f}-{stamps[-1]:.3f} s): "
+                             "are both in the same clock?")
         obs = (frame_of[near], o_uv[near], o_d[near])
     return _trajectory_frames(seq, size_hw, posed, T[j], pts, obs, max_points)
+
+
+def _read_ply_xyz(path) -> np.ndarray:
+    """[M, 3] vertex positions of an ASCII PLY whose vertices start with x y z."""
+    lines = Path(path).read_text().splitlines()
+    if not lines or lines[0].strip() != "ply" or "end_header" not in lines:
+        raise ValueError("not an ASCII PLY")
+    end = lines.index("end_header")
+    head = lines[:end]
+    if not any(h.startswith("format ascii") for h in head):
+        raise ValueError("not an ASCII PLY")
+    n = next((int(h.split()[2]) for h in head if h.startswith("element vertex")), None)
+    if n is None:
+        raise ValueError("no vertices")
+    rows = [r.split()[:3] for r in lines[end + 1:end + 1 + n]]
+    if len(rows) != n or any(len(r) != 3 for r in rows):
+        raise ValueError("truncated PLY")
+    return np.array(rows, np.float64).reshape(-1, 3)
 
 
 def _trajectory_frames(seq: Sequence, size_hw: tuple[int, int], posed: np.ndarray,

@@ -76,6 +76,17 @@ def test_round_trip_exact(tmp_path, make_seq):
     assert type(open_sequence(out)) is type(back)
 
 
+def test_byte_order_mark_is_not_part_of_the_first_line(tmp_path, make_seq):
+    seq = make_seq(n=3)
+    out = write_tum(seq, tmp_path / "export")
+    for name in ("rgb.txt", "groundtruth.txt"):  # an editor that writes a UTF-8 BOM
+        f = out / name
+        f.write_bytes(b"\xef\xbb\xbf" + f.read_bytes())
+    back = read_tum(out)
+    np.testing.assert_allclose(back.timestamps, seq.timestamps, atol=1e-6)
+    np.testing.assert_allclose(back.gt_poses, seq.gt_poses, atol=1e-6)
+
+
 def test_written_files_carry_tum_headers(tmp_path, make_seq):
     seq = make_seq(n=2)
     out = write_tum(seq, tmp_path / "e")

@@ -61,6 +61,36 @@ def test_observations_reach_their_frame_at_network_resolution(tmp_path):
     np.testing.assert_allclose(sorted(frames[1].mp_depth[frames[1].mp_mask]), [2.0, 3.0])
 
 
+def test_observations_in_another_clock_are_an_error(tmp_path):
+    seq = _sequence()
+    write_tum_trajectory(tmp_path / "t.txt", seq.timestamps, seq.gt_poses)
+    (tmp_path / "obs.txt").write_text(f"{seq.timestamps[1] + 100:.6f} 31.5 23.5 2.0\n")
+    with pytest.raises(ValueError, match="observations .* same clock"):
+        next(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt",
+                               observations=tmp_path / "obs.txt"))
+
+
+def test_points_from_a_ply_equal_the_same_points_from_npy(tmp_path):
+    from gr_jax.slam.commands import _write_ply
+
+    seq = _sequence()
+    write_tum_trajectory(tmp_path / "t.txt", seq.timestamps, seq.gt_poses)
+    rng = np.random.default_rng(2)
+    pts = np.concatenate([rng.uniform(-0.3, 0.3, (40, 2)), rng.uniform(1, 2, (40, 1))], 1)
+    pts = np.round(pts, 5)  # the PLY writer's precision
+    _write_ply(tmp_path / "p.ply", pts)
+    np.save(tmp_path / "p.npy", pts)
+    a = list(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt", points=tmp_path / "p.ply"))
+    b = list(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt", points=tmp_path / "p.npy"))
+    assert sum(int(f.mp_mask.sum()) for f in a) > 0
+    for fa, fb in zip(a, b, strict=True):
+        np.testing.assert_array_equal(fa.mp_mask, fb.mp_mask)
+        np.testing.assert_allclose(fa.mp_depth, fb.mp_depth, atol=1e-6)
+    (tmp_path / "bad.ply").write_text("ply\nformat ascii 1.0\nend_header\n")
+    with pytest.raises(ValueError, match="ASCII PLY"):
+        next(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt", points=tmp_path / "bad.ply"))
+
+
 def test_bad_observation_line_names_the_line(tmp_path):
     (tmp_path / "obs.txt").write_text("1.0 2 3 4\n1.0 2 three 4\n")
     with pytest.raises(ValueError, match="line 2"):
