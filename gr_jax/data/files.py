@@ -50,6 +50,9 @@ def read_stamped_table(path: Path, fmt: str, ncols: int, what: str
     line_of: dict[float, int] = {}
     for n, s in read_lines(path, fmt):
         parts = s.replace(",", " ").replace("\t", " ").split()
+        if what.endswith("filename") and len(parts) > ncols:
+            raise ValueError(f"{fmt}: {path} line {n}: expected '{what}', got {len(parts)} "
+                             f"fields in {s[:80]!r} (a file name with a space? rename it)")
         try:
             if len(parts) < ncols:
                 raise ValueError

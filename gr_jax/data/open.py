@@ -12,8 +12,8 @@ from gr_jax.data.tum import read_tum
 
 def open_sequence(path, **kwargs) -> Sequence:
     """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
-    (color/ + pose/); or `synthetic:<split>/<name>` for the built-in benchmark. kwargs go to
-    the reader (`load_sequence` for synthetic: width, height, num_frames)."""
+    (color/ + intrinsic/ or pose/); or `synthetic:<split>/<name>` for the built-in benchmark.
+    kwargs go to the reader (`load_sequence` for synthetic: width, height, num_frames)."""
     if str(path).startswith("synthetic:"):
         from gr_jax.data.synthetic import list_sequences, load_sequence
         from gr_jax.data.synthetic.splits import SPLITS
@@ -34,7 +34,8 @@ def open_sequence(path, **kwargs) -> Sequence:
         return read_tum(p, **kwargs)
     if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
         return read_euroc(p, **kwargs)
-    if (p / "color").is_dir() and (p / "pose").is_dir():
-        return read_scannet(p, **kwargs)
+    if (p / "color").is_dir() and ((p / "pose").is_dir() or (p / "intrinsic").is_dir()):
+        return read_scannet(p, **kwargs)  # pose/ is ground truth: SLAM runs without it
     raise ValueError(f"sequence {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
-                     "(color/ and pose/) folder; pass the folder that holds one of those")
+                     "(color/ with intrinsic/ or pose/) folder; pass the folder that holds one "
+                     "of those")

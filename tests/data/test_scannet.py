@@ -79,6 +79,15 @@ def test_known_and_invalid_poses(tmp_path):
     assert seq[1].rgb.shape == (60, 80, 3)
 
 
+def test_export_without_poses_opens_for_slam(tmp_path):
+    import shutil
+
+    root = scannet_folder(tmp_path / "scene0000_00", [0, 1], [KNOWN, KNOWN])
+    shutil.rmtree(root / "pose")  # no ground truth: SLAM needs none
+    seq = open_sequence(root)
+    assert len(seq) == 2 and seq.gt_poses is None and seq[0].T_wc is None
+
+
 def test_missing_depth_intrinsics_falls_back_to_rescaled_colour(tmp_path):
     root = scannet_folder(tmp_path / "s", [0], [KNOWN])
     (root / "intrinsic" / "intrinsic_depth.txt").unlink()

@@ -87,6 +87,15 @@ def test_byte_order_mark_is_not_part_of_the_first_line(tmp_path, make_seq):
     np.testing.assert_allclose(back.gt_poses, seq.gt_poses, atol=1e-6)
 
 
+def test_file_name_with_a_space_is_named_not_cut(tmp_path, make_seq):
+    out = write_tum(make_seq(n=2), tmp_path / "export")
+    lines = (out / "rgb.txt").read_text().splitlines()
+    lines[-1] = lines[-1].replace("rgb/", "rgb/my ")
+    (out / "rgb.txt").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match=r"got 3 fields .*\(a file name with a space"):
+        read_tum(out)
+
+
 def test_written_files_carry_tum_headers(tmp_path, make_seq):
     seq = make_seq(n=2)
     out = write_tum(seq, tmp_path / "e")
