@@ -139,6 +139,9 @@ class TUMSequence(StampedSequence):
                                      "timestamp filename")
         if not len(t):
             raise ValueError(f"{FMT}: rgb.txt in {root} lists no images")
+        if t.max() > 1e11:  # past the year 5000 in seconds: EuRoC-style nanoseconds
+            raise ValueError(f"{FMT}: rgb.txt in {root} has stamps like {t.max():.6g}, which "
+                             "look like nanoseconds; TUM stamps are seconds (divide by 1e9)")
         rgb = [r[0] for r in rows]
         depth = None
         if use_depth and (root / "depth.txt").is_file():

@@ -96,6 +96,16 @@ def test_file_name_with_a_space_is_named_not_cut(tmp_path, make_seq):
         read_tum(out)
 
 
+def test_nanosecond_stamps_are_an_error_not_seconds(tmp_path, make_seq):
+    out = write_tum(make_seq(n=2), tmp_path / "export")
+    rows = [line.split() for line in (out / "rgb.txt").read_text().splitlines()
+            if not line.startswith("#")]
+    (out / "rgb.txt").write_text("".join(f"{int(float(t) * 1e9) + 1403636579763555584} {f}\n"
+                                         for t, f in rows))
+    with pytest.raises(ValueError, match="look like nanoseconds"):
+        read_tum(out)
+
+
 def test_written_files_carry_tum_headers(tmp_path, make_seq):
     seq = make_seq(n=2)
     out = write_tum(seq, tmp_path / "e")
