@@ -27,6 +27,7 @@ from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.eval.trajectory import ate, rpe
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
+from gr_jax.slam.system import largest_map
 
 BENCH = "slam"
 SYSTEMS = {"flow": {}, "plain": {"flow_prior": False}, "flow_threads": {"threads": True}}
@@ -195,7 +196,7 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
         ids, counts = np.unique(out["maps"][out["maps"] >= 0], return_counts=True)
         rows.append(("maps", int(ids.size), "count"))
         if ids.size and counts.max() >= 3:
-            big = ok & (out["maps"] == ids[np.argmax(counts)])
+            big = largest_map(ok, out["maps"])
             rows += [("ate_rmse_largest_map", ate(out["T"][big], gt[big], "sim3")["rmse"], "m"),
                      ("largest_map_fraction", float(big.mean()), "fraction")]
     for metric, value, unit in rows:

@@ -50,6 +50,7 @@ from gr_jax.data.synthetic.splits import get_spec
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
+from gr_jax.slam.system import largest_map
 
 DEFAULT = ["val/mav", "train/room_000:400", "train/room_002:300", "train/room_003:300",
            "train/room_004:400"]
@@ -58,13 +59,6 @@ PANEL = ["val/mav", "train/room_000:400", "train/room_001:400", "train/room_004:
          "train/room_002:300@exp0.012@furnished", "train/room_038:300@exp0.012@furnished",
          "train/room_044:300@exp0.012@furnished", "train/room_014:300@exp0.012@furnished",
          "train/room_017:400@furnished", "train/room_005:400@furnished"]
-
-
-def largest_map(ok: np.ndarray, maps: np.ndarray) -> np.ndarray:
-    """[N] bool: the tracked frames of the map holding the most tracked frames."""
-    if not (ok & (maps >= 0)).any():
-        return np.zeros_like(ok)
-    return ok & (maps == np.bincount(maps[ok & (maps >= 0)]).argmax())
 
 
 def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:

@@ -180,9 +180,9 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
             pts = _read_ply_xyz(points) if str(points).lower().endswith(".ply") else \
                 np.asarray(np.load(points), np.float64)
         except (OSError, ValueError, TypeError):
-            raise ValueError(f"points file {points}: not a .npy array of numbers or an ASCII "
-                             "PLY of vertices (gr-jax slam's map_points.ply); save the [M, 3] "
-                             "world points with numpy.save") from None
+            raise ValueError(f"points file {points}: not a .npy array of numbers or a PLY of "
+                             "vertices (an ASCII PLY such as gr-jax slam's map_points.ply); "
+                             "save the [M, 3] world points with numpy.save") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
             raise ValueError(f"points file {points}: expected finite [M, 3], got {pts.shape}")
     obs = None
@@ -200,21 +200,16 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
 
 
 def _read_ply_xyz(path) -> np.ndarray:
-    """[M, 3] vertex positions of an ASCII PLY whose vertices start with x y z."""
-    lines = Path(path).read_text().splitlines()
-    if not lines or lines[0].strip() != "ply" or "end_header" not in lines:
-        raise ValueError("not an ASCII PLY")
-    end = lines.index("end_header")
-    head = lines[:end]
-    if not any(h.startswith("format ascii") for h in head):
-        raise ValueError("not an ASCII PLY")
-    n = next((int(h.split()[2]) for h in head if h.startswith("element vertex")), None)
-    if n is None:
+    """[M, 3] vertex positions of a PLY point file (read as the EuRoC reader reads its cloud)."""
+    import trimesh
+
+    try:
+        pts = np.asarray(trimesh.load(path, process=False).vertices, np.float64)
+    except Exception:  # trimesh raises many types on a bad file (a Scene has no vertices)
+        raise ValueError("not a PLY of vertices") from None
+    if not len(pts):
         raise ValueError("no vertices")
-    rows = [r.split()[:3] for r in lines[end + 1:end + 1 + n]]
-    if len(rows) != n or any(len(r) != 3 for r in rows):
-        raise ValueError("truncated PLY")
-    return np.array(rows, np.float64).reshape(-1, 3)
+    return pts.reshape(-1, 3)
 
 
 def _trajectory_frames(seq: Sequence, size_hw: tuple[int, int], posed: np.ndarray,

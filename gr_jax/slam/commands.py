@@ -45,12 +45,13 @@ def _write_ply(path: Path, xyz: np.ndarray) -> None:
 def _map_summary(traj: dict, poses, gt, tracked, maps) -> None:
     """Frames per map and, with several maps and ground truth, the largest map's own ATE."""
     from gr_jax.eval.trajectory import ate
+    from gr_jax.slam.system import largest_map
 
     ids, counts = np.unique(maps[tracked], return_counts=True)
     traj["maps"] = len(ids)
     traj["map_frames"] = counts.tolist()
     if len(ids) > 1 and gt is not None:
-        big = tracked & (maps == ids[counts.argmax()]) & np.isfinite(gt).all((1, 2))
+        big = largest_map(tracked, maps) & np.isfinite(gt).all((1, 2))
         traj["ate_largest_map"] = ate(poses[big], gt[big])["rmse"] if big.sum() >= 3 else None
 
 

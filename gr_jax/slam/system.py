@@ -60,6 +60,15 @@ def _empty_points() -> FramePoints:
     return FramePoints(np.zeros(0, np.int64), np.zeros((0, 2), np.float32), np.zeros(0, np.float32))
 
 
+
+def largest_map(ok: np.ndarray, maps: np.ndarray) -> np.ndarray:
+    """[N] bool: the tracked frames (ok [N]) of the map holding the most of them, from
+    `Slam.map_ids()` (maps [N], -1 for frames without a pose); all False without any. Each map
+    has its own frame and (monocular) scale, so a run is evaluated on one map at a time."""
+    if not (ok & (maps >= 0)).any():
+        return np.zeros_like(ok)
+    return ok & (maps == np.bincount(maps[ok & (maps >= 0)]).argmax())
+
 class Slam:
     """Flow-guided monocular ORB SLAM (tracking + initialisation + local mapping)."""
 
