@@ -12,6 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+SEQUENCE_HELP = ("dataset folder (TUM, EuRoC, ScanNet, or a plain folder of images) or "
+                 "synthetic:SPLIT/NAME")
 SET_HELP = ("override one config field, KEY=VALUE with the value parsed as YAML, e.g. "
             "--set refine.lr=1e-4; repeat --set for several (one pair each); applied in "
             "order after --config")
@@ -46,6 +48,17 @@ def positive_int(text: str) -> int:
     return value
 
 
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
 def add_config_args(parser: argparse.ArgumentParser, root: Callable[[], Any] | None = None,
                     config_help: str = "YAML config over the defaults "
                                        "(see experiments/configs/)") -> None:
@@ -70,9 +83,9 @@ def config_from_args(args: argparse.Namespace) -> Any:
 
 
 def add_sequence_args(parser: argparse.ArgumentParser) -> None:
-    """The sequence positional plus --trajectory / --points / --frames, with their checks."""
-    parser.add_argument("sequence", help="dataset folder (TUM/EuRoC/ScanNet) or "
-                        "synthetic:SPLIT/NAME")
+    """The sequence positional plus --trajectory / --points / --observations /
+    --start / --frames, with their checks."""
+    parser.add_argument("sequence", help=SEQUENCE_HELP)
     parser.add_argument("--trajectory", metavar="FILE",
                         help="TUM trajectory file to use instead of ground-truth poses")
     parser.add_argument("--points", metavar="NPY|PLY",
@@ -84,15 +97,28 @@ def add_sequence_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trajectory-scale", choices=("mono", "metric"), default=None,
                         help="mono (default): the trajectory has an arbitrary scale, aligned to "
                              "the depth network with the map points; metric: it is in metres")
-    parser.add_argument("--frames", type=positive_int,
-                        help="synthetic:SPLIT/NAME only: number of frames")
+    add_frame_range_args(parser)
     add_check(parser, check_sequence_args)
+
+
+def add_frame_range_args(parser: argparse.ArgumentParser) -> None:
+    """--start N / --frames N: which frames of the sequence to run on (`open_sequence`)."""
+    parser.add_argument("--start", type=non_negative_int, default=0, metavar="N",
+                        help="first frame to run on, counted from 0 (default 0); past the "
+                             "last frame is an error naming the length")
+    parser.add_argument("--frames", type=positive_int, metavar="N",
+                        help="number of frames from --start (default: to the end; more than "
+                             "there are runs to the end with a warning); a synthetic:SPLIT/NAME "
+                             "sequence is rendered to --start + --frames frames")
 
 
 def check_sequence_args(args: argparse.Namespace) -> None:
     """Flags that would do nothing in this context are errors (ValueError, one line)."""
     synthetic = str(args.sequence).startswith("synthetic:")
-    if getattr(args, "frames", None) is not None and not synthetic:
+    # A command with --frames but no --start (add_frame_range_args) renders synthetic lengths
+    # only: on a folder its --frames would do nothing.
+    if getattr(args, "frames", None) is not None and not synthetic \
+            and not hasattr(args, "start"):
         raise ValueError(f"--frames: only synthetic:SPLIT/NAME sequences are rendered to a "
                          f"length; {args.sequence} is a folder, drop --frames")
     traj = getattr(args, "trajectory", None)

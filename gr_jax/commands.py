@@ -39,9 +39,8 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
     source = PoseSource(getattr(args, "trajectory", None), getattr(args, "points", None),
                         getattr(args, "observations", None),
                         metric=getattr(args, "trajectory_scale", None) == "metric")
-    frames = getattr(args, "frames", None)
-    kw = {"num_frames": frames} if frames and sequence.startswith("synthetic:") else {}
-    seq = open_sequence(sequence, **kw)
+    seq = open_sequence(sequence, start=getattr(args, "start", 0),
+                        frames=getattr(args, "frames", None))
     model = DepthModel.load(cfg.model)
     check_freeze(cfg.refine.freeze, model, cfg.model)
     return run_pipeline(seq, model, cfg, Path(args.out), source, mesh=mesh)

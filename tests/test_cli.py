@@ -85,10 +85,6 @@ def test_key_value_syntax_is_checked_by_the_parser(capsys):
 
 
 def test_flags_that_do_nothing_are_errors(tmp_path, capsys):
-    assert main(["run", str(tmp_path), "--frames", "5", "--out", "o"]) == 2
-    assert "--frames" in one_error_line(capsys, "run")
-    assert main(["refine", str(tmp_path), "--frames", "5", "--out", "o"]) == 2
-    assert "--frames" in one_error_line(capsys, "refine")
     pts = tmp_path / "p.npy"
     pts.write_bytes(b"")
     assert main(["run", SEQ, "--points", str(pts), "--out", "o"]) == 2
@@ -97,6 +93,30 @@ def test_flags_that_do_nothing_are_errors(tmp_path, capsys):
     assert "t.txt" in one_error_line(capsys, "refine")
     assert main(["demo", "--frames", "0", "--out", "o"]) == 2
     assert "positive integer" in one_error_line(capsys, "demo")
+
+
+@pytest.mark.parametrize("command", ["run", "refine"])
+def test_start_and_frames_reach_open_sequence_for_folders_and_synthetic(
+        monkeypatch, tmp_path, capsys, command):
+    asked = []
+
+    def record(path, **kw):
+        asked.append((path, kw))
+        raise ValueError("opened")
+
+    monkeypatch.setattr(gr_jax.data, "open_sequence", record)
+    assert main([command, str(tmp_path), "--start", "5", "--frames", "30", "--out", "o"]) == 2
+    assert main([command, SEQ, "--frames", "7", "--out", "o"]) == 2
+    assert main([command, str(tmp_path), "--out", "o"]) == 2
+    assert asked == [(str(tmp_path), {"start": 5, "frames": 30}),
+                     (SEQ, {"start": 0, "frames": 7}),
+                     (str(tmp_path), {"start": 0, "frames": None})]
+    capsys.readouterr()
+    assert main([command, str(tmp_path), "--start", "-1", "--out", "o"]) == 2
+    assert "integer >= 0" in one_error_line(capsys, command)
+    assert main([command, str(tmp_path), "--frames", "0", "--out", "o"]) == 2
+    assert "positive integer" in one_error_line(capsys, command)
+    assert len(asked) == 3
 
 
 def test_usage_errors_are_one_line(capsys):

@@ -1,4 +1,5 @@
-"""Sequences: the common interface, synthetic benchmark, TUM / EuRoC / ScanNet readers."""
+"""Sequences: the common interface, synthetic benchmark, TUM / EuRoC / ScanNet / image-folder
+readers."""
 
 from gr_jax.data.open import open_sequence
 from gr_jax.data.sequence import Frame, InMemorySequence, Sequence, SliceSequence, cache_dir

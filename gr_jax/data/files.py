@@ -1,8 +1,10 @@
-"""Files on disk, shared by the TUM / EuRoC / ScanNet readers and writers and the run outputs.
+"""Files on disk, shared by the TUM / EuRoC / ScanNet / image-folder readers, the writers and
+the run outputs.
 
-Text tables, TUM `associate.py` matching, YAML with OpenCV headers, image and 16-bit depth PNG
-I/O, undistortion maps. Every failure raises one ValueError or FileNotFoundError that names the
-format and the file. (Pose conversions live in `gr_jax.geometry.poses_np`.)
+Text tables, calibration.txt, TUM `associate.py` matching, YAML with OpenCV headers, image and
+16-bit depth PNG I/O, undistortion maps. Every failure raises one ValueError or
+FileNotFoundError that names the format and the file. (Pose conversions live in
+`gr_jax.geometry.poses_np`.)
 """
 
 from __future__ import annotations
@@ -103,6 +105,22 @@ def read_ns_csv(path: Path, fmt: str, ncols: int) -> tuple[np.ndarray, list[list
                              ) from None
         fields.append(parts[1:ncols])
     return np.array(ns, np.int64), fields
+
+
+def read_calibration(path: Path, fmt: str, fallback: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """calibration.txt, one line `fx fy cx cy [k1 k2 p1 p2 [k3]]` -> (fx fy cx cy [4],
+    radtan coefficients or None); `fallback` names what a reader uses without the file."""
+    lines = read_lines(path, fmt)
+    try:
+        vals = np.array(lines[0][1].replace(",", " ").split(), np.float64) if lines else None
+    except ValueError:
+        vals = None
+    if vals is None or len(vals) not in (4, 8, 9) or not np.all(np.isfinite(vals)):
+        got = repr(lines[0][1][:60]) if lines else "nothing"
+        raise ValueError(f"{fmt}: {path} must hold one line 'fx fy cx cy [k1 k2 p1 p2 [k3]]' "
+                         f"(4, 8 or 9 numbers), got {got}; fix it, or delete it to fall back "
+                         f"to {fallback}")
+    return vals[:4], (vals[4:] if len(vals) > 4 else None)
 
 
 def associate(first: np.ndarray, second: np.ndarray, max_difference: float,

@@ -5,15 +5,26 @@ from __future__ import annotations
 from pathlib import Path
 
 from gr_jax.data.euroc import read_euroc
+from gr_jax.data.images import image_files, read_images
 from gr_jax.data.scannet import read_scannet
-from gr_jax.data.sequence import Sequence
+from gr_jax.data.sequence import Sequence, frame_range
 from gr_jax.data.tum import read_tum
 
+LAYOUTS = ("a TUM (rgb.txt), EuRoC (mav0/) or ScanNet (color/ with intrinsic/ or pose/) "
+           "folder, or a folder of images (or of images/ or rgb/ with images)")
 
-def open_sequence(path, **kwargs) -> Sequence:
+
+def open_sequence(path, *, start: int = 0, frames: int | None = None, **kwargs) -> Sequence:
     """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
-    (color/ + intrinsic/ or pose/); or `synthetic:<split>/<name>` for the built-in benchmark.
+    (color/ + intrinsic/ or pose/), else a plain folder of images (its own, or those of
+    images/ or rgb/; `gr_jax.data.images`); or `synthetic:<split>/<name>` for the built-in
+    benchmark. Frames `start` .. `start + frames - 1` of it (`frame_range`); a synthetic
+    sequence is rendered to `start + frames` frames (a prefix of the canonical one).
     kwargs go to the reader (`load_sequence` for synthetic: width, height, num_frames)."""
+    return frame_range(_open(path, start, frames, kwargs), start, frames)
+
+
+def _open(path, start: int, frames: int | None, kwargs: dict) -> Sequence:
     if str(path).startswith("synthetic:"):
         from gr_jax.data.synthetic import list_sequences, load_sequence
         from gr_jax.data.synthetic.splits import SPLITS
@@ -24,18 +35,20 @@ def open_sequence(path, **kwargs) -> Sequence:
                 f"splits are {', '.join(SPLITS)}"
             raise ValueError(f"sequence {path}: no such synthetic sequence ({known}); pass "
                              "synthetic:SPLIT/NAME as `gr-jax make-synthetic --list` shows")
+        if frames is not None:
+            kwargs = {**kwargs, "num_frames": start + frames}
         return load_sequence(split, name, **kwargs)
     p = Path(path)
     if not p.is_dir():
         what = "not a folder" if p.exists() else "no such folder"
-        raise FileNotFoundError(f"sequence {p} is not a directory ({what}); pass a TUM, EuRoC "
-                                "or ScanNet folder, or synthetic:SPLIT/NAME")
+        raise FileNotFoundError(f"sequence {p} is not a directory ({what}); pass {LAYOUTS}, "
+                                "or synthetic:SPLIT/NAME")
     if (p / "rgb.txt").is_file():
         return read_tum(p, **kwargs)
     if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
         return read_euroc(p, **kwargs)
     if (p / "color").is_dir() and ((p / "pose").is_dir() or (p / "intrinsic").is_dir()):
         return read_scannet(p, **kwargs)  # pose/ is ground truth: SLAM runs without it
-    raise ValueError(f"sequence {p} is not a TUM (rgb.txt), EuRoC (mav0/) or ScanNet "
-                     "(color/ with intrinsic/ or pose/) folder; pass the folder that holds one "
-                     "of those")
+    if image_files(p):
+        return read_images(p, **kwargs)
+    raise ValueError(f"sequence {p} is not {LAYOUTS}; pass the folder that holds one of those")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import os
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -196,3 +197,21 @@ class SliceSequence(Sequence):
         t0 = self.timestamps[i - 1] if i > 0 else -np.inf
         f.imu = self.imu_between(t0, f.timestamp)
         return f
+
+
+def frame_range(seq: Sequence, start: int = 0, count: int | None = None) -> Sequence:
+    """Frames start .. start + count - 1 of seq (to its end when count is None), lazily; a
+    start past the end is a ValueError naming the length, a count past it a warning."""
+    n = len(seq)
+    if start < 0 or (count is not None and count < 1):
+        raise ValueError(f"{seq.name}: frame range needs start >= 0 and count >= 1, got start "
+                         f"{start}, count {count}")
+    if start >= n:
+        raise ValueError(f"{seq.name}: start frame {start} is past the end of its {n} frames "
+                         f"(0 to {n - 1}); pass a smaller --start")
+    if count is not None and start + count > n:
+        warnings.warn(f"{seq.name}: {count} frames from frame {start} asked, it has {n} frames: "
+                      f"running the {n - start} from {start} to the end", stacklevel=2)
+    if start == 0 and (count is None or count >= n):
+        return seq
+    return SliceSequence(seq, start, None if count is None else start + count)

@@ -36,9 +36,9 @@ from tqdm import tqdm
 from gr_jax.data.files import (
     associate,
     parse_floats,
+    read_calibration,
     read_depth,
     read_image,
-    read_lines,
     read_stamped_table,
     remap,
     require_file,
@@ -69,20 +69,6 @@ def _check_files(root: Path, files: list[str], listed_in: str) -> None:
             raise FileNotFoundError(f"{FMT}: {f} (listed in {listed_in}) not found in {root}")
 
 
-def _read_calibration(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    lines = read_lines(path, FMT)
-    try:
-        vals = np.array(lines[0][1].replace(",", " ").split(), np.float64) if lines else None
-    except ValueError:
-        vals = None
-    if vals is None or len(vals) not in (4, 8, 9) or not np.all(np.isfinite(vals)):
-        got = repr(lines[0][1][:60]) if lines else "nothing"
-        raise ValueError(f"{FMT}: {path} must hold one line 'fx fy cx cy [k1 k2 p1 p2 [k3]]' "
-                         f"(4, 8 or 9 numbers), got {got}; fix it, or delete it to fall back "
-                         "to the Freiburg / ROS default intrinsics")
-    return vals[:4], (vals[4:] if len(vals) > 4 else None)
-
-
 def _intrinsics(root: Path, size: tuple[int, int], intrinsics: Intrinsics | None,
                 distortion) -> tuple[np.ndarray, np.ndarray | None]:
     """K [3, 3] float64 and distortion (or None) of the raw images, by the module's priority."""
@@ -92,7 +78,8 @@ def _intrinsics(root: Path, size: tuple[int, int], intrinsics: Intrinsics | None
                              f"are {size}")
         K, dist = intrinsics_numpy(intrinsics), None
     elif (root / "calibration.txt").is_file():
-        params, dist = _read_calibration(root / "calibration.txt")
+        params, dist = read_calibration(root / "calibration.txt", FMT,
+                                        "the Freiburg / ROS default intrinsics")
         K = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1]])
     else:
         m = re.search(r"(?:freiburg|fr)([123])(?![0-9])", root.resolve().name)

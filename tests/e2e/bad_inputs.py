@@ -128,8 +128,17 @@ def value_for_section(x):
     return ["run", x.tum, "--set", "tsdf=1"]
 
 
-def frames_on_folder(x):
-    return ["run", x.tum, "--frames", "10"]
+def start_past_end(x):
+    return ["run", x.tum, "--start", "16", "--frames", "4"]
+
+
+def images_on_one_stamp(x):
+    d = x.work / "plain"
+    d.mkdir()
+    for f in _rgb_files(x.tum)[:4]:
+        shutil.copy(f, d / f.name)
+    shutil.copy(_rgb_files(x.tum)[0], d / (_rgb_files(x.tum)[0].stem + "0.png"))
+    return ["run", d]
 
 
 def points_without_trajectory(x):
@@ -294,8 +303,10 @@ CASES = [
     Case("text_for_float", "--set refine.lr=abc", text_for_float, "refine.lr"),
     Case("unknown_loss", "--set losses.weights={foo: 1}", unknown_loss, "photometric"),
     Case("value_for_section", "--set tsdf=1", value_for_section, "tsdf is a section"),
-    Case("frames_on_folder", "--frames 10 on a dataset folder", frames_on_folder,
-         "drop --frames"),
+    Case("start_past_end", "--start 16 on a 16-frame folder", start_past_end,
+         "past the end of its 16 frames"),
+    Case("images_on_one_stamp", "folder of images named 1.5.png and 1.50.png (one stamp)",
+         images_on_one_stamp, "are one timestamp"),
     Case("points_without_trajectory", "--points without --trajectory",
          points_without_trajectory, "add --trajectory"),
     Case("out_is_a_file", "--out names an existing file", out_is_a_file, "not a folder"),
