@@ -114,13 +114,6 @@ def add_frame_range_args(parser: argparse.ArgumentParser) -> None:
 
 def check_sequence_args(args: argparse.Namespace) -> None:
     """Flags that would do nothing in this context are errors (ValueError, one line)."""
-    synthetic = str(args.sequence).startswith("synthetic:")
-    # A command with --frames but no --start (add_frame_range_args) renders synthetic lengths
-    # only: on a folder its --frames would do nothing.
-    if getattr(args, "frames", None) is not None and not synthetic \
-            and not hasattr(args, "start"):
-        raise ValueError(f"--frames: only synthetic:SPLIT/NAME sequences are rendered to a "
-                         f"length; {args.sequence} is a folder, drop --frames")
     traj = getattr(args, "trajectory", None)
     for flag in ("points", "observations", "trajectory_scale"):
         if getattr(args, flag, None) and not traj:

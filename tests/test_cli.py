@@ -95,7 +95,7 @@ def test_flags_that_do_nothing_are_errors(tmp_path, capsys):
     assert "positive integer" in one_error_line(capsys, "demo")
 
 
-@pytest.mark.parametrize("command", ["run", "refine"])
+@pytest.mark.parametrize("command", ["slam", "run", "refine"])
 def test_start_and_frames_reach_open_sequence_for_folders_and_synthetic(
         monkeypatch, tmp_path, capsys, command):
     asked = []

@@ -22,15 +22,21 @@ from pathlib import Path
 
 import numpy as np
 
-from gr_jax.cli_config import add_check, add_config_args, check_sequence_args, positive_int
+from gr_jax.cli_config import (
+    SEQUENCE_HELP,
+    add_check,
+    add_config_args,
+    add_frame_range_args,
+    check_sequence_args,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("slam", help="run the monocular SLAM over a sequence",
                        description=__doc__)
-    p.add_argument("sequence", help="dataset folder (TUM/EuRoC/ScanNet) or synthetic:SPLIT/NAME")
+    p.add_argument("sequence", help=SEQUENCE_HELP)
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--frames", type=positive_int, help="synthetic:SPLIT/NAME only: frames")
+    add_frame_range_args(p)
     add_config_args(p)
     add_check(p, check_sequence_args)
     p.set_defaults(func=run)
@@ -83,11 +89,10 @@ def run(args: argparse.Namespace) -> int:
     from gr_jax.slam import Slam, TrackingState
 
     cfg = config_from_args(args)
-    kw = {"num_frames": args.frames} if args.frames and args.sequence.startswith("synthetic:") \
-        else {}
+    kw = {}
     if (Path(args.sequence) / "rgb.txt").is_file():
         kw["use_depth"] = False  # monocular: every rgb.txt image, whatever depth.txt holds
-    seq = open_sequence(args.sequence, **kw)
+    seq = open_sequence(args.sequence, start=args.start, frames=args.frames, **kw)
     out = start_output(args.out)
     slam = Slam(seq.intrinsics, cfg.slam)
     obs_lines = []
