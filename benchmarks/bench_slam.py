@@ -10,6 +10,11 @@ of the cost, not the system's speed.
 
 ORB-SLAM3 (`pyorbslam3`, monocular) runs in the same process when importable and given a
 vocabulary (`--vocab`, ORB-SLAM's DBoW2 text format); it is reported as the baseline.
+
+Systems track different frames (plain matching and ORB-SLAM3 wait through a static start, lose
+track in blur), and an ATE over fewer, easier frames is not a better ATE. So each pair of
+systems is also compared on the frames both tracked (in their largest maps): metric
+`ate_common_<other>` of a system, with `common_frames_<other>` the fraction of frames in it.
 """
 
 from __future__ import annotations
@@ -208,6 +213,23 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
         emit(BENCH, case, metric, value, unit, load_per_core=_load(), **extra)
 
 
+def common_ates(seq, runs: dict[str, dict]) -> dict:
+    """{(a, b): (ATE of a, ATE of b, fraction of frames)} over the frames both systems tracked,
+    each in its largest map (ORB-SLAM3: its tracked frames), for every pair of runs; a pair
+    sharing fewer than 3 frames is left out."""
+    gt = np.asarray(seq.gt_poses, np.float64)
+    sel = {k: largest_map(r["ok"], r["maps"]) if "maps" in r else r["ok"] for k, r in runs.items()}
+    names, out = list(runs), {}
+    for i, x in enumerate(names):
+        for y in names[i + 1:]:
+            both = sel[x] & sel[y]
+            if both.sum() >= 3:
+                out[(x, y)] = (ate(runs[x]["T"][both], gt[both], "sim3")["rmse"],
+                               ate(runs[y]["T"][both], gt[both], "sim3")["rmse"],
+                               float(both.mean()))
+    return out
+
+
 def _metrics(seq, out) -> dict:
     gt = np.asarray(seq.gt_poses, np.float64)
     ok = out["ok"]
@@ -271,20 +293,28 @@ def main() -> None:
         split, seq_name = name.split("/")
         seq = load_sequence(split, seq_name, num_frames=max_frames, progress=False)
         gray = [to_gray(seq[i].rgb) for i in range(len(seq))]
-        base = None
+        base, runs = None, {}
         if a.vocab:
             try:
                 settings = a.orb_settings or orbslam3_settings(
                     str(Path(a.vocab).with_suffix(".yaml")), seq)
-                base = _metrics(seq, run_orbslam3(seq, gray, a.vocab, settings))
+                runs["orbslam3"] = run_orbslam3(seq, gray, a.vocab, settings)
+                base = _metrics(seq, runs["orbslam3"])
             except Exception as e:  # the peer is optional: say why it is missing
                 emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
         for case in a.systems:
             cfg = dataclasses.replace(root.slam, **SYSTEMS[case])
-            report(f"{name}/{case}{tag}", seq, run_gr_jax(seq, gray, cfg), base)
+            runs[case] = run_gr_jax(seq, gray, cfg)
+            report(f"{name}/{case}{tag}", seq, runs[case], base)
         if base is not None:
             for metric, value in base.items():
                 emit(BENCH, f"{name}/orbslam3", metric, value, "", load_per_core=_load())
+        for (x, y), (ex, ey, frac) in common_ates(seq, runs).items():
+            for me, other, e in ((x, y, ex), (y, x, ey)):
+                case = f"{name}/{me}" + ("" if me == "orbslam3" else tag)
+                emit(BENCH, case, f"ate_common_{other}", e, "m", load_per_core=_load())
+                emit(BENCH, case, f"common_frames_{other}", frac, "fraction",
+                     load_per_core=_load())
 
 
 if __name__ == "__main__":

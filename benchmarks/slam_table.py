@@ -7,6 +7,7 @@ Columns: tracked fraction, ATE RMSE (Sim3), ATE over the largest map, maps, RPE 
 tracking frames/s, whole-system frames/s (tracking and local mapping, end to end) and mean /
 median local-mapping seconds per keyframe, with the load per core
 at which each row was measured (above 1 the rates are upper bounds of the cost).
+A second table compares each pair of systems on the frames both tracked (their largest maps).
 """
 
 from __future__ import annotations
@@ -44,6 +45,21 @@ def main() -> None:
                  for k, _, fmt in COLUMNS]
         print(f"| {seq} | {SYSTEMS.get(system, system)} | " + " | ".join(cells)
               + f" | {m['load']:.1f} |")
+    pairs = []
+    for (seq, system), m in rows.items():
+        for k, v in m.items():
+            other = k.removeprefix("ate_common_")
+            if k.startswith("ate_common_") and (seq, other) in rows \
+                    and list(rows).index((seq, system)) < list(rows).index((seq, other)):
+                pairs.append((seq, system, other, m[f"common_frames_{other}"], v,
+                              rows[(seq, other)][f"ate_common_{system}"]))
+    if pairs:
+        print("\nOn the frames both systems tracked (each in its largest map):\n")
+        print("| sequence | systems A / B | shared frames | ATE A (m) | ATE B (m) |")
+        print("| --- | --- | --- | --- | --- |")
+        for seq, x, y, frac, ex, ey in pairs:
+            print(f"| {seq} | {SYSTEMS.get(x, x)} / {SYSTEMS.get(y, y)} | {frac:.2f} | "
+                  f"{ex:.3f} | {ey:.3f} |")
 
 
 if __name__ == "__main__":

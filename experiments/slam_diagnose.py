@@ -29,6 +29,10 @@ wall_s and mapping_s_per_kf are then taken under each other's load).
 `--dither SEED` adds seeded +-1 grey-level noise to every frame: the same run once more as
 chance would have it (a run moves in the last bit between CPUs, and then by tens of percent),
 so a change can be weighed against the spread of a few seeds.
+`--save DIR` keeps each run's poses, tracked mask and map ids as `DIR/<sequence>.npz`;
+`--common A.npz B.npz ...` (runs of one sequence, e.g. flow and plain) gives their ATE over the
+frames that all of them tracked in their largest maps: a run that never posed the hard frames
+(plain matching waits through a static start) is then judged on the same frames as the others.
 """
 
 from __future__ import annotations
@@ -122,7 +126,7 @@ def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None,
-             dither: int = 0) -> dict:
+             dither: int = 0, save: str | None = None) -> dict:
     split, seq_name, n, exposure, style = parse_name(name, exposure, style)
     name = f"{split}/{seq_name}" + (f":{n}" if n else "")
     if (exposure > 0 or style) and split == "train":
@@ -156,7 +160,33 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     if big.sum() >= 3 and out["maps"] > 1:
         out["ate_largest_map"] = round(ate(T[big], gt[big])["rmse"], 4)
         out["largest_map_fraction"] = round(float(big.mean()), 3)
+    if save:
+        out["saved"] = save_run(save, name, T, ok, maps, gt)
     return out
+
+
+def save_run(folder: str, name: str, T: np.ndarray, ok: np.ndarray, maps: np.ndarray,
+             gt: np.ndarray) -> str:
+    """The run's poses, tracked mask, map ids and ground truth as `<folder>/<name>.npz`."""
+    from pathlib import Path
+
+    path = Path(folder) / (name.replace("/", "_").replace(":", "_").replace("@", "_") + ".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, T=T, ok=ok, maps=maps, gt=gt)
+    return str(path)
+
+
+def common_frames(paths: list[str]) -> str:
+    """Markdown table: ATE of each saved run (`--save`) over the frames that every run tracked
+    (in its largest map), so that a run that skipped the hard frames is not favoured."""
+    runs = [dict(np.load(p)) for p in paths]
+    sel = np.ones(len(runs[0]["ok"]), bool)
+    for r in runs:
+        sel &= largest_map(r["ok"], r["maps"])
+    cells = [f"{ate(r['T'][sel], r['gt'][sel])['rmse']:.4f}" if sel.sum() >= 3 else ""
+             for r in runs]
+    return (f"| frames tracked by all ({int(sel.sum())} of {len(sel)}) | " + " | ".join(cells)
+            + " |")
 
 
 def run_ate(row: dict) -> float | None:
@@ -201,11 +231,11 @@ def compare(paths: list[str]) -> str:
 
 
 def _one(job: tuple[str, tuple, float, str | None, int]) -> dict:
-    name, overrides, exposure, style, dither = job
+    name, overrides, exposure, style, dither, save = job
     root = Config()
     for item in overrides:
         root = override(root, item)
-    return diagnose(name, root.slam, exposure, style, dither)
+    return diagnose(name, root.slam, exposure, style, dither, save)
 
 
 def main() -> None:
@@ -223,7 +253,14 @@ def main() -> None:
     p.add_argument("--dither", type=int, default=0, metavar="SEED",
                    help="add +-1 grey level of noise (seeded) to every frame: another sample "
                         "of a chaotic run, to see how far a result moves by chance")
+    p.add_argument("--save", metavar="DIR",
+                   help="keep each run's poses, tracked mask and map ids as DIR/<name>.npz")
+    p.add_argument("--common", nargs="+", metavar="NPZ",
+                   help="ATE of saved runs of one sequence over the frames all of them tracked")
     a = p.parse_args()
+    if a.common:
+        print(common_frames(a.common))
+        return
     if a.compare:
         try:
             print(compare(a.compare))
@@ -239,7 +276,7 @@ def main() -> None:
             parse_name(n)
     except ValueError as e:
         p.error(str(e))
-    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither) for n in names]
+    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither, a.save) for n in names]
     rows = []
     if a.jobs > 1:
         import multiprocessing
