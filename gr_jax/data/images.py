@@ -11,9 +11,10 @@ Layout:
 Order and stamps: when every file name (without its extension) is a number, the names are
 timestamps and give the order: seconds (`1305031102.175304.png`), or nanoseconds when above
 1e11 (`1403636579763555584.png`, EuRoC's names); two names on one stamp are an error. Integer
-names counting up by one (`000000.png`, `000001.png`, as a video dump numbers its frames) are
-frame numbers, not seconds: t = number / fps. Any other names are sorted in natural order
-(`frame2` before `frame10`) and t = index / fps. `stamp_source` says which rule was used.
+names below 1e8 (`000000.png`, `000001.png`, as a video dump numbers its frames, or every 5th
+frame's number) are frame numbers, not seconds: t = number / fps. Any other names are sorted
+in natural order (`frame2` before `frame10`) and t = index / fps. `stamp_source` says which
+rule was used.
 
 Intrinsics, first found: the `intrinsics` argument, calibration.txt (distorted images are
 undistorted as the TUM reader does), else a guess with a warning: fx = fy = 1.2 * max(W, H)
@@ -39,6 +40,7 @@ EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 SUBFOLDERS = ("images", "rgb")
 GUESS_FOCAL = 1.2  # x max(W, H): COLMAP's default focal length prior
 NS_ABOVE = 1e11  # a stamp past the year 5000 in seconds is nanoseconds
+FRAME_NUMBER_BELOW = 1e8  # an integer name below (before 1973 in Unix seconds): a frame number
 _NUMBER = re.compile(r"\d+(\.\d*)?|\.\d+")
 
 
@@ -73,7 +75,7 @@ def _stamps(files: list[Path], fps: float) -> tuple[list[Path], np.ndarray, str]
         if va == vb:
             raise ValueError(f"{FMT}: {a.name} and {b.name} in {a.parent} are one timestamp "
                              f"({va}); keep one of the two")
-    if integer and all(vb - va == 1 for va, vb in zip(values, values[1:], strict=False)):
+    if integer and max(values) < FRAME_NUMBER_BELOW:
         return files, np.array(values, np.float64) / fps, "fps"
     if max(values) > NS_ABOVE:
         return files, np.array([v / 1e9 for v in values], np.float64), "file names"

@@ -64,6 +64,8 @@ def test_frame_numbers_are_not_seconds(tmp_path):
     seq = read_images(root, fps=25.0)
     assert seq.stamp_source == "fps"
     np.testing.assert_allclose(seq.timestamps, np.arange(1, 5) / 25.0)
+    every_5th = image_folder(tmp_path / "sub", [f"{k:05d}.png" for k in (0, 5, 10)])
+    np.testing.assert_allclose(read_images(every_5th, fps=30.0).timestamps, [0, 5 / 30, 10 / 30])
 
 
 def test_two_names_on_one_stamp_are_an_error(tmp_path):
