@@ -94,6 +94,11 @@ def add_sequence_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--observations", metavar="FILE",
                         help="per-frame map-point observations, lines 'timestamp u v depth' "
                              "(only with --trajectory; exact, unlike --points)")
+    parser.add_argument("--slam", action="store_true",
+                        help="take poses and map points from gr_jax's monocular SLAM, run first "
+                             "on the same frames (its outputs in OUT/slam/): no ground truth in "
+                             "the path. The default for a sequence without ground-truth poses "
+                             "and depth when no --trajectory is given")
     parser.add_argument("--trajectory-scale", choices=("mono", "metric"), default=None,
                         help="mono (default): the trajectory has an arbitrary scale, aligned to "
                              "the depth network with the map points; metric: it is in metres")
@@ -119,6 +124,8 @@ def check_sequence_args(args: argparse.Namespace) -> None:
         if getattr(args, flag, None) and not traj:
             raise ValueError(f"--{flag.replace('_', '-')}: goes with an estimated trajectory; "
                              f"add --trajectory FILE or drop --{flag.replace('_', '-')}")
+    if getattr(args, "slam", False) and traj:
+        raise ValueError("--slam and --trajectory: pass one source of poses, not both")
     if getattr(args, "points", None) and getattr(args, "observations", None):
         raise ValueError("--points and --observations: pass one source of map points, not both")
     for flag in ("trajectory", "points", "observations"):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from gr_jax.cli_config import add_config_args, add_sequence_args, config_from_args, positive_int
@@ -14,8 +15,9 @@ DEMO_SEQUENCE = "synthetic:val"
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="refine depth, fuse a mesh and evaluate on a sequence",
                        description="Refine the depth network online over a sequence (poses and "
-                       "map points from ground truth, or from --trajectory with --observations "
-                       "/ --points, e.g. gr-jax slam's outputs), fuse the refined depth into a "
+                       "map points from ground truth, from --trajectory with --observations / "
+                       "--points, e.g. gr-jax slam's outputs, or with --slam from the SLAM run "
+                       "first: the default without ground truth), fuse the refined depth into a "
                        "TSDF mesh and evaluate what ground truth allows; writes metrics.json, "
                        "report.md, depth.png, trajectory.txt, depth/ and mesh.ply to --out.")
     add_sequence_args(p)
@@ -41,9 +43,38 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
                         metric=getattr(args, "trajectory_scale", None) == "metric")
     seq = open_sequence(sequence, start=getattr(args, "start", 0),
                         frames=getattr(args, "frames", None))
+    if source.oracle and (getattr(args, "slam", False) or seq.gt_poses is None
+                          or seq[0].depth is None):  # oracle mode needs both
+        source = slam_source(args, sequence, seq, cfg)
     model = DepthModel.load(cfg.model)
     check_freeze(cfg.refine.freeze, model, cfg.model)
     return run_pipeline(seq, model, cfg, Path(args.out), source, mesh=mesh)
+
+
+def slam_source(args: argparse.Namespace, sequence: str, seq, cfg):
+    """Run gr_jax's monocular SLAM over seq into OUT/slam/ and return a PoseSource of its
+    trajectory and per-frame observations (no ground truth in the path)."""
+    from gr_jax.pipeline import PoseSource
+    from gr_jax.slam.commands import run_slam
+
+    if not getattr(args, "slam", False):
+        print(f"gr-jax {args.command}: {seq.name} has no ground-truth poses and depth for oracle "
+              "mode and no --trajectory was given: running gr_jax's SLAM first (--slam; "
+              f"outputs in {Path(args.out) / 'slam'})", file=sys.stderr)
+    s = run_slam(seq, cfg, Path(args.out) / "slam", sequence)
+    slam_dir = Path(s["out"])
+    fix = "or pass --trajectory FILE (TUM, T_wc) with --observations or --points"
+    if not s["tracked_frames"]:
+        raise ValueError(f"{seq.name}: the SLAM tracked none of its {len(seq)} frames (it needs "
+                         f"the camera to translate over textured surfaces; see {slam_dir}); "
+                         f"{fix}")
+    obs = slam_dir / "observations.txt"
+    if obs.stat().st_size == 0:
+        raise ValueError(f"{seq.name}: the SLAM tracked {s['tracked_frames']} of {len(seq)} "
+                         f"frames but no map point was seen in slam.refine_min_keyframes = "
+                         f"{cfg.slam.refine_min_keyframes} keyframes, so refinement has no "
+                         f"points (see {slam_dir}): run on more frames, {fix}")
+    return PoseSource(slam_dir / "trajectory.txt", observations=obs, label="slam")
 
 
 def check_freeze(freeze: tuple[str, ...], model, name: str) -> None:

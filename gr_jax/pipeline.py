@@ -42,6 +42,7 @@ class PoseSource:
     points: str | Path | None = None
     observations: str | Path | None = None
     metric: bool = False
+    label: str = "file"  # what the trajectory is (metrics' `source`), e.g. "slam"
 
     def __post_init__(self):
         if self.trajectory is None and (self.points or self.observations):
@@ -53,7 +54,7 @@ class PoseSource:
 
     @property
     def name(self) -> str:
-        return "ground truth" if self.oracle else "file"
+        return "ground truth" if self.oracle else self.label
 
     @property
     def align(self) -> str:
@@ -62,11 +63,11 @@ class PoseSource:
     def check(self, seq: Sequence) -> None:
         """ValueError (one line, what to do) when seq lacks what this source needs."""
         if self.oracle and seq.gt_poses is None:
-            raise ValueError(f"{seq.name}: no ground-truth poses for oracle mode; pass "
-                             "--trajectory FILE (TUM, T_wc) with --observations or --points")
+            raise ValueError(f"{seq.name}: no ground-truth poses for oracle mode; pass --slam, "
+                             "or --trajectory FILE (TUM, T_wc) with --observations or --points")
         if self.oracle and seq[0].depth is None:
             raise ValueError(f"{seq.name}: no ground-truth depth for oracle map points; pass "
-                             "--trajectory FILE with --observations or --points")
+                             "--slam, or --trajectory FILE with --observations or --points")
 
     def frames(self, seq: Sequence, model, cfg: Config):
         """The refinement inputs (None: refine_sequence's oracle frames)."""
@@ -206,8 +207,8 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
     pictures = _figures(out, seq, result, poses, source, alignment)
     wall = time.perf_counter() - t0
     n = int(len(result["index"]))
-    metrics = {"sequence": seq.name, "mode": "oracle" if source.oracle else "trajectory",
-               "frames": n,
+    mode = "oracle" if source.oracle else "slam" if source.label == "slam" else "trajectory"
+    metrics = {"sequence": seq.name, "mode": mode, "frames": n,
                "depth": None if depth["refined"] is None else
                {k: depth[k] for k in ("pretrained", "refined", "pretrained_median_scaled",
                                       "refined_median_scaled")} | {"frames": depth["frames"]},

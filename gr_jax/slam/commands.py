@@ -77,27 +77,37 @@ def _warn_about(traj: dict, gt, tracked, n: int) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from gr_jax.cli_config import config_from_args
-    from gr_jax.config import to_dict
     from gr_jax.data import open_sequence
-    from gr_jax.eval.figures import save_png, trajectory_top_view
-    from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
-    from gr_jax.geometry.poses_np import orthonormalize
-    from gr_jax.outputs import start_output, write_metrics, write_tum_trajectory
-    from gr_jax.slam import Slam, TrackingState
 
     cfg = config_from_args(args)
     kw = {}
     if (Path(args.sequence) / "rgb.txt").is_file():
         kw["use_depth"] = False  # monocular: every rgb.txt image, whatever depth.txt holds
     seq = open_sequence(args.sequence, start=args.start, frames=args.frames, **kw)
-    out = start_output(args.out)
+    summary = run_slam(seq, cfg, args.out, args.sequence)
+    print(json.dumps(summary))
+    return 0
+
+
+def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> dict:
+    """Monocular SLAM over seq (images only; ground truth is read by evaluation alone) with
+    cfg.slam, writing the module docstring's files into the folder out; returns the one-line
+    summary (out, the trajectory block, fps). `gr-jax run --slam` calls it too."""
+    from tqdm import tqdm
+
+    from gr_jax.config import to_dict
+    from gr_jax.eval.figures import save_png, trajectory_top_view
+    from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
+    from gr_jax.geometry.poses_np import orthonormalize
+    from gr_jax.outputs import start_output, write_metrics, write_tum_trajectory
+    from gr_jax.slam import Slam, TrackingState
+
+    out = start_output(out)
     slam = Slam(seq.intrinsics, cfg.slam)
     obs_lines = []
     t0 = time.perf_counter()
-    for i in tqdm(range(len(seq)), desc="slam", unit="frame"):
+    for i in tqdm(range(len(seq)), desc="slam", unit="frame", disable=not progress):
         f = seq[i]
         r = slam.track(f.rgb, f.timestamp)
         fp = r.frame_points
@@ -127,9 +137,8 @@ def run(args: argparse.Namespace) -> int:
         s, R, tr = align_trajectory(poses[ok], gt[ok], "sim3")
         est_xyz = s * est_xyz @ R.T + tr
     save_png(out / "trajectory.png", trajectory_top_view(est_xyz, gt_xyz, lost=~tracked))
-    metrics = {"sequence": args.sequence, "mode": "mono", "frames": len(seq),
+    metrics = {"sequence": name or seq.name, "mode": "mono", "frames": len(seq),
                "trajectory": traj, "keyframes": len(kfs), "map_points": len(slam.map_points),
                "runtime": {"wall_s": wall, "fps": len(seq) / wall}, "config": to_dict(cfg)}
     write_metrics(out, metrics)
-    print(json.dumps({"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}))
-    return 0
+    return {"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}

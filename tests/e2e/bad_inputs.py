@@ -205,10 +205,8 @@ def no_loss_terms(x):
     return ["refine", x.tum, "--set", "losses.weights={}"]
 
 
-def oracle_without_gt(x):
-    root = _tum_copy(x)
-    (root / "groundtruth.txt").unlink()
-    return ["run", root]
+def slam_and_trajectory(x):
+    return ["run", x.tum, "--slam", "--trajectory", x.trajectory]
 
 
 def missing_trajectory_file(x):
@@ -324,8 +322,8 @@ CASES = [
     Case("unknown_freeze_group", "--set refine.freeze=[nope]", unknown_freeze_group,
          "refine.freeze"),
     Case("no_loss_terms", "--set losses.weights={}", no_loss_terms, "no loss term"),
-    Case("oracle_without_gt", "no groundtruth.txt and no --trajectory", oracle_without_gt,
-         "--trajectory"),
+    Case("slam_and_trajectory", "--slam with --trajectory (two sources of poses)",
+         slam_and_trajectory, "--slam and --trajectory"),
     Case("missing_trajectory_file", "--trajectory names a missing file",
          missing_trajectory_file, "no such file"),
     Case("points_wrong_shape", "--points .npy of shape [10, 2]", points_wrong_shape,

@@ -242,8 +242,13 @@ def test_run_without_ground_truth(run_cli, tum_no_gt, clip, estimate):
 
 
 @pytest.mark.parametrize("flag", ["--observations", "--points"])
-def test_oracle_without_ground_truth_names_the_fix(run_cli, tum_no_gt, flag):
+def test_without_ground_truth_the_slam_runs_first_and_a_failure_names_the_fix(run_cli, tum_no_gt,
+                                                                               flag):
+    """No ground truth and no --trajectory: the SLAM runs first (said on stderr); on this
+    16-frame clip it has no map points seen in 5 keyframes, a one-line error with the fix."""
     r = run_cli("refine", tum_no_gt)
     assert r.code == 2 and not (r.out / "metrics.json").exists()
-    assert r.stderr.strip().splitlines() == [r.stderr.strip()]
-    assert "no ground-truth poses" in r.stderr and "--trajectory" in r.stderr and flag in r.stderr
+    lines = [x for x in r.stderr.strip().splitlines() if "frame/s" not in x and "it/s" not in x]
+    assert "running gr_jax's SLAM first" in lines[0] and "error:" in lines[-1]
+    assert "the SLAM tracked" in lines[-1] and "--trajectory" in lines[-1] and flag in lines[-1]
+    assert (r.out / "slam" / "metrics.json").is_file()

@@ -78,3 +78,31 @@ def test_cli_warnings_are_one_line(capsys):
         warnings.warn("calibration.txt\n   not found", UserWarning, stacklevel=1)
     err = capsys.readouterr().err
     assert err == "gr-jax slam: warning: calibration.txt not found\n"
+
+
+@pytest.mark.slow
+def test_run_with_slam_has_no_ground_truth_in_its_path(tmp_path):
+    """`gr-jax run --slam`: the SLAM runs first into OUT/slam/, refinement takes its trajectory
+    and observations; ground truth is read by evaluation alone."""
+    from gr_jax.cli import main
+
+    out = tmp_path / "r"
+    assert main(["run", "synthetic:train/room_000", "--frames", "60", "--slam", "--out",
+                 str(out), "--set", "slam.n_features=600"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    s = json.loads((out / "slam" / "metrics.json").read_text())
+    assert m["mode"] == "slam" and m["trajectory"]["source"] == "slam"
+    assert m["trajectory"]["tracked_frames"] == s["trajectory"]["tracked_frames"] > 40
+    assert m["trajectory"]["align"] == "sim3" and m["trajectory"]["scale_alignment"] > 0
+    assert m["trajectory"]["ate_rmse"] < 0.1 and (out / "mesh.ply").stat().st_size > 0
+
+
+def test_slam_and_trajectory_together_are_an_error(tmp_path, capsys):
+    from gr_jax.cli import main
+
+    traj = tmp_path / "t.txt"
+    traj.write_text("0 0 0 0 0 0 0 1\n")
+    assert main(["run", "synthetic:val/mav", "--slam", "--trajectory", str(traj), "--out",
+                 str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--slam and --trajectory" in err
