@@ -61,9 +61,11 @@ def box_room_clip(num_frames: int):
     return f"boxroom_{W}x{H}_{num_frames}f_2cm", frames, K, scene.mesh()
 
 
-def run_ours(frames, K):
-    """(seconds for the pass, fusion) integrating every frame into a fresh volume."""
-    fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX)
+def run_ours(frames, K, touch_stride: int | None = None):
+    """(seconds for the pass, fusion) integrating every frame into a fresh volume (blocks
+    allocated from every touch_stride-th pixel; None: TSDFFusion's default)."""
+    kw = {} if touch_stride is None else {"touch_stride": touch_stride}
+    fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX, **kw)
     t0 = time.perf_counter()
     for depth, rgb, T in frames:
         fusion.integrate(depth, rgb, T, K)
@@ -283,6 +285,9 @@ def main() -> None:
     ap.add_argument("--skip-main", action="store_true")
     ap.add_argument("--long-mesh", action=argparse.BooleanOptionalAction, default=True,
                     help="long case: extract the mesh and score it (minutes for the hall)")
+    ap.add_argument("--compare-stride", type=int, default=0, metavar="N",
+                    help="main case: also time block allocation from every N-th pixel "
+                         "(TSDFFusion touch_stride), alternating in the same rounds")
     args = ap.parse_args()
     emit("machine", "loadavg", list(os.getloadavg()), "1/5/15 min",
          cores=len(os.sched_getaffinity(0)))
@@ -312,12 +317,20 @@ def main_case(args) -> None:
     if o3d is not None:
         run_open3d_vbg(o3d, frames, K)
     LOAD.peak = load_per_core()
-    ours_s, o3d_s, legacy_s = [], [], []
+    ours_s, o3d_s, legacy_s, alt_s = [], [], [], []
+    alt = args.compare_stride
+    if alt:
+        run_ours(frames, K, alt)  # compiles the other allocation
     for _ in range(rounds):
         time.sleep(SETTLE_S)
         s, fusion = run_ours(frames, K)
         ours_s.append(s)
         LOAD.sample()
+        if alt:
+            time.sleep(SETTLE_S)
+            s, alt_fusion = run_ours(frames, K, alt)
+            alt_s.append(s)
+            LOAD.sample()
         if o3d is not None:
             time.sleep(SETTLE_S)
             s, grid = run_open3d_vbg(o3d, frames, K)
@@ -345,6 +358,12 @@ def main_case(args) -> None:
     emit(case, "extract_again_s", ext_again, "s", note="nothing dirty: incremental re-extraction")
     emit(case, "fscore", f_ours, "F@5cm", **bases["fscore"])
     emit(case, "blocks", fusion.num_blocks, "blocks")
+    if alt:
+        f_alt = mesh_metrics(alt_fusion.extract_mesh(), gt, views=views)["fscore"]
+        emit(f"{case}_stride{alt}", "integrate_fps", n / statistics.median(alt_s), "frames/s",
+             rounds=[round(n / s, 1) for s in alt_s], **bases["integrate_fps"])
+        emit(f"{case}_stride{alt}", "fscore", f_alt, "F@5cm", **bases["fscore"])
+        emit(f"{case}_stride{alt}", "blocks", alt_fusion.num_blocks, "blocks")
 
     if o3d is not None:
         name = f"open3d {o3d.__version__} ScalableTSDFVolume"

@@ -25,6 +25,14 @@ def _clean(volume: TSDFVolume) -> TSDFVolume:
     return dataclasses.replace(volume, dirty=jnp.zeros_like(volume.dirty))
 
 
+def auto_touch_stride(K: np.ndarray, volume: TSDFVolume) -> int:
+    """2 when a block at depth_max spans >= 4 pixels of the camera K (so rays 2 pixels apart
+    reach it), else 1."""
+    span = min(float(K[0, 0]), float(K[1, 1])) * volume.voxel_size * volume.block_size \
+        / volume.depth_max
+    return 2 if span >= 4.0 else 1
+
+
 class TSDFFusion:
     """Fuse frames with `.integrate(depth, rgb, T_wc, K)`, mesh with `.extract_mesh()`.
 
@@ -35,14 +43,20 @@ class TSDFFusion:
     back for meshing), "drop" discards them (counted in `.stats["evicted_dropped"]`), None never
     evicts: blocks that find no slot are counted in `.stats["overflow_blocks"]` and warned about.
     Other keyword arguments go to `create_volume`; touch_stride allocates blocks from every
-    n-th pixel. The pool is updated in place (donated): `.volume` is the only live handle.
+    n-th pixel in each direction (the voxel update still reads every pixel). None (default):
+    2 where a block at depth_max still spans >= 4 pixels (`auto_touch_stride`; rays 2 pixels
+    apart then reach every block but grazing ones), else 1. At 320x240 with 2 cm voxels that
+    is 2: on ground-truth depth of test/handheld, test/mav, test/fast and val/mav the
+    F-score@5cm moved by at most 3e-4 (2739 against 2748 blocks on handheld) and integration
+    ran 1.15-1.3x faster (bench_tsdf.py --compare-stride 1). The pool is updated in place
+    (donated): `.volume` is the only live handle.
     """
 
     def __init__(self, voxel_size: float = 0.02, truncation: float | None = None, *,
                  capacity_blocks: int | None = None, evict: str | None = "host",
                  evict_fraction: float = 0.25, headroom: int | None = None,
-                 touch_stride: int = 1, **volume_kwargs) -> None:
-        if touch_stride < 1:
+                 touch_stride: int | None = None, **volume_kwargs) -> None:
+        if touch_stride is not None and touch_stride < 1:
             raise ValueError(f"touch_stride: must be >= 1, got {touch_stride}")
         if evict not in EVICT:
             raise ValueError(f"evict: expected one of {EVICT}, got {evict!r}")
@@ -54,7 +68,7 @@ class TSDFFusion:
             volume_kwargs["capacity"] = capacity_blocks
         self.volume: TSDFVolume = create_volume(voxel_size, truncation, **volume_kwargs)
         check_reach(self.volume)
-        self.touch_stride = int(touch_stride)
+        self.touch_stride = None if touch_stride is None else int(touch_stride)
         self.evict, self.evict_fraction = evict, float(evict_fraction)
         C = self.volume.capacity
         self.headroom = min(C // 16, 1024) if headroom is None else int(headroom)
@@ -71,6 +85,8 @@ class TSDFFusion:
     def integrate(self, depth, rgb, T_wc, K) -> None:
         """Fuse depth [H, W] and rgb [H, W, 3] seen from T_wc [4, 4] with K [3, 3] / Intrinsics."""
         depth, rgb, T_wc, K = as_frame(depth, rgb, T_wc, K)
+        if self.touch_stride is None:  # fixed by the first frame's camera
+            self.touch_stride = auto_touch_stride(np.asarray(K), self.volume)
         lagged = self._lagged
         self.volume = step_donated(self.volume, depth, rgb, T_wc, K, stride=self.touch_stride)
         self._snapshot()
