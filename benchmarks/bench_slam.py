@@ -11,6 +11,9 @@ of the cost, not the system's speed.
 ORB-SLAM3 (`pyorbslam3`, monocular) runs in the same process when importable and given a
 vocabulary (`--vocab`, ORB-SLAM's DBoW2 text format); it is reported as the baseline.
 
+ORB-SLAM3's "maps" are its runs of tracked frames between losses and map changes (the binding
+does not name a pose's map; these are finer than its maps, so its largest-map ATE favours it).
+
 Systems track different frames (plain matching and ORB-SLAM3 wait through a static start, lose
 track in blur), and an ATE over fewer, easier frames is not a better ATE. So each pair of
 systems is also compared on the frames both tracked (in their largest maps): metric
@@ -163,6 +166,10 @@ def run_orbslam3(seq, gray, vocab: str, settings: str) -> dict:
     import pyorbslam3 as pos
     T = np.tile(np.eye(4), (len(gray), 1, 1))
     ok = np.zeros(len(gray), bool)
+    # ORB-SLAM3's Atlas starts a new map after a loss, in its own frame and scale; the binding
+    # does not say which map a pose is in, so each run of tracked frames after a loss or a map
+    # change counts as one: finer than its maps, so its largest-"map" ATE favours it
+    maps = np.full(len(gray), -1, np.int64)
     wall = 0.0
     sys.stdout.flush()
     saved = os.dup(1)
@@ -174,12 +181,15 @@ def run_orbslam3(seq, gray, vocab: str, settings: str) -> dict:
                 t0 = time.perf_counter()
                 r = slam.track_monocular(g, float(seq.timestamps[i]))
                 wall += time.perf_counter() - t0
+                changed = slam.map_changed()
                 if r.ok and r.pose_wc is not None:
                     T[i], ok[i] = r.pose_wc, True
+                    new = i == 0 or not ok[i - 1] or changed
+                    maps[i] = maps[:i].max(initial=-1) + 1 if new else maps[i - 1]
     finally:
         os.dup2(saved, 1)
         os.close(saved)
-    return dict(T=T, ok=ok, track_s=wall, system_s=wall, keyframe_s=float("nan"),
+    return dict(T=T, ok=ok, maps=maps, track_s=wall, system_s=wall, keyframe_s=float("nan"),
                 keyframe_median_s=float("nan"), keyframes=-1)
 
 
@@ -236,6 +246,12 @@ def _metrics(seq, out) -> dict:
     m = dict(tracked_fraction=float(ok.mean()), track_fps=len(ok) / out["track_s"])
     if ok.sum() >= 3:
         m["ate_rmse"] = ate(out["T"][ok], gt[ok], "sim3")["rmse"]
+    ids = np.unique(out["maps"][ok])
+    m["maps"] = int(ids.size)
+    big = largest_map(ok, out["maps"])
+    if ids.size > 1 and big.sum() >= 3:
+        m["ate_rmse_largest_map"] = ate(out["T"][big], gt[big], "sim3")["rmse"]
+        m["largest_map_fraction"] = float(big.mean())
     return m
 
 
