@@ -248,13 +248,20 @@ class ScaleAlignment:
     over the map points of the first `n_frames` tracked frames that have points (the paper
     aligns for five steps after initialisation), d_cnn the pretrained network's depth.
 
+    The sum runs over the points whose ratio d_cnn / d_map lies within `inlier_factor` of the
+    median ratio: least squares weighs each point by d_map^2, so one far point of near-zero
+    parallax (seen at 300x the frame's median depth in a SLAM map) outweighs hundreds of good
+    ones and scales the map down to a standstill, where no keyframe is ever taken.
+
     `frames(iterator)` yields the rescaled frames; `scale` is set once the first frames are in.
     """
 
-    def __init__(self, predict, n_frames: int = 5, min_points: int = 10):
+    def __init__(self, predict, n_frames: int = 5, min_points: int = 10,
+                 inlier_factor: float = 3.0):
         self.predict = predict  # images [B, h, w, 3] -> depth [B, h, w]
         self.n_frames = n_frames
         self.min_points = min_points
+        self.inlier_factor = inlier_factor
         self.scale: float | None = None
 
     def _estimate(self, buffered: list[RefineFrame]) -> float:
@@ -265,17 +272,20 @@ class ScaleAlignment:
                              "(--observations or --points), or --trajectory-scale metric if the "
                              "trajectory is metric")
         depth = self.predict(np.stack([f.image for f in use]))
-        num = den = 0.0
+        cnn, mp = [], []
         for f, d in zip(use, depth, strict=True):
             uv = np.round(f.mp_uv[f.mp_mask]).astype(np.int64)
             d_cnn = d[uv[:, 1], uv[:, 0]].astype(np.float64)
             d_map = f.mp_depth[f.mp_mask].astype(np.float64)
-            ok = np.isfinite(d_cnn) & (d_cnn > 0) & (d_map > 0)
-            num += float(d_cnn[ok] @ d_map[ok])
-            den += float(d_map[ok] @ d_map[ok])
-        if not den > 0:
+            ok = np.isfinite(d_cnn) & (d_cnn > 0) & np.isfinite(d_map) & (d_map > 0)
+            cnn.append(d_cnn[ok])
+            mp.append(d_map[ok])
+        d_cnn, d_map = np.concatenate(cnn), np.concatenate(mp)
+        if not d_map.size:
             raise ValueError("scale alignment: the map points have no valid depth")
-        return num / den
+        log_ratio = np.log(d_cnn / d_map)
+        inlier = np.abs(log_ratio - np.median(log_ratio)) <= np.log(self.inlier_factor)
+        return float(d_cnn[inlier] @ d_map[inlier]) / float(d_map[inlier] @ d_map[inlier])
 
     def _apply(self, f: RefineFrame) -> RefineFrame:
         T = f.T_wc.copy()

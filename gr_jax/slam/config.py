@@ -123,6 +123,10 @@ class SlamConfig:
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0
+    # and no deeper than this multiple of the frame's median point depth: a point of near-zero
+    # parallax drifts far in BA (seen at 300x the median in a 40-frame map) and would carry a
+    # meaningless depth into refinement's map-point loss and scale alignment; 0: no bound
+    refine_max_depth_ratio: float = 10.0
     seed: int = 0  # OpenCV's RANSAC generator
 
     def __post_init__(self) -> None:

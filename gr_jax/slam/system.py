@@ -474,5 +474,7 @@ class Slam:
         err = np.linalg.norm(uv - frame.features.uv[f], axis=1)
         keep = (n_kf >= self.cfg.refine_min_keyframes) & (err < self.cfg.refine_max_error_px) \
             & (z > 0)
+        if self.cfg.refine_max_depth_ratio > 0 and keep.any():
+            keep &= z <= self.cfg.refine_max_depth_ratio * np.median(z[keep])
         return FramePoints(pid[keep], frame.features.uv[f][keep].astype(np.float32),
                            z[keep].astype(np.float32))

@@ -147,3 +147,21 @@ def test_scale_alignment_without_points_says_what_to_do(tmp_path):
     align = ScaleAlignment(lambda images: np.ones(images.shape[:3], np.float32))
     with pytest.raises(ValueError, match="--trajectory-scale metric"):
         list(align.frames(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt")))
+
+
+def test_scale_alignment_ignores_a_far_point_of_no_parallax(tmp_path):
+    """One point per frame at 300x the true depth (a SLAM point of near-zero parallax) would
+    set the least-squares scale alone (weight d_map^2); the median-ratio inlier band drops it."""
+    def frames():
+        out = list(_frames_with_points(tmp_path, 0.3))
+        for f in out:
+            f.mp_depth[np.flatnonzero(f.mp_mask)[0]] *= 300.0
+        return out
+
+    net = lambda images: np.full(images.shape[:3], 2.0, np.float32)  # noqa: E731
+    align = ScaleAlignment(net)
+    list(align.frames(frames()))
+    assert align.scale == pytest.approx(1 / 0.3, rel=1e-5)
+    bare = ScaleAlignment(net, inlier_factor=np.inf)  # the bare Eq. 1: the far points win
+    list(bare.frames(frames()))
+    assert bare.scale < 0.1 * (1 / 0.3)

@@ -54,6 +54,23 @@ def test_frame_points_are_the_frames_own_filtered_observations(handheld_run):
     assert seen > 10
 
 
+def test_frame_points_deeper_than_the_bound_are_left_out(handheld_run):
+    """slam.refine_max_depth_ratio drops points deeper than that multiple of the frame's median
+    (near-zero-parallax points drift far in BA); 0 keeps them all."""
+    slam, _ = handheld_run
+    cfg, frame = slam.cfg, slam._last
+    try:
+        slam.cfg = dataclasses.replace(cfg, refine_max_depth_ratio=0.0)
+        every = slam._frame_points(frame)
+        slam.cfg = dataclasses.replace(cfg, refine_max_depth_ratio=1.2)
+        near = slam._frame_points(frame)
+    finally:
+        slam.cfg = cfg
+    bound = 1.2 * np.median(every.depth)
+    assert every.depth.size > 50 and np.any(every.depth > bound)
+    assert set(near.point_ids) == set(every.point_ids[every.depth <= bound])
+
+
 def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, run_slam,
                                                 monkeypatch):
     """slam.motion_prior > 0 (constant-velocity centre prior in every pose optimisation)
