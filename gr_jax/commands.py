@@ -43,31 +43,42 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
                         metric=getattr(args, "trajectory_scale", None) == "metric")
     seq = open_sequence(sequence, start=getattr(args, "start", 0),
                         frames=getattr(args, "frames", None))
-    if source.oracle and (getattr(args, "slam", False) or seq.gt_poses is None
-                          or seq[0].depth is None):  # oracle mode needs both
-        source = slam_source(args, sequence, seq, cfg)
+    missing = [what for what, absent in (("poses", seq.gt_poses is None),
+                                          ("depth", seq[0].depth is None)) if absent]
+    if source.oracle and (getattr(args, "slam", False) or missing):  # oracle mode needs both
+        source = slam_source(args, sequence, seq, cfg, missing)
     model = DepthModel.load(cfg.model)
     check_freeze(cfg.refine.freeze, model, cfg.model)
     return run_pipeline(seq, model, cfg, Path(args.out), source, mesh=mesh)
 
 
-def slam_source(args: argparse.Namespace, sequence: str, seq, cfg):
+def slam_source(args: argparse.Namespace, sequence: str, seq, cfg, missing=()):
     """Run gr_jax's monocular SLAM over seq into OUT/slam/ and return a PoseSource of its
-    trajectory and per-frame observations (no ground truth in the path)."""
+    trajectory and per-frame observations (no ground truth in the path). missing: what
+    oracle mode would lack ("poses", "depth"), named in the note when --slam was not given."""
+    import warnings
+
     from gr_jax.pipeline import PoseSource
     from gr_jax.slam.commands import run_slam
 
     if not getattr(args, "slam", False):
-        print(f"gr-jax {args.command}: {seq.name} has no ground-truth poses and depth for oracle "
-              "mode and no --trajectory was given: running gr_jax's SLAM first (--slam; "
+        print(f"gr-jax {args.command}: {seq.name} has no ground-truth {' or '.join(missing)} for "
+              "oracle mode and no --trajectory was given: running gr_jax's SLAM first (--slam; "
               f"outputs in {Path(args.out) / 'slam'})", file=sys.stderr)
-    s = run_slam(seq, cfg, Path(args.out) / "slam", sequence)
+    with warnings.catch_warnings():  # the error below says it, with the fix
+        warnings.filterwarnings("ignore", message="no frame of")
+        s = run_slam(seq, cfg, Path(args.out) / "slam", sequence)
     slam_dir = Path(s["out"])
     fix = "or pass --trajectory FILE (TUM, T_wc) with --observations or --points"
     if not s["tracked_frames"]:
-        raise ValueError(f"{seq.name}: the SLAM tracked none of its {len(seq)} frames (it needs "
-                         f"the camera to translate over textured surfaces; see {slam_dir}); "
-                         f"{fix}")
+        few = f"{len(seq)} frames may be too few to initialise; " if len(seq) < 30 else ""
+        raise ValueError(f"{seq.name}: the SLAM tracked none of its {len(seq)} frames ({few}it "
+                         "needs the camera to translate over textured surfaces; see "
+                         f"{slam_dir}); {fix}")
+    if s["lost_frames"]:
+        print(f"gr-jax {args.command}: the SLAM lost {s['lost_frames']} of {len(seq)} frames; "
+              "refinement skips them (lost frames are missing from trajectory.txt)",
+              file=sys.stderr)
     obs = slam_dir / "observations.txt"
     if obs.stat().st_size == 0:
         raise ValueError(f"{seq.name}: the SLAM tracked {s['tracked_frames']} of {len(seq)} "
