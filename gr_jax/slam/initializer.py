@@ -74,6 +74,7 @@ class TwoViewResult:
     points: np.ndarray
     good: np.ndarray
     model: str
+    fallback: bool = False  # E, taken because the homography's poses were ambiguous
 
 
 def _best_motion(candidates, K, x1, x2, inlier, cfg: SlamConfig, ambiguity: float
@@ -125,7 +126,7 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
     tries = [("H", inH), ("E", inF)]
     if sH / (sH + sF) <= cfg.init_homography_ratio:
         tries.reverse()
-    for model, inliers in tries:
+    for k, (model, inliers) in enumerate(tries):
         if inliers is None:
             continue
         if model == "H":
@@ -139,6 +140,7 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
             break
     if best is not None:
         best.model = model
+        best.fallback = model == "E" and k == 1 and tries[0][1] is not None
     return best
 
 
@@ -157,10 +159,12 @@ class Initializer:
         # so the frames waited through can be posed once the map exists
         self.history: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self.tried = 0  # frames since this initialisation attempt began (across references)
+        self._fallback_t: np.ndarray | None = None  # translation of the last unconfirmed E
 
     def restart(self) -> None:
         """Forget the reference and the frames tried: a new attempt (a new map) begins."""
         self.ref, self.history, self.tried = None, [], 0
+        self._fallback_t = None
 
     def min_parallax(self) -> float:
         """Degrees of parallax a reconstruction needs now: init_min_parallax_deg, relaxed to
@@ -180,6 +184,7 @@ class Initializer:
         else:
             self.ref = None
         self.history = []
+        self._fallback_t = None
 
     def moved_px(self) -> float:
         """Median image motion (px) of the live reference features since the reference."""
@@ -204,6 +209,18 @@ class Initializer:
         self.alive = m >= 0
         self.last_uv[self.alive] = cur.uv[m[self.alive]]
         return m
+
+    def confirmed(self, res: TwoViewResult) -> bool:
+        """Whether to take a reconstruction. An E taken because the homography's poses were
+        ambiguous (a near-planar view, where E's twin fits as well: seen with the direction
+        of travel 111 deg off) needs the previous frame's fallback E of this reference to give
+        the same direction within init_fallback_confirm_deg; others are taken at once."""
+        limit = self.cfg.init_fallback_confirm_deg
+        if not res.fallback or limit <= 0:
+            return True
+        t = res.T_21[:3, 3] / max(np.linalg.norm(res.T_21[:3, 3]), 1e-12)
+        prev, self._fallback_t = self._fallback_t, t
+        return prev is not None and np.degrees(np.arccos(np.clip(t @ prev, -1, 1))) <= limit
 
     def step(self, cur: Features, index: int, timestamp: float, flow
              ) -> tuple[TwoViewResult, np.ndarray] | None:
@@ -237,8 +254,10 @@ class Initializer:
                           self.K, cfg)
         if res is None:
             return None
+        if not self.confirmed(res):
+            return None
         good = np.full(len(self.ref), False)
         good[ok[res.good]] = True
         pts = np.zeros((len(self.ref), 3))
         pts[ok] = res.points
-        return TwoViewResult(res.T_21, pts, good, res.model), m
+        return TwoViewResult(res.T_21, pts, good, res.model, res.fallback), m

@@ -136,3 +136,28 @@ def test_frames_of_a_static_start_are_posed_once_the_camera_moves(handheld_clip,
     start = s * R @ T[:wait, :3, 3].T + t[:, None]  # estimated start positions in gt's frame
     path = np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).sum()
     assert np.abs(start - gt[0, :3, 3, None]).max() < 0.03 * path
+
+
+def test_a_fallback_essential_is_taken_once_two_frames_agree():
+    """E tried because H was ambiguous: taken only when consecutive frames give the same
+    direction of travel (a planar view's twin flips it); other results are taken at once."""
+    import dataclasses
+
+    from gr_jax.slam import SlamConfig
+    from gr_jax.slam.initializer import Initializer, TwoViewResult
+
+    def result(t, fallback=True):
+        T = np.eye(4)
+        T[:3, 3] = t
+        return TwoViewResult(T, np.zeros((0, 3)), np.zeros(0, bool), "E", fallback)
+
+    cfg = dataclasses.replace(SlamConfig(), init_fallback_confirm_deg=20.0)
+    init = Initializer(np.eye(3), cfg)
+    init.restart()
+    assert init.confirmed(result([0, 0, 1], fallback=False))
+    assert not init.confirmed(result([0, 0, 1]))  # the first: nothing to agree with
+    assert not init.confirmed(result([1, 0, 0.2]))  # flipped (the twin)
+    assert init.confirmed(result([1, 0, 0.3]))  # 5 deg from the last one
+    off = Initializer(np.eye(3), dataclasses.replace(cfg, init_fallback_confirm_deg=0.0))
+    off.restart()
+    assert off.confirmed(result([0, 0, 1]))
