@@ -137,10 +137,10 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
             best = _best_motion([(R1, t), (R1, -t), (R2, t), (R2, -t)], K, x1, x2, inliers,
                                 cfg, 0.7)
         if best is not None:
+            best.model = model
+            # E after the homography was tried and found ambiguous
+            best.fallback = model == "E" and k == 1 and tries[0][1] is not None
             break
-    if best is not None:
-        best.model = model
-        best.fallback = model == "E" and k == 1 and tries[0][1] is not None
     return best
 
 
