@@ -19,7 +19,7 @@ from tqdm import tqdm
 from gr_jax.config import Config, to_dict
 from gr_jax.data.sequence import Sequence
 from gr_jax.eval.figures import depth_sheet, save_png, trajectory_top_view
-from gr_jax.eval.mesh_metrics import mesh_metrics
+from gr_jax.eval.mesh_metrics import cloud_metrics, mesh_metrics
 from gr_jax.eval.report import write_run_report
 from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
 from gr_jax.mapping import TSDFFusion, save_mesh
@@ -118,9 +118,11 @@ def gt_alignment(seq: Sequence, result: dict, poses: np.ndarray, source: PoseSou
 
 
 def _mesh_block(seq: Sequence, mesh, result: dict, alignment, cfg: Config) -> dict | None:
-    """Mesh accuracy / completeness / F-score against the GT mesh, in the GT world frame (the
-    mesh of an estimated trajectory is moved there by `gt_alignment`)."""
-    if seq.gt_mesh is None or not len(mesh.vertices) or alignment is None:
+    """Mesh accuracy / completeness / F-score against the GT mesh (else a GT point cloud such as
+    EuRoC's pointcloud0 scan), in the GT world frame (the mesh of an estimated trajectory is
+    moved there by `gt_alignment`)."""
+    cloud = getattr(seq, "gt_points", None) if seq.gt_mesh is None else None
+    if (seq.gt_mesh is None and cloud is None) or not len(mesh.vertices) or alignment is None:
         return None
     gt_poses = seq.gt_poses
     s, R, t = alignment
@@ -135,7 +137,10 @@ def _mesh_block(seq: Sequence, mesh, result: dict, alignment, cfg: Config) -> di
         if any(keep):
             views = (np.stack([d for d, k in zip(depths, keep, strict=True) if k]), Ts[keep],
                      np.asarray(seq.intrinsics.K))
-    m = mesh_metrics(mesh, seq.gt_mesh, tau=cfg.tsdf.tau, views=views)
+    if cloud is not None:
+        m = cloud_metrics(mesh, cloud, tau=cfg.tsdf.tau, views=views)
+    else:
+        m = mesh_metrics(mesh, seq.gt_mesh, tau=cfg.tsdf.tau, views=views)
     return {k: m[k] for k in ("accuracy", "completeness", "fscore", "tau")}
 
 

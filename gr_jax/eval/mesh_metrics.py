@@ -119,3 +119,30 @@ def mesh_metrics(pred: trimesh.Trimesh, gt: trimesh.Trimesh, *, tau: float = 0.0
         if len(gt_seen) == 0:
             raise ValueError("views: no ground-truth point is visible in any view")
     return point_metrics(pred_pts, gt_seen, tau, gt_for_accuracy=gt_pts)
+
+
+def cloud_metrics(pred: trimesh.Trimesh, gt_points: np.ndarray, *, tau: float = 0.05,
+                  num_points: int | None = None, seed: int = 0, views=None,
+                  visibility_tol: float | None = None) -> dict:
+    """`mesh_metrics` against a ground-truth point cloud (a laser scan such as EuRoC's
+    pointcloud0) instead of a mesh: the cloud is used as its samples (a seeded subset of
+    MAX_POINTS when larger); the scan's own density bounds how high precision can go."""
+    if not tau > 0:
+        raise ValueError(f"tau: must be > 0, got {tau}")
+    gt_pts = np.asarray(gt_points, np.float64).reshape(-1, 3)
+    gt_pts = gt_pts[np.isfinite(gt_pts).all(1)]
+    if len(gt_pts) == 0:
+        raise ValueError("gt_points: empty ground-truth point cloud")
+    if len(gt_pts) > MAX_POINTS:
+        gt_pts = gt_pts[np.random.default_rng(seed).choice(len(gt_pts), MAX_POINTS,
+                                                           replace=False)]
+    n = default_num_points(pred, tau) if num_points is None else num_points
+    pred_pts = sample_points(pred, n, seed + 1)
+    gt_seen = gt_pts
+    if views is not None:
+        depths, T_wcs, K = views
+        tol = tau if visibility_tol is None else visibility_tol
+        gt_seen = gt_pts[visible_mask(gt_pts, depths, T_wcs, K, tol)]
+        if len(gt_seen) == 0:
+            raise ValueError("views: no ground-truth point is visible in any view")
+    return point_metrics(pred_pts, gt_seen, tau, gt_for_accuracy=gt_pts)

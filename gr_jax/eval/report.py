@@ -63,7 +63,8 @@ def write_run_report(out: str | Path, m: Mapping, pictures: Sequence[tuple[str, 
     if m.get("mesh") is not None:
         lines += ["## Mesh\n", format_table([m["mesh"]])]
     elif mesh_written:
-        lines.append("Mesh: no ground-truth mesh (or poses to align it), not evaluated.\n")
+        lines.append("Mesh: no ground-truth mesh or point cloud (or poses to align it), not "
+                     "evaluated.\n")
     lines += ["## Runtime\n", format_table([dict(m["runtime"]) | dict(m.get("refine_stats", {}))],
                                             floatfmt=".2f")]
     for caption, file in pictures:

@@ -78,3 +78,15 @@ def test_demo_command(tmp_path, capsys):
     check_report(out, m)
     check_written_last(out)
     assert "# gr_jax run" in capsys.readouterr().out
+
+
+def test_euroc_mesh_is_scored_against_its_point_cloud(euroc_dir, model, e2e_root):
+    """A EuRoC folder has no mesh but its pointcloud0 scan: the mesh block scores against it."""
+    from gr_jax.data.euroc import read_euroc
+
+    seq = read_euroc(euroc_dir)
+    assert seq.gt_mesh is None and seq.gt_points is not None
+    out = e2e_root / "mesh_euroc_cloud"
+    run_pipeline(seq, model, load_config(), out, progress=False)
+    m = metrics(out)
+    check_mesh_block(m["mesh"], load_config().tsdf.tau)

@@ -110,3 +110,22 @@ def test_visibility_crop_restricts_completeness():
     assert mesh_metrics(half, gt, num_points=20_000)["recall"] < 0.3
     with pytest.raises(ValueError, match="views"):
         mesh_metrics(half, gt, views=(depth, T, K))
+
+
+def test_cloud_metrics_scores_a_mesh_against_a_scan():
+    """A ground-truth point cloud (EuRoC's pointcloud0) stands in for the mesh: a mesh against
+    a dense scan of itself scores ~1; moved by 2 tau it scores ~0."""
+    import trimesh as tm
+
+    from gr_jax.eval.mesh_metrics import cloud_metrics
+
+    box = tm.creation.box(extents=(2.0, 1.5, 1.0))
+    scan, _ = tm.sample.sample_surface(box, 200_000, seed=3)
+    m = cloud_metrics(box, scan, tau=0.05)
+    assert m["fscore"] > 0.99 and m["accuracy"] < 0.02
+    moved = box.copy()
+    moved.apply_translation((0.1, 0.0, 0.0))
+    far = cloud_metrics(moved, scan + np.array([0.0, 0.0, 0.3]), tau=0.05)
+    assert far["fscore"] < 0.5
+    with pytest.raises(ValueError, match="empty"):
+        cloud_metrics(box, np.zeros((0, 3)))
