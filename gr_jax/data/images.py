@@ -82,6 +82,24 @@ def _stamps(files: list[Path], fps: float) -> tuple[list[Path], np.ndarray, str]
     return files, np.array(values, np.float64), "file names"
 
 
+def _check_sizes(files: list[Path], size: tuple[int, int]) -> None:
+    """One-line ValueError naming the first image of another size than `size` (W, H), read
+    from the file headers (PIL opens them lazily: ~0.1 ms a file), so a run stops before it
+    starts rather than at that frame. Headers PIL cannot read are left to `read_image`."""
+    from PIL import Image
+
+    for path in files[1:]:
+        try:
+            with Image.open(path) as im:
+                got = im.size
+        except Exception:  # noqa: BLE001 - a corrupt file is reported when its frame loads
+            continue
+        if got != size:
+            raise ValueError(f"{FMT}: {path} is {got[0]}x{got[1]}, the sequence's first image "
+                             f"({files[0].name}) is {size[0]}x{size[1]}; every image of a "
+                             "sequence must have one size")
+
+
 def _guess_intrinsics(root: Path, size: tuple[int, int]) -> np.ndarray:
     W, H = size
     f = GUESS_FOCAL * max(W, H)
@@ -121,6 +139,7 @@ class ImageFolderSequence(StampedSequence):
 
         first = read_image(self._files[0], FMT)
         size = (first.shape[1], first.shape[0])
+        _check_sizes(self._files, size)
         dist = None
         if intrinsics is not None:
             if tuple(intrinsics.size) != size:

@@ -125,12 +125,16 @@ def test_images_subfolder_and_empty_folder(tmp_path):
         read_images(tmp_path / "nope")
 
 
-def test_an_image_of_another_size_fails_when_it_loads(tmp_path):
+def test_an_image_of_another_size_fails_when_the_folder_opens(tmp_path):
+    """Sizes come from the headers at open time (a run stops before it starts); a file whose
+    header cannot be read is left to the frame that loads it."""
     root = image_folder(tmp_path / "clip", ["f1.png", "f2.png", "f3.png"])
     assert cv2.imwrite(str(root / "f2.png"), np.zeros((12, 16, 3), np.uint8))
-    seq = read_images(root)
-    seq[0]
     with pytest.raises(ValueError, match=r"f2.png is 16x12, .*first image \(f1.png\) is 8x6"):
+        read_images(root)
+    (root / "f2.png").write_bytes(b"not a png")
+    seq = read_images(root)
+    with pytest.raises(ValueError, match="cannot read image"):
         seq[1]
 
 
