@@ -208,12 +208,8 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
         rows += [("ate_rmse", e["rmse"], "m"), ("rpe_trans", r["trans_rmse"], "m"),
                  ("rpe_rot", r["rot_rmse_deg"], "deg")]
     if "maps" in out:  # every map has its own frame and scale: the largest one alone too
-        ids, counts = np.unique(out["maps"][out["maps"] >= 0], return_counts=True)
-        rows.append(("maps", int(ids.size), "count"))
-        if ids.size and counts.max() >= 3:
-            big = largest_map(ok, out["maps"])
-            rows += [("ate_rmse_largest_map", ate(out["T"][big], gt[big], "sim3")["rmse"], "m"),
-                     ("largest_map_fraction", float(big.mean()), "fraction")]
+        units = {"maps": "count", "ate_rmse_largest_map": "m", "largest_map_fraction": "fraction"}
+        rows += [(k, v, units[k]) for k, v in map_metrics(gt, out).items()]
     for metric, value, unit in rows:
         extra = {}
         if baseline is not None and metric in ("ate_rmse", "tracked_fraction", "track_fps"):
@@ -240,19 +236,28 @@ def common_ates(seq, runs: dict[str, dict]) -> dict:
     return out
 
 
+def map_metrics(gt: np.ndarray, out: dict) -> dict:
+    """maps (count), and ate_rmse_largest_map / largest_map_fraction when the largest map holds
+    3+ frames, of a run with per-frame map ids (`out["maps"]`, -1 untracked)."""
+    ok, maps = out["ok"], out["maps"]
+    m = {"maps": int(np.unique(maps[maps >= 0]).size)}
+    big = largest_map(ok, maps)
+    if big.sum() >= 3:
+        m["ate_rmse_largest_map"] = ate(out["T"][big], gt[big], "sim3")["rmse"]
+        m["largest_map_fraction"] = float(big.mean())
+    return m
+
+
 def _metrics(seq, out) -> dict:
     gt = np.asarray(seq.gt_poses, np.float64)
     ok = out["ok"]
     m = dict(tracked_fraction=float(ok.mean()), track_fps=len(ok) / out["track_s"])
     if ok.sum() >= 3:
         m["ate_rmse"] = ate(out["T"][ok], gt[ok], "sim3")["rmse"]
-    ids = np.unique(out["maps"][ok])
-    m["maps"] = int(ids.size)
-    big = largest_map(ok, out["maps"])
-    if ids.size > 1 and big.sum() >= 3:
-        m["ate_rmse_largest_map"] = ate(out["T"][big], gt[big], "sim3")["rmse"]
-        m["largest_map_fraction"] = float(big.mean())
-    return m
+    maps = map_metrics(gt, out)
+    if maps["maps"] <= 1:  # ORB-SLAM3's one run of tracked frames: its whole-run ATE says it
+        maps = {"maps": maps["maps"]}
+    return m | maps
 
 
 def _default_vocab() -> str | None:

@@ -95,9 +95,15 @@ def _check_sizes(files: list[Path], size: tuple[int, int]) -> None:
         except Exception:  # noqa: BLE001 - a corrupt file is reported when its frame loads
             continue
         if got != size:
-            raise ValueError(f"{FMT}: {path} is {got[0]}x{got[1]}, the sequence's first image "
-                             f"({files[0].name}) is {size[0]}x{size[1]}; every image of a "
-                             "sequence must have one size")
+            raise _size_error(path, got, files[0], size)
+
+
+def _size_error(path: Path, got: tuple[int, int], first: Path, size: tuple[int, int]
+                ) -> ValueError:
+    """The one-line error for an image of (W, H) `got` in a sequence of `size`."""
+    return ValueError(f"{FMT}: {path} is {got[0]}x{got[1]}, the sequence's first image "
+                      f"({first.name}) is {size[0]}x{size[1]}; every image of a sequence must "
+                      "have one size")
 
 
 def _guess_intrinsics(root: Path, size: tuple[int, int]) -> np.ndarray:
@@ -162,9 +168,7 @@ class ImageFolderSequence(StampedSequence):
         path = self._files[i]
         rgb = read_image(path, FMT)
         if rgb.shape[:2] != (H, W):
-            raise ValueError(f"{FMT}: {path} is {rgb.shape[1]}x{rgb.shape[0]}, the sequence's "
-                             f"first image ({self._files[0].name}) is {W}x{H}; every image of "
-                             "a sequence must have one size")
+            raise _size_error(path, (rgb.shape[1], rgb.shape[0]), self._files[0], (W, H))
         if self._maps is not None:
             rgb = remap(rgb, self._maps)
         T = None

@@ -111,6 +111,13 @@ def mesh_metrics(pred: trimesh.Trimesh, gt: trimesh.Trimesh, *, tau: float = 0.0
     if len(gt_pts) == 0:
         raise ValueError("gt: empty ground-truth mesh")
     pred_pts = sample_points(pred, count(pred), seed + 1)
+    return _score_seen(pred_pts, gt_pts, tau, views, visibility_tol)
+
+
+def _score_seen(pred_pts: np.ndarray, gt_pts: np.ndarray, tau: float, views,
+                visibility_tol: float | None) -> dict:
+    """point_metrics with completeness / recall on the gt points some view saw (all without
+    views) and accuracy / precision on all of them."""
     gt_seen = gt_pts
     if views is not None:
         depths, T_wcs, K = views
@@ -138,11 +145,4 @@ def cloud_metrics(pred: trimesh.Trimesh, gt_points: np.ndarray, *, tau: float = 
                                                            replace=False)]
     n = default_num_points(pred, tau) if num_points is None else num_points
     pred_pts = sample_points(pred, n, seed + 1)
-    gt_seen = gt_pts
-    if views is not None:
-        depths, T_wcs, K = views
-        tol = tau if visibility_tol is None else visibility_tol
-        gt_seen = gt_pts[visible_mask(gt_pts, depths, T_wcs, K, tol)]
-        if len(gt_seen) == 0:
-            raise ValueError("views: no ground-truth point is visible in any view")
-    return point_metrics(pred_pts, gt_seen, tau, gt_for_accuracy=gt_pts)
+    return _score_seen(pred_pts, gt_pts, tau, views, visibility_tol)
