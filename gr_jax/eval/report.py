@@ -45,7 +45,8 @@ def write_run_report(out: str | Path, m: Mapping, pictures: Sequence[tuple[str, 
                      mesh_written: bool = False) -> Path:
     """report.md of a run from its metrics.json dict: depth, trajectory, mesh and runtime
     tables (a line saying why where a block is missing) and the pictures [(caption, file)]."""
-    lines = [f"# gr_jax run: {m['sequence']} ({m['mode']} poses, {m['frames']} frames)\n"]
+    command = "run" if mesh_written else "refine"  # refine writes no mesh
+    lines = [f"# gr_jax {command}: {m['sequence']} ({m['mode']} poses, {m['frames']} frames)\n"]
     if m["mode"] == "oracle":
         lines.append("Poses and map points: ground truth stands in for the SLAM (oracle mode); "
                      "`--slam` estimates them.\n")

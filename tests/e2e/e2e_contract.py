@@ -90,6 +90,8 @@ def check_depth_pngs(out: Path, stamps: np.ndarray, gt_depth: np.ndarray | None,
 def check_report(out: Path, m: dict) -> str:
     """report.md names the run and holds the tables; every picture it links exists."""
     text = (out / "report.md").read_text()
+    command = "run" if "fuse_s" in m["runtime"] else "refine"  # refine fuses no mesh
+    assert text.startswith(f"# gr_jax {command}: "), text.splitlines()[0]
     assert m["mode"] in text.splitlines()[0] and str(m["frames"]) in text.splitlines()[0]
     assert "## Trajectory" in text and "## Runtime" in text
     assert "| source |" in text and "tracked_frames" in text
