@@ -237,7 +237,8 @@ def long_case(num_frames: int, capacity: int, evict: str | None, fscore: bool) -
     views = []
     for start in range(0, num_frames, window):
         chunk = [frame(i) for i in range(start, min(start + window, num_frames))]
-        views += [(d, T) for d, _, T in chunk[::10]]
+        if fscore:  # the scoring views (every 10th depth) are kept only when scoring
+            views += [(d, T) for d, _, T in chunk[::10]]
         jax.block_until_ready(fusion.volume.voxels)
         t0 = time.perf_counter()
         for d, c, T in chunk:

@@ -78,6 +78,16 @@ class IncrementalMesh:
 
     def __init__(self) -> None:
         self.mesh = BlockMesh.empty()
+        self._blocks = np.zeros(0, np.int64)  # codes of the blocks with faces
+
+    def affected(self, changed: np.ndarray) -> np.ndarray:
+        """[D] bool: whether a change of the block at changed [D, 3] can alter the cached mesh
+        (it or a block below it, whose cubes read it, has faces). Blocks that cannot need not
+        be remembered until the next update."""
+        if not len(self._blocks) or not len(changed):
+            return np.zeros(len(changed), bool)
+        below = block_codes(np.asarray(changed, np.int64).reshape(-1, 1, 3) - CORNERS)
+        return np.isin(below, self._blocks).reshape(len(changed), -1).any(1)
 
     def update(self, volume: TSDFVolume, coords: np.ndarray, slots: np.ndarray,
                changed: np.ndarray, *, full: bool = False) -> BlockMesh:
@@ -95,6 +105,7 @@ class IncrementalMesh:
         new = mesh_blocks(volume, np.asarray(slots)[todo])
         new = BlockMesh(new.pos, new.colour, new.key, new.faces, code[todo][new.face_block])
         self.mesh = merge([kept, new])
+        self._blocks = np.unique(self.mesh.face_block)
         return self.mesh
 
 

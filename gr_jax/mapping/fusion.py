@@ -128,13 +128,16 @@ class TSDFFusion:
         self.volume, coords, voxels = eviction.remove(self.volume, slots)
         self._snapshot()
         self.evictions += 1
-        keys = list(map(tuple, coords.tolist()))
         if self.evict == "host":
             self.store.add(coords, voxels)
         else:
             self.evicted_dropped += len(slots)
-        # Pending blocks are remeshed (or, dropped, lose their surface) at the next extraction.
-        self._pending.update(keys)
+        # Pending blocks are remeshed (stored ones: they may be unmeshed or changed since) or,
+        # dropped, lose their surface at the next extraction. A dropped block is remembered
+        # only where it can alter the mesh extracted so far, so a long run that does not
+        # extract keeps bounded memory with evict="drop" (host keys grow with the store).
+        keep = slice(None) if self.evict == "host" else self._mesh.affected(coords)
+        self._pending.update(map(tuple, coords[keep].tolist()))
         return len(slots)
 
     def _source(self) -> tuple[TSDFVolume, np.ndarray, np.ndarray]:
