@@ -70,6 +70,17 @@ class SlamConfig:
     # of their frames, below the 95 % target; without the E fallback at all rooms 004 / 010
     # improved most (0.289 -> 0.065, 0.698 -> 0.152 m) and tracked 0.85 / 0.80
     init_fallback_confirm_deg: float = 0.0
+    # False: no E for an ambiguous homography (ORB-SLAM's rule); such a frame is passed over
+    # for a later one. With backfill_frames 150, on the panel (experiments/results/
+    # slam_panel_init.md) the geometric-mean ATE fell 0.105 -> 0.069 m (rooms 004 / 010 /
+    # 014: 0.289 / 0.698 / 0.536 -> 0.063 / 0.148 / 0.031 m), static room_029 0.105 -> 0.021,
+    # but room_014 tracked 0.90 and static room_035 0.65 of their frames (it waits through 70
+    # frames of an ambiguous planar view), below the 95 % target: so on by default
+    init_e_fallback: bool = True
+    # unposed frames just before a new map's reference, among the latest this many (0: off),
+    # are posed by tracking backwards from the reference once the map exists. Alone it changed
+    # one panel room (room_003, a rotation: 0.202 -> 0.285 m, more frames in its largest map)
+    backfill_frames: int = 0
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 60  # frames after the reference before a new reference is taken
     # (the frames waited through are posed against the new map once it exists); frames whose
@@ -151,6 +162,9 @@ class SlamConfig:
         if not self.motion_prior_gate >= 0:
             raise ValueError(f"SlamConfig.motion_prior_gate: expected >= 0 (0: no gate), got "
                              f"{self.motion_prior_gate}")
+        if self.backfill_frames < 0:
+            raise ValueError(f"SlamConfig.backfill_frames: expected >= 0 (0: off), got "
+                             f"{self.backfill_frames}")
         if not self.motion_prior >= 0:
             raise ValueError(f"SlamConfig.motion_prior: expected >= 0 (0: off), got "
                              f"{self.motion_prior}")

@@ -104,7 +104,9 @@ def _best_motion(candidates, K, x1, x2, inlier, cfg: SlamConfig, ambiguity: floa
 
 def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
                 ) -> TwoViewResult | None:
-    """Relative motion and points from pixel correspondences x1 -> x2 [N, 2], or None."""
+    """Relative motion and points from pixel correspondences x1 -> x2 [N, 2], or None.
+    Without cfg.init_e_fallback, no E where the homography was picked and its poses are
+    ambiguous."""
     if len(x1) < 8:
         return None
     # USAC_ACCURATE (local optimisation on the inliers) is ~50x more accurate than RANSAC here
@@ -126,6 +128,8 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
     tries = [("H", inH), ("E", inF)]
     if sH / (sH + sF) <= cfg.init_homography_ratio:
         tries.reverse()
+    elif not cfg.init_e_fallback:
+        tries = tries[:1]
     for k, (model, inliers) in enumerate(tries):
         if inliers is None:
             continue

@@ -7,6 +7,7 @@ reference keyframe, so `trajectory()` follows every keyframe correction local BA
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 import threading
@@ -101,6 +102,9 @@ class Slam:
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
         self._map_index = 0  # maps started so far - 1 (a new one after a reset)
         self._frame_map: list[int] = []  # per frame: the map its pose is in, -1 if unposed
+        # the latest backfill_frames frames, for posing unposed ones later (see _backfill)
+        self._recent: collections.deque[Frame] = collections.deque(
+            maxlen=max(self.cfg.backfill_frames, 0))
         self._lock = threading.RLock()  # the map, shared with a mapping thread
         self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
@@ -266,7 +270,54 @@ class Slam:
                 if T is not None:
                     self._frames[i] = (t, TrackingState.OK, kf0.id, T)
                     self._frame_map[i] = self._map_index
+        self._backfill(kf0)
         return int(ids.size)
+
+    def _backfill(self, kf0: KeyFrame) -> int:
+        """Pose the unposed frames just before a new map's reference (earlier references that
+        never initialised, frames lost before a reset, frames of a map too small to keep),
+        newest first, among the latest backfill_frames: each is tracked backwards against the
+        new map from the pose of the frame after it (constant velocity in reverse), until a
+        posed frame or one that tracks fewer than min_tracked points. Returns how many.
+
+        The frames were reported unposed when they came; `trajectory()` has their poses from
+        now on. The map's statistics are left as they were."""
+        ref_t = self.initializer.ref_timestamp
+        frames = [f for f in self._recent if f.timestamp < ref_t]
+        if not frames:
+            return 0
+        start = max(len(self._frames) - len(self._recent), 0)  # rows of the recent frames
+        row = {self._frames[i][0]: i for i in range(start, len(self._frames))}
+        kfs = sorted(self.map.keyframes)
+        n_visible = self.map.n_visible.copy()
+        T_next, velocity, posed = kf0.T_wc.copy(), None, 0
+        after = [self._frames[i] for i in range(start, len(self._frames))
+                 if self._frames[i][0] > ref_t][:1]
+        if after and after[0][1] == TrackingState.OK and after[0][2] == kf0.id:
+            # the first step back repeats the reference's first step forward, reversed
+            velocity = np.linalg.inv(kf0.T_wc @ after[0][3]) @ kf0.T_wc
+        for f in reversed(frames):
+            i = row[f.timestamp]
+            if self._frames[i][1] == TrackingState.OK:
+                break
+            f.T_wc = T_next @ velocity if velocity is not None else T_next.copy()
+            f.point_ids = np.full(len(f.features), -1, np.int64)
+            n = 0
+            for _ in range(2):  # match at the predicted pose, then again at the refined one
+                trk.search_local_points(f, self.map, kfs, self.K, self.cfg, self.width,
+                                        self.height)
+                n = optimize_frame(f, self.map, self.opt)
+                if n < self.cfg.min_tracked:
+                    break
+            if n < self.cfg.min_tracked:
+                break
+            self._frames[i] = (f.timestamp, TrackingState.OK, kf0.id,
+                               np.linalg.inv(kf0.T_wc) @ f.T_wc)
+            self._frame_map[i] = self._map_index
+            velocity, T_next = np.linalg.inv(T_next) @ f.T_wc, f.T_wc.copy()
+            posed += 1
+        self.map.n_visible[: len(n_visible)] = n_visible
+        return posed
 
     def _pose_waited(self, kf0: KeyFrame, kf1: KeyFrame, uv: np.ndarray, alive: np.ndarray
                      ) -> np.ndarray | None:
@@ -459,6 +510,8 @@ class Slam:
         self._prev_gray = gray
         self._last_t = t
         self._index += 1
+        if self._recent.maxlen:
+            self._recent.append(frame)
 
     def _result(self, frame: Frame, n: int) -> TrackResult:
         if self.state != TrackingState.OK:

@@ -161,3 +161,30 @@ def test_a_fallback_essential_is_taken_once_two_frames_agree():
     off = Initializer(np.eye(3), dataclasses.replace(cfg, init_fallback_confirm_deg=0.0))
     off.restart()
     assert off.confirmed(result([0, 0, 1]))
+
+
+def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
+    """A planar view whose homography poses are ambiguous (stood in for by _best_motion giving
+    no H pose) is reconstructed from E only with init_e_fallback; else it is passed over."""
+    import dataclasses
+
+    from gr_jax.slam import initializer as ini
+
+    rng = np.random.default_rng(1)
+    X = np.stack([rng.uniform(-2, 2, 300), rng.uniform(-1.5, 1.5, 300), np.full(300, 4.0)], 1)
+    x1, x2 = _views(X, _motion(), noise=0.5)
+    tried = []
+
+    def best_motion(candidates, K, x1, x2, inlier, cfg, ambiguity):
+        tried.append(ambiguity == 0.7)  # E's threshold (the homography's is 0.75)
+        if not tried[-1]:
+            return None  # the homography's poses: ambiguous
+        return ini.TwoViewResult(np.eye(4), np.zeros((len(x1), 3)), inlier.copy(), "")
+
+    monkeypatch.setattr(ini, "_best_motion", best_motion)
+    res = reconstruct(x1, x2, K, SlamConfig())
+    assert tried == [False, True] and res.model == "E" and res.fallback
+    tried.clear()
+    assert reconstruct(x1, x2, K, dataclasses.replace(SlamConfig(), init_e_fallback=False)) \
+        is None
+    assert tried == [False]  # H only

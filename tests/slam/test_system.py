@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gr_jax.eval.trajectory import ate
+from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import SlamConfig, TrackingState
 
 
@@ -105,6 +105,31 @@ def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, ru
         for bad in (-1.0, float("nan")):
             with pytest.raises(ValueError, match=key):
                 SlamConfig(**{key: bad})
+
+
+def test_backfill_poses_the_frames_before_the_reference(handheld_clip, handheld_gray,
+                                                        run_slam):
+    """References given up every 5 frames leave frames before the one that initialises;
+    backfill tracks them backwards against the new map: all posed, as accurate as the rest."""
+    cfg = SlamConfig(init_max_frames=5, backfill_frames=100)
+    slam, results = run_slam(handheld_clip, handheld_gray, cfg)
+    first = [r.state for r in results].index(TrackingState.OK)
+    ref = slam.initializer.ref_index
+    assert 5 < ref < first  # earlier references were given up: frames before ref are old ones
+    assert all(r.state == TrackingState.NOT_INITIALIZED for r in results[:first])
+    t, T, st = slam.trajectory()
+    ok = st == TrackingState.OK
+    assert ok[:ref].all() and ok.mean() >= 0.95
+    gt = np.asarray(handheld_clip.gt_poses[: len(results)], np.float64)
+    e = ate(T[ok], gt[ok], "sim3")
+    path = np.linalg.norm(np.diff(gt[ok, :3, 3], axis=0), axis=1).sum()
+    assert e["rmse"] < 0.03 * path, (e, path)
+    # the backfilled frames' own error after the alignment of the whole run
+    s, R, t0 = align_trajectory(T[ok], gt[ok], "sim3")
+    err = np.linalg.norm(s * T[:ref, :3, 3] @ R.T + t0 - gt[:ref, :3, 3], axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.03 * path, (err, path)
+    with pytest.raises(ValueError, match="backfill_frames"):
+        SlamConfig(backfill_frames=-1)
 
 
 @pytest.mark.slow
