@@ -61,26 +61,27 @@ class SlamConfig:
     init_fallback_parallax_deg: float = 1.0  # ORB-SLAM's, taken after init_relax_frames frames
     init_relax_frames: int = 30
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
-    # H picked but its poses ambiguous (a near-planar view): E is tried, and taken once two
-    # frames in a row give its direction of travel within this many degrees (0: at once).
-    # Off: an E taken at once can be the planar twin (40 frames of val/mav from frame 10,
+    # With init_e_fallback (below): H picked but its poses ambiguous (a near-planar view): E is
+    # tried, and taken once two frames in a row give its direction of travel within this many
+    # degrees (0: at once). Off: an E taken at once can be the planar twin (40 frames of val/mav from frame 10,
     # R_H 0.47: direction of travel 111 deg off, 0.55 deg/frame rotation error; at 20 it waits
     # one frame and is 3.5 deg off, 0.13 deg/frame), but on the panel 20 moved the geometric-
     # mean ATE 0.105 -> 0.099 m while train room_010 tracked 0.90 and room_014 0.88 (3 maps)
     # of their frames, below the 95 % target; without the E fallback at all rooms 004 / 010
     # improved most (0.289 -> 0.065, 0.698 -> 0.152 m) and tracked 0.85 / 0.80
     init_fallback_confirm_deg: float = 0.0
-    # False: no E for an ambiguous homography (ORB-SLAM's rule); such a frame is passed over
-    # for a later one. With backfill_frames 150, on the panel (experiments/results/
-    # slam_panel_init.md) the geometric-mean ATE fell 0.105 -> 0.069 m (rooms 004 / 010 /
-    # 014: 0.289 / 0.698 / 0.536 -> 0.063 / 0.148 / 0.031 m), static room_029 0.105 -> 0.021,
-    # but room_014 tracked 0.90 and static room_035 0.65 of their frames (it waits through 70
-    # frames of an ambiguous planar view), below the 95 % target: so on by default
-    init_e_fallback: bool = True
+    # True: an ambiguous homography (a near-planar view) is followed by E, which can return the
+    # homography's wrong twin (seen: direction of travel 111 deg off). False (ORB-SLAM's rule):
+    # such a frame is passed over for a later one, and backfill poses the frames waited
+    # through. With backfill_frames 150, on the panel (experiments/results/slam_panel_init.md)
+    # the geometric-mean ATE fell 0.105 -> 0.071 m with every sequence tracked >= 0.96 (rooms
+    # 010 / 014: 0.698 / 0.536 -> 0.163 / 0.085 m; room_044 0.168 -> 0.535), static room_029
+    # 0.105 -> 0.021; without backfill room_014 and static room_035 tracked 0.90 / 0.65
+    init_e_fallback: bool = False
     # unposed frames just before a new map's reference, among the latest this many (0: off),
-    # are posed by tracking backwards from the reference once the map exists. Alone it changed
-    # one panel room (room_003, a rotation: 0.202 -> 0.285 m, more frames in its largest map)
-    backfill_frames: int = 0
+    # are tracked backwards from the reference once the map exists, making keyframes as they
+    # go (the map grows into what the earlier frames saw)
+    backfill_frames: int = 150
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 60  # frames after the reference before a new reference is taken
     # (the frames waited through are posed against the new map once it exists); frames whose

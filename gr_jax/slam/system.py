@@ -270,7 +270,8 @@ class Slam:
                 if T is not None:
                     self._frames[i] = (t, TrackingState.OK, kf0.id, T)
                     self._frame_map[i] = self._map_index
-        self._backfill(kf0)
+        if self._backfill(kf0):
+            frame.T_wc = kf1.T_wc.copy()  # keyframes made going back may have moved it
         return int(ids.size)
 
     def _backfill(self, kf0: KeyFrame) -> int:
@@ -278,18 +279,20 @@ class Slam:
         never initialised, frames lost before a reset, frames of a map too small to keep),
         newest first, among the latest backfill_frames: each is tracked backwards against the
         new map from the pose of the frame after it (constant velocity in reverse), until a
-        posed frame or one that tracks fewer than min_tracked points. Returns how many.
+        posed frame or one that tracks fewer than min_tracked points. Where the keyframe rule
+        asks for one (counted backwards), the frame becomes a keyframe and local mapping runs
+        (synchronous mapping only), so the map grows into what the earlier frames saw.
+        Returns how many frames were posed.
 
         The frames were reported unposed when they came; `trajectory()` has their poses from
-        now on. The map's statistics are left as they were."""
+        now on."""
         ref_t = self.initializer.ref_timestamp
         frames = [f for f in self._recent if f.timestamp < ref_t]
         if not frames:
             return 0
         start = max(len(self._frames) - len(self._recent), 0)  # rows of the recent frames
         row = {self._frames[i][0]: i for i in range(start, len(self._frames))}
-        kfs = sorted(self.map.keyframes)
-        n_visible = self.map.n_visible.copy()
+        ref_kf = kf0
         T_next, velocity, posed = kf0.T_wc.copy(), None, 0
         after = [self._frames[i] for i in range(start, len(self._frames))
                  if self._frames[i][0] > ref_t][:1]
@@ -303,20 +306,28 @@ class Slam:
             f.T_wc = T_next @ velocity if velocity is not None else T_next.copy()
             f.point_ids = np.full(len(f.features), -1, np.int64)
             n = 0
+            kfs = trk.local_keyframes(self.map, f, self.cfg.local_keyframes) or [ref_kf.id]
             for _ in range(2):  # match at the predicted pose, then again at the refined one
                 trk.search_local_points(f, self.map, kfs, self.K, self.cfg, self.width,
                                         self.height)
                 n = optimize_frame(f, self.map, self.opt)
                 if n < self.cfg.min_tracked:
                     break
+                kfs = trk.local_keyframes(self.map, f, self.cfg.local_keyframes)
             if n < self.cfg.min_tracked:
                 break
-            self._frames[i] = (f.timestamp, TrackingState.OK, kf0.id,
-                               np.linalg.inv(kf0.T_wc) @ f.T_wc)
-            self._frame_map[i] = self._map_index
+            self.map.n_found[f.point_ids[f.tied()]] += 1
             velocity, T_next = np.linalg.inv(T_next) @ f.T_wc, f.T_wc.copy()
+            back = ref_kf.frame_index - f.index  # frames since the keyframe, going back
+            if self._worker is None and self._need_keyframe(f, n, ref_kf, back):
+                ref_kf = self.map.add_keyframe(f.index, f.timestamp, f.T_wc, f.features,
+                                               f.point_ids)
+                self.mapper.process(self.map, ref_kf)
+                f.T_wc = ref_kf.T_wc.copy()
+            self._frames[i] = (f.timestamp, TrackingState.OK, ref_kf.id,
+                               np.linalg.inv(ref_kf.T_wc) @ f.T_wc)
+            self._frame_map[i] = self._map_index
             posed += 1
-        self.map.n_visible[: len(n_visible)] = n_visible
         return posed
 
     def _pose_waited(self, kf0: KeyFrame, kf1: KeyFrame, uv: np.ndarray, alive: np.ndarray
@@ -452,17 +463,19 @@ class Slam:
         self._tracks = None
         self.state = TrackingState.NOT_INITIALIZED
 
-    def _need_keyframe(self, frame: Frame, n: int) -> bool:
+    def _need_keyframe(self, frame: Frame, n: int, ref: KeyFrame | None = None,
+                       since: int | None = None) -> bool:
         """ORB-SLAM's monocular rule: fewer tracked points than a fraction of the reference
         keyframe's, once `keyframe_min_frames` passed (synchronous mapping: standing in for
         "mapping is idle"), or `keyframe_max_frames` passed (flow keeps points tracked longer,
         so the map would otherwise stop growing). With a mapping thread, none while it is busy
-        (ORB-SLAM interrupts its BA instead; an XLA solve cannot be interrupted)."""
+        (ORB-SLAM interrupts its BA instead; an XLA solve cannot be interrupted). ref, since:
+        the reference keyframe and the frames since it (default: tracking's)."""
         if self._worker is not None and not self._worker.idle():
             return False
-        _, pid = self.map.keyframe_points(self._ref_kf)
+        _, pid = self.map.keyframe_points(self._ref_kf if ref is None else ref)
         ref_tracked = sum(len(self.map.obs[p]) >= 2 for p in pid)
-        since = frame.index - self._last_kf_index
+        since = frame.index - self._last_kf_index if since is None else since
         weak = n < self.cfg.keyframe_min_ratio * ref_tracked and n > 15
         return since >= self.cfg.keyframe_max_frames or \
             (weak and since >= self.cfg.keyframe_min_frames)

@@ -110,7 +110,8 @@ def test_motion_prior_system_on_a_handheld_clip(handheld_clip, handheld_gray, ru
 def test_backfill_poses_the_frames_before_the_reference(handheld_clip, handheld_gray,
                                                         run_slam):
     """References given up every 5 frames leave frames before the one that initialises;
-    backfill tracks them backwards against the new map: all posed, as accurate as the rest."""
+    backfill tracks them backwards against the new map, mapping as it goes: all posed, as
+    accurate as the rest."""
     cfg = SlamConfig(init_max_frames=5, backfill_frames=100)
     slam, results = run_slam(handheld_clip, handheld_gray, cfg)
     first = [r.state for r in results].index(TrackingState.OK)
@@ -120,6 +121,8 @@ def test_backfill_poses_the_frames_before_the_reference(handheld_clip, handheld_
     t, T, st = slam.trajectory()
     ok = st == TrackingState.OK
     assert ok[:ref].all() and ok.mean() >= 0.95
+    # going back, the keyframe rule made keyframes of earlier frames (the map grew backwards)
+    assert any(kf.frame_index < ref for kf in slam.keyframes)
     gt = np.asarray(handheld_clip.gt_poses[: len(results)], np.float64)
     e = ate(T[ok], gt[ok], "sim3")
     path = np.linalg.norm(np.diff(gt[ok, :3, 3], axis=0), axis=1).sum()
