@@ -72,16 +72,18 @@ class SlamConfig:
     init_fallback_confirm_deg: float = 0.0
     # True: an ambiguous homography (a near-planar view) is followed by E, which can return the
     # homography's wrong twin (seen: direction of travel 111 deg off). False (ORB-SLAM's rule):
-    # such a frame is passed over for a later one, and backfill poses the frames waited
-    # through. With backfill_frames 150, on the panel (experiments/results/slam_panel_init.md)
-    # the geometric-mean ATE fell 0.105 -> 0.071 m with every sequence tracked >= 0.96 (rooms
-    # 010 / 014: 0.698 / 0.536 -> 0.163 / 0.085 m; room_044 0.168 -> 0.535), static room_029
-    # 0.105 -> 0.021; without backfill room_014 and static room_035 tracked 0.90 / 0.65
-    init_e_fallback: bool = False
+    # such a frame is passed over for a later one; backfill then poses the frames waited
+    # through. False with backfill_frames 150 on the panel (experiments/results/
+    # slam_panel_init.md): geometric-mean ATE 0.105 -> 0.071 m, every sequence tracked >= 0.96,
+    # static room_029 0.105 -> 0.021; but 150 frames of val/mav went 0.021 -> 0.093 m (it
+    # initialises at frame 45 and the 45 frames mapped backwards take another scale: Sim3
+    # scale of the thirds 1.59 / 1.14 / 1.15), refined AbsRel 0.096 -> 0.418. So off; without
+    # backfill room_014 / static room_035 / that clip track 0.90 / 0.65 / 0.70
+    init_e_fallback: bool = True
     # unposed frames just before a new map's reference, among the latest this many (0: off),
     # are tracked backwards from the reference once the map exists, making keyframes as they
     # go (the map grows into what the earlier frames saw)
-    backfill_frames: int = 150
+    backfill_frames: int = 0
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 60  # frames after the reference before a new reference is taken
     # (the frames waited through are posed against the new map once it exists); frames whose

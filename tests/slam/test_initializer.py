@@ -182,8 +182,9 @@ def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
         return ini.TwoViewResult(np.eye(4), np.zeros((len(x1), 3)), inlier.copy(), "")
 
     monkeypatch.setattr(ini, "_best_motion", best_motion)
-    res = reconstruct(x1, x2, K, dataclasses.replace(SlamConfig(), init_e_fallback=True))
+    res = reconstruct(x1, x2, K, SlamConfig())  # the default: the fallback
     assert tried == [False, True] and res.model == "E" and res.fallback
     tried.clear()
-    assert reconstruct(x1, x2, K, SlamConfig()) is None  # the default: no fallback
+    assert reconstruct(x1, x2, K, dataclasses.replace(SlamConfig(), init_e_fallback=False)) \
+        is None
     assert tried == [False]  # H only
