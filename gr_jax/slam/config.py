@@ -63,12 +63,11 @@ class SlamConfig:
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
     # With init_e_fallback (below): H picked but its poses ambiguous (a near-planar view): E is
     # tried, and taken once two frames in a row give its direction of travel within this many
-    # degrees (0: at once). Off: an E taken at once can be the planar twin (40 frames of val/mav from frame 10,
-    # R_H 0.47: direction of travel 111 deg off, 0.55 deg/frame rotation error; at 20 it waits
-    # one frame and is 3.5 deg off, 0.13 deg/frame), but on the panel 20 moved the geometric-
-    # mean ATE 0.105 -> 0.099 m while train room_010 tracked 0.90 and room_014 0.88 (3 maps)
-    # of their frames, below the 95 % target; without the E fallback at all rooms 004 / 010
-    # improved most (0.289 -> 0.065, 0.698 -> 0.152 m) and tracked 0.85 / 0.80
+    # degrees (0: at once). Off: an E taken at once can be the planar twin (40 frames of
+    # val/mav from frame 10, R_H 0.47: direction of travel 111 deg off, 0.55 deg/frame
+    # rotation error; at 20 it waits one frame and is 3.5 deg off, 0.13 deg/frame), but on the
+    # panel 20 moved the geometric-mean ATE 0.105 -> 0.099 m while train room_010 tracked 0.90
+    # and room_014 0.88 (3 maps) of their frames, below the 95 % target
     init_fallback_confirm_deg: float = 0.0
     # True: an ambiguous homography (a near-planar view) is followed by E, which can return the
     # homography's wrong twin (seen: direction of travel 111 deg off). False (ORB-SLAM's rule):
