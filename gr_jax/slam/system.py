@@ -104,7 +104,7 @@ class Slam:
         self._frame_map: list[int] = []  # per frame: the map its pose is in, -1 if unposed
         # the latest backfill_frames frames, for posing unposed ones later (see _backfill)
         self._recent: collections.deque[Frame] = collections.deque(
-            maxlen=max(self.cfg.backfill_frames, 0))
+            maxlen=self.cfg.backfill_frames)
         self._lock = threading.RLock()  # the map, shared with a mapping thread
         self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
@@ -294,26 +294,22 @@ class Slam:
         row = {self._frames[i][0]: i for i in range(start, len(self._frames))}
         ref_kf = kf0
         T_next, velocity, posed = kf0.T_wc.copy(), None, 0
-        after = [self._frames[i] for i in range(start, len(self._frames))
-                 if self._frames[i][0] > ref_t][:1]
-        if after and after[0][1] == TrackingState.OK and after[0][2] == kf0.id:
+        after = next((self._frames[i] for i in range(start, len(self._frames))
+                      if self._frames[i][0] > ref_t), None)
+        if after is not None and after[1] == TrackingState.OK and after[2] == kf0.id:
             # the first step back repeats the reference's first step forward, reversed
-            velocity = np.linalg.inv(kf0.T_wc @ after[0][3]) @ kf0.T_wc
+            velocity = np.linalg.inv(kf0.T_wc @ after[3]) @ kf0.T_wc
         for f in reversed(frames):
             i = row[f.timestamp]
             if self._frames[i][1] == TrackingState.OK:
                 break
             f.T_wc = T_next @ velocity if velocity is not None else T_next.copy()
             f.point_ids = np.full(len(f.features), -1, np.int64)
-            n = 0
-            kfs = trk.local_keyframes(self.map, f, self.cfg.local_keyframes) or [ref_kf.id]
-            for _ in range(2):  # match at the predicted pose, then again at the refined one
-                trk.search_local_points(f, self.map, kfs, self.K, self.cfg, self.width,
-                                        self.height)
-                n = optimize_frame(f, self.map, self.opt)
-                if n < self.cfg.min_tracked:
-                    break
-                kfs = trk.local_keyframes(self.map, f, self.cfg.local_keyframes)
+            # the untied frame has no local keyframes yet: the first round searches ref_kf's
+            # points at the predicted pose, the second the local map at the refined pose
+            n, _ = self._local_map_round(f, [ref_kf.id])
+            if n >= self.cfg.min_tracked:
+                n, _ = self._local_map_round(f)
             if n < self.cfg.min_tracked:
                 break
             self.map.n_found[f.point_ids[f.tied()]] += 1
@@ -412,12 +408,18 @@ class Slam:
             return None
         return T_pred[:3, 3].copy(), (V[:, weak] * info) @ V[:, weak].T
 
+    def _local_map_round(self, frame: Frame, kfs: list[int] | None = None,
+                         prior: tuple | None = None) -> tuple[int, list[int]]:
+        """Project the points of keyframes kfs (default: the frame's local keyframes), match
+        in windows, optimise; returns (inlier count, kfs)."""
+        if kfs is None:
+            kfs = trk.local_keyframes(self.map, frame, self.cfg.local_keyframes)
+        trk.search_local_points(frame, self.map, kfs, self.K, self.cfg, self.width, self.height)
+        return optimize_frame(frame, self.map, self.opt, prior=prior), kfs
+
     def _track_local_map(self, frame: Frame, prior: tuple | None = None) -> int:
         """Project the local map, match in windows, optimise; returns the inlier count."""
-        cfg = self.cfg
-        kfs = trk.local_keyframes(self.map, frame, cfg.local_keyframes)
-        trk.search_local_points(frame, self.map, kfs, self.K, cfg, self.width, self.height)
-        n = optimize_frame(frame, self.map, self.opt, prior=prior)
+        n, kfs = self._local_map_round(frame, prior=prior)
         self.map.n_found[frame.point_ids[frame.tied()]] += 1
         if kfs:
             self._ref_kf = self.map.keyframes[kfs[0]]
