@@ -54,7 +54,7 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
         wall += time.perf_counter() - t0
     track_wall = wall
     t0 = time.perf_counter()
-    slam.flush()  # a mapping thread finishes its queue
+    slam.finish()  # a deferred backfill; a mapping thread finishes its queue
     wall += time.perf_counter() - t0
     mapping = [s["seconds"] for s in slam.mapper.stats]
     # synchronous mapping: tracking's own time is the rest; threaded: the tracking thread's,

@@ -1,6 +1,7 @@
 """TSDF fusion benchmark: gr_jax block-sparse TSDF vs Open3D on the same ground-truth frames.
 
-Main case: the synthetic `test/handheld` sequence (`--scene boxroom`: the analytic box room),
+Main case: the synthetic `test/handheld` sequence (`--sequence SPLIT/NAME` another; `--scene
+boxroom`: the analytic box room),
 320x240, 2 cm voxels, truncation 3 voxels (6 cm), depth range [0.1, 10] m. Prints one JSON
 object per line: integrate_fps (steady state: a fresh volume after a warm-up pass, including
 the driver's allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the
@@ -42,14 +43,16 @@ DEPTH_MAX = 10.0
 W, H = 320, 240
 
 
-def synthetic_clip(num_frames: int):
-    """(case name, frames [(depth, rgb, T_wc)], K, ground-truth mesh) of synthetic test/handheld."""
+def synthetic_clip(num_frames: int, sequence: str = "test/handheld"):
+    """(case name, frames [(depth, rgb, T_wc)], K, ground-truth mesh) of a synthetic sequence
+    (SPLIT/NAME)."""
     from gr_jax.data.synthetic import load_sequence
 
-    seq = load_sequence("test", "handheld", width=W, height=H, num_frames=num_frames)
+    split, name = sequence.split("/")
+    seq = load_sequence(split, name, width=W, height=H, num_frames=num_frames)
     frames = [(f.depth, f.rgb, f.T_wc) for f in (seq[i] for i in range(len(seq)))]
     K = np.asarray(seq.intrinsics.K, np.float64)
-    return f"synthetic_test_handheld_{W}x{H}_{num_frames}f_2cm", frames, K, seq.gt_mesh
+    return f"synthetic_{split}_{name}_{W}x{H}_{len(frames)}f_2cm", frames, K, seq.gt_mesh
 
 
 def box_room_clip(num_frames: int):
@@ -278,6 +281,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None)
     ap.add_argument("--rounds", type=int, default=None)
     ap.add_argument("--scene", choices=("synthetic", "boxroom"), default="synthetic")
+    ap.add_argument("--sequence", default="test/handheld", metavar="SPLIT/NAME",
+                    help="main case's synthetic sequence (e.g. test/mav: MAV motion)")
     ap.add_argument("--force", action="store_true", help="print Open3D ratios even under load")
     ap.add_argument("--profile", action="store_true", help="per-stage cost of the jitted step")
     ap.add_argument("--long-frames", type=int, default=None, help="0 skips the long case")
@@ -304,8 +309,10 @@ def main() -> None:
 def main_case(args) -> None:
     n = args.frames or (30 if args.quick else 100)
     rounds = args.rounds or (1 if args.quick else 3)
-    clip = synthetic_clip if args.scene == "synthetic" else box_room_clip
-    case, frames, K, gt = clip(n)
+    if args.scene == "synthetic":
+        case, frames, K, gt = synthetic_clip(n, args.sequence)
+    else:
+        case, frames, K, gt = box_room_clip(n)
     if args.profile:
         profile_stages(frames, K, case)
     views = (np.stack([f[0] for f in frames]), np.stack([f[2] for f in frames]), K)

@@ -140,6 +140,7 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     for i in range(len(seq)):
         gray = to_gray(seq[i].rgb)
         slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
+    slam.finish()
     wall = time.perf_counter() - t0
     _, T, st = slam.trajectory()
     ok = st == TrackingState.OK

@@ -2,9 +2,10 @@
 
 Writes trajectory.txt and keyframes.txt (TUM, T_wc; lost frames left out), map_points.ply,
 observations.txt (`timestamp u v depth` of each frame's filtered map points, the format of
-`--observations`), trajectory.png (top view, estimate Sim3-aligned to ground truth when
-there is one) and, last, metrics.json (the trajectory block of `gr-jax run`; lost_frames
-counts every untracked frame, not_initialized_frames those before initialisation).
+`--observations`; frames posed by backfill too), trajectory.png (top view, estimate
+Sim3-aligned to ground truth when there is one) and, last, metrics.json (the trajectory
+block of `gr-jax run`; lost_frames counts every untracked frame, not_initialized_frames those
+before initialisation).
 
 When tracking was lost and a new map started, each map has its own frame and (monocular)
 scale: maps.txt lists `timestamp map` for every tracked frame, metrics.json gives the frames of
@@ -113,7 +114,12 @@ def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> d
         fp = r.frame_points
         obs_lines += [f"{f.timestamp:.6f} {u:.3f} {v:.3f} {d:.5f}\n"
                       for (u, v), d in zip(fp.uv, fp.depth, strict=True)]
+    slam.finish()  # work waiting for later frames (a deferred backfill)
     wall = time.perf_counter() - t0
+    late = [f"{t:.6f} {u:.3f} {v:.3f} {d:.5f}\n" for t, fp in slam.late_frame_points()
+            for (u, v), d in zip(fp.uv, fp.depth, strict=True)]
+    # frames posed late (backfill) join the others in time order
+    obs_lines = sorted(late + obs_lines, key=lambda line: float(line.split(" ", 1)[0]))
     t, T, st = slam.trajectory()
     tracked = st == TrackingState.OK
     poses = np.where(tracked[:, None, None], T, np.nan)

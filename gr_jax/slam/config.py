@@ -71,18 +71,18 @@ class SlamConfig:
     init_fallback_confirm_deg: float = 0.0
     # True: an ambiguous homography (a near-planar view) is followed by E, which can return the
     # homography's wrong twin (seen: direction of travel 111 deg off). False (ORB-SLAM's rule):
-    # such a frame is passed over for a later one; backfill then poses the frames waited
-    # through. False with backfill_frames 150 on the panel (experiments/results/
-    # slam_panel_init.md): geometric-mean ATE 0.105 -> 0.071 m, every sequence tracked >= 0.96,
-    # static room_029 0.105 -> 0.021; but 150 frames of val/mav went 0.021 -> 0.093 m (it
-    # initialises at frame 45 and the 45 frames mapped backwards take another scale: Sim3
-    # scale of the thirds 1.59 / 1.14 / 1.15), refined AbsRel 0.096 -> 0.418. So off; without
-    # backfill room_014 / static room_035 / that clip track 0.90 / 0.65 / 0.70
-    init_e_fallback: bool = True
+    # such a frame is passed over for a later one; backfill (below) then poses the frames
+    # waited through. Measured in experiments/results/slam_panel_init.md
+    init_e_fallback: bool = False
     # unposed frames just before a new map's reference, among the latest this many (0: off),
     # are tracked backwards from the reference once the map exists, making keyframes as they
     # go (the map grows into what the earlier frames saw)
-    backfill_frames: int = 0
+    backfill_frames: int = 150
+    # backfill waits until the new map has this many keyframes, or is lost with more than
+    # reinit_max_keyframes, or the stream ends (Slam.finish): mapped backwards from a young
+    # map the frames took another scale (150 frames of val/mav initialising at frame 45:
+    # ATE 0.093 m at once, 0.029 after 10 keyframes; E fallback without backfill 0.021)
+    backfill_after_keyframes: int = 10
     init_sigma: float = 1.0  # px, measurement noise of the model scores
     init_max_frames: int = 60  # frames after the reference before a new reference is taken
     # (the frames waited through are posed against the new map once it exists); frames whose
@@ -167,6 +167,9 @@ class SlamConfig:
         if self.backfill_frames < 0:
             raise ValueError(f"SlamConfig.backfill_frames: expected >= 0 (0: off), got "
                              f"{self.backfill_frames}")
+        if self.backfill_after_keyframes < 0:
+            raise ValueError(f"SlamConfig.backfill_after_keyframes: expected >= 0, got "
+                             f"{self.backfill_after_keyframes}")
         if not self.motion_prior >= 0:
             raise ValueError(f"SlamConfig.motion_prior: expected >= 0 (0: off), got "
                              f"{self.motion_prior}")

@@ -105,6 +105,10 @@ class Slam:
         # the latest backfill_frames frames, for posing unposed ones later (see _backfill)
         self._recent: collections.deque[Frame] = collections.deque(
             maxlen=self.cfg.backfill_frames)
+        # a backfill waiting for the map to grow: (first keyframe id, the frames to pose)
+        self._pending_backfill: tuple[int, list[Frame]] | None = None
+        # frame index -> (timestamp, the points it observes) of frames posed by backfill
+        self._late_points: dict[int, tuple[float, FramePoints]] = {}
         self._lock = threading.RLock()  # the map, shared with a mapping thread
         self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
@@ -113,6 +117,14 @@ class Slam:
         """Wait until local mapping has processed every keyframe (threads on; else a no-op)."""
         if self._worker is not None:
             self._worker.wait()
+
+    def finish(self) -> None:
+        """End of the stream: run the work still waiting for later frames (a backfill deferred
+        by slam.backfill_after_keyframes) and wait for local mapping. Frames it poses were
+        reported unposed when they came; `trajectory()` has their poses after it."""
+        with self._lock:
+            self._run_pending_backfill()
+        self.flush()
 
     @property
     def keyframes(self) -> list[KeyFrame]:
@@ -137,6 +149,11 @@ class Slam:
                                      for _, _, kf, T_rc in self._frames])) \
             if self._frames else np.zeros((0, 4, 4))
         return t, T, states
+
+    def late_frame_points(self) -> list[tuple[float, FramePoints]]:
+        """(timestamp, frame points) of the frames posed after they came (backfill), oldest
+        first: what their TrackResult would have held, for refinement's observation input."""
+        return [self._late_points[i] for i in sorted(self._late_points)]
 
     def map_ids(self) -> np.ndarray:
         """[N] index of the map each frame's pose lives in (a new map, with its own frame and
@@ -270,11 +287,21 @@ class Slam:
                 if T is not None:
                     self._frames[i] = (t, TrackingState.OK, kf0.id, T)
                     self._frame_map[i] = self._map_index
-        if self._backfill(kf0):
+        ref_t = init.ref_timestamp
+        before = [f for f in self._recent if f.timestamp < ref_t]
+        if before and self.cfg.backfill_after_keyframes > len(mp.keyframes):
+            self._pending_backfill = (kf0.id, before)
+        elif before and self._backfill(kf0, before):
             frame.T_wc = kf1.T_wc.copy()  # keyframes made going back may have moved it
         return int(ids.size)
 
-    def _backfill(self, kf0: KeyFrame) -> int:
+    def _run_pending_backfill(self) -> None:
+        """The deferred backfill, if one waits and its first keyframe is still in the map."""
+        pending, self._pending_backfill = self._pending_backfill, None
+        if pending is not None and pending[0] in self.map.keyframes:
+            self._backfill(self.map.keyframes[pending[0]], pending[1])
+
+    def _backfill(self, kf0: KeyFrame, frames: list[Frame]) -> int:
         """Pose the unposed frames just before a new map's reference (earlier references that
         never initialised, frames lost before a reset, frames of a map too small to keep),
         newest first, among the latest backfill_frames: each is tracked backwards against the
@@ -284,23 +311,18 @@ class Slam:
         (synchronous mapping only), so the map grows into what the earlier frames saw.
         Returns how many frames were posed.
 
-        The frames were reported unposed when they came; `trajectory()` has their poses from
-        now on."""
-        ref_t = self.initializer.ref_timestamp
-        frames = [f for f in self._recent if f.timestamp < ref_t]
-        if not frames:
-            return 0
-        start = max(len(self._frames) - len(self._recent), 0)  # rows of the recent frames
-        row = {self._frames[i][0]: i for i in range(start, len(self._frames))}
+        frames: the unposed frames before kf0's, oldest first; a frame's index is its row in
+        the trajectory. They were reported unposed when they came; `trajectory()` has their
+        poses from now on."""
         ref_kf = kf0
         T_next, velocity, posed = kf0.T_wc.copy(), None, 0
-        after = next((self._frames[i] for i in range(start, len(self._frames))
-                      if self._frames[i][0] > ref_t), None)
-        if after is not None and after[1] == TrackingState.OK and after[2] == kf0.id:
+        after = self._frames[kf0.frame_index + 1] \
+            if kf0.frame_index + 1 < len(self._frames) else None
+        if after is not None and after[1] == TrackingState.OK and after[2] >= 0:
             # the first step back repeats the reference's first step forward, reversed
-            velocity = np.linalg.inv(kf0.T_wc @ after[3]) @ kf0.T_wc
+            velocity = np.linalg.inv(self._world_pose(after[2], after[3])) @ kf0.T_wc
         for f in reversed(frames):
-            i = row[f.timestamp]
+            i = f.index
             if self._frames[i][1] == TrackingState.OK:
                 break
             f.T_wc = T_next @ velocity if velocity is not None else T_next.copy()
@@ -323,6 +345,7 @@ class Slam:
             self._frames[i] = (f.timestamp, TrackingState.OK, ref_kf.id,
                                np.linalg.inv(ref_kf.T_wc) @ f.T_wc)
             self._frame_map[i] = self._map_index
+            self._late_points[i] = (f.timestamp, self._frame_points(f))
             posed += 1
         return posed
 
@@ -373,6 +396,10 @@ class Slam:
         n = self._track_local_map(frame, prior)
         if n >= cfg.min_tracked and self._need_keyframe(frame, n):
             self._insert_keyframe(frame)
+            if self._pending_backfill is not None and \
+                    len(self.map.keyframes) >= cfg.backfill_after_keyframes:
+                self._run_pending_backfill()
+                frame.T_wc = self._ref_kf.T_wc.copy()  # the keyframe it made may have moved
         return n
 
     def _motion_prior(self, prev: Frame, T_pred: np.ndarray
@@ -433,6 +460,8 @@ class Slam:
         self._tracks = None
         if len(self.map.keyframes) <= self.cfg.reinit_max_keyframes:
             self._reset_map()
+        else:  # the map is kept: a deferred backfill runs while it still holds the frames
+            self._run_pending_backfill()
 
     def _relocalize(self, frame: Frame) -> int:
         last = None if self._ref_kf is None else self._ref_kf.id
@@ -456,6 +485,8 @@ class Slam:
                 self._frames[i] = (t, st, -1, self._world_pose(kf, T_rc))
                 if small:
                     self._frame_map[i] = -1
+                    self._late_points.pop(i, None)
+        self._pending_backfill = None  # its frames stay unposed; a new map may pose them
         self.map = Map()
         self._map_index += 1
         self.initializer.restart()

@@ -182,9 +182,8 @@ def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
         return ini.TwoViewResult(np.eye(4), np.zeros((len(x1), 3)), inlier.copy(), "")
 
     monkeypatch.setattr(ini, "_best_motion", best_motion)
-    res = reconstruct(x1, x2, K, SlamConfig())  # the default: the fallback
+    res = reconstruct(x1, x2, K, dataclasses.replace(SlamConfig(), init_e_fallback=True))
     assert tried == [False, True] and res.model == "E" and res.fallback
     tried.clear()
-    assert reconstruct(x1, x2, K, dataclasses.replace(SlamConfig(), init_e_fallback=False)) \
-        is None
+    assert reconstruct(x1, x2, K, SlamConfig()) is None  # the default: ORB-SLAM's rule
     assert tried == [False]  # H only

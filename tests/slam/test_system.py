@@ -112,7 +112,7 @@ def test_backfill_poses_the_frames_before_the_reference(handheld_clip, handheld_
     """References given up every 5 frames leave frames before the one that initialises;
     backfill tracks them backwards against the new map, mapping as it goes: all posed, as
     accurate as the rest."""
-    cfg = SlamConfig(init_max_frames=5, backfill_frames=100)
+    cfg = SlamConfig(init_max_frames=5, backfill_frames=100, backfill_after_keyframes=0)
     slam, results = run_slam(handheld_clip, handheld_gray, cfg)
     first = [r.state for r in results].index(TrackingState.OK)
     ref = slam.initializer.ref_index
@@ -133,6 +133,43 @@ def test_backfill_poses_the_frames_before_the_reference(handheld_clip, handheld_
     assert np.sqrt(np.mean(err**2)) < 0.03 * path, (err, path)
     with pytest.raises(ValueError, match="backfill_frames"):
         SlamConfig(backfill_frames=-1)
+
+
+def test_deferred_backfill_waits_for_the_map_then_for_the_end(handheld_clip, handheld_gray,
+                                                               run_slam):
+    """backfill_after_keyframes: the frames before the reference are posed only once the map
+    has that many keyframes (the keyframes made going back come after them), or at finish()
+    when it never gets there."""
+    k = 4
+    slam, results = run_slam(handheld_clip, handheld_gray,
+                             SlamConfig(init_max_frames=5, backfill_frames=100,
+                                        backfill_after_keyframes=k))
+    slam.finish()
+    ref = slam.initializer.ref_index
+    assert ref > 5
+    ok = slam.trajectory()[2] == TrackingState.OK
+    assert ok[:ref].all()
+    back = [kf.id for kf in slam.keyframes if kf.frame_index < ref]
+    assert back and min(back) >= k  # made after the forward map's k-th keyframe
+    # what the backfilled frames observe, for refinement (they came before any TrackResult
+    # had points)
+    late = slam.late_frame_points()
+    stamps = [t for t, _ in late]
+    assert len(late) == ref and stamps == sorted(stamps)
+    assert stamps[-1] < handheld_clip.timestamps[ref]
+    assert sum(len(fp.depth) for _, fp in late) > 0
+    assert all(np.all(fp.depth > 0) for _, fp in late)
+    # a count never reached: unposed until the end of the stream says so
+    slam, _ = run_slam(handheld_clip, handheld_gray,
+                       SlamConfig(init_max_frames=5, backfill_frames=100,
+                                  backfill_after_keyframes=10_000))
+    ref = slam.initializer.ref_index
+    assert not (slam.trajectory()[2][:ref] == TrackingState.OK).any()
+    slam.finish()
+    assert (slam.trajectory()[2][:ref] == TrackingState.OK).all()
+    slam.finish()  # nothing left to do: a no-op
+    with pytest.raises(ValueError, match="backfill_after_keyframes"):
+        SlamConfig(backfill_after_keyframes=-1)
 
 
 @pytest.mark.slow
