@@ -10,9 +10,13 @@ resolution 8, extraction weight threshold 1 = ours) is the baseline when importa
 `ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two,
 each timed pass after 1 s idle.
 
-The machine load (`os.getloadavg()`, per core) is printed with every number. Above 0.5 per
-core a ratio to Open3D is not a ratio of the two systems (Open3D's threads suffer more from a
-busy machine than one JAX process): the baseline value is then withheld unless `--force`.
+The machine load (`os.getloadavg()`, per core) is printed with every number. A ratio to Open3D
+is not a ratio of the two systems when other work runs beside them (Open3D's threads suffer more
+from a busy machine than one JAX process): the baseline value is withheld unless `--force` when
+the load exceeds 0.5 per core as the timed passes begin, or when other processes use more than
+0.1 of each core during any timed pass (busy time in /proc/stat less this process's own; the
+load average also counts this bench's own threads, which a long run drives past 0.5 per core by
+itself).
 
 Long case (`--long-frames`, default 2000; `--quick` 300): real MAV motion (EuRoC MH_04) through
 a large pillared hall, a fixed pool of `--capacity` blocks with eviction of far blocks; prints
@@ -137,8 +141,41 @@ class Load:
         return self.peak
 
 
+class Others:
+    """CPU used by other processes during the timed passes, per core: the machine's busy time
+    (/proc/stat) less this process's own (all its threads, Open3D's included), over the pass's
+    wall time. The 1-minute load average counts this bench's own threads too, and a long run
+    raises it past 0.5 per core by itself; what slows one system against the other is work
+    beside them, which this measures."""
+
+    def __init__(self) -> None:
+        self.peak = 0.0
+        self._hz = os.sysconf("SC_CLK_TCK")
+
+    def _busy_s(self) -> float | None:
+        try:
+            with open("/proc/stat") as f:
+                v = [int(x) for x in f.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        return (sum(v[:8]) - v[3] - v[4]) / self._hz  # all but idle and iowait
+
+    def timed(self, fn):
+        """(seconds, fn()) with the other processes' CPU per core over it noted in peak."""
+        b0, o0, t0 = self._busy_s(), os.times(), time.perf_counter()
+        out = fn()
+        wall = time.perf_counter() - t0
+        b1, o1 = self._busy_s(), os.times()
+        if b0 is not None and b1 is not None and wall > 0:
+            own = (o1.user + o1.system) - (o0.user + o0.system)
+            self.peak = max(self.peak, max(b1 - b0 - own, 0.0) / wall / os.cpu_count())
+        return wall, out
+
+
 LOAD = Load()
-MAX_LOAD = 0.5
+OTHERS = Others()
+MAX_LOAD = 0.5  # 1-minute load per core when the timed passes start
+MAX_OTHERS = 0.1  # other processes' CPU per core during any timed pass
 # idle seconds before each timed pass: a pass started right after Open3D's ran at 96-116
 # frames/s against 90-159 one second later (its worker threads linger), so each system
 # starts from an idle machine
@@ -150,15 +187,29 @@ def emit(case, metric, value, unit, **extra):
                           load_per_core=round(LOAD.sample(), 2), **extra)), flush=True)
 
 
+def busy() -> str | None:
+    """Why the machine was too busy for a ratio of the two systems, or None."""
+    why = []
+    if START_LOAD[0] > MAX_LOAD:
+        why.append(f"load {START_LOAD[0]:.2f} per core > {MAX_LOAD} when the timed passes began")
+    if OTHERS.peak > MAX_OTHERS:
+        why.append(f"other processes used {OTHERS.peak:.2f} of each core > {MAX_OTHERS} during "
+                   "a timed pass")
+    return "; ".join(why) or None
+
+
+START_LOAD = [0.0]  # 1-minute load per core when the timed passes began
+
+
 def versus(name: str, value, force: bool) -> dict:
     """Baseline fields, withheld (null + note) when the machine was too busy for a ratio."""
-    if LOAD.peak <= MAX_LOAD or force:
-        note = {} if LOAD.peak <= MAX_LOAD else dict(baseline_note=f"--force: load {LOAD.peak:.2f}"
-                                                     " per core, not a ratio of the systems")
+    why = busy()
+    if why is None or force:
+        note = {} if why is None else dict(baseline_note=f"--force: {why}; not a ratio of the "
+                                                         "systems")
         return dict(baseline=name, baseline_value=value, **note)
-    return dict(baseline=name, baseline_value=None, baseline_note=(
-        f"withheld: load {LOAD.peak:.2f} per core > {MAX_LOAD} during the run; --force prints "
-        "it"))
+    return dict(baseline=name, baseline_value=None,
+                baseline_note=f"withheld: {why}; --force prints it")
 
 
 def rss_mb() -> float:
@@ -303,7 +354,8 @@ def main() -> None:
     if n_long:
         long_case(n_long, args.capacity, args.evict, fscore=args.long_mesh)
     emit("machine", "loadavg_end", list(os.getloadavg()), "1/5/15 min",
-         peak_load_per_core=round(LOAD.peak, 2))
+         peak_load_per_core=round(LOAD.peak, 2), start_load_per_core=round(START_LOAD[0], 2),
+         others_cpu_per_core_peak=round(OTHERS.peak, 3))
 
 
 def main_case(args) -> None:
@@ -324,27 +376,28 @@ def main_case(args) -> None:
     run_ours(frames, K)[1].extract_mesh()  # warm-up: compiles every kernel
     if o3d is not None:
         run_open3d_vbg(o3d, frames, K)
-    LOAD.peak = load_per_core()
     ours_s, o3d_s, legacy_s, alt_s = [], [], [], []
     alt = args.compare_stride
     if alt:
         run_ours(frames, K, alt)  # compiles the other allocation
+    time.sleep(SETTLE_S)
+    LOAD.peak = START_LOAD[0] = load_per_core()
     for _ in range(rounds):
         time.sleep(SETTLE_S)
-        s, fusion = run_ours(frames, K)
+        _, (s, fusion) = OTHERS.timed(lambda: run_ours(frames, K))
         ours_s.append(s)
         LOAD.sample()
         if alt:
             time.sleep(SETTLE_S)
-            s, alt_fusion = run_ours(frames, K, alt)
+            _, (s, alt_fusion) = OTHERS.timed(lambda: run_ours(frames, K, alt))
             alt_s.append(s)
             LOAD.sample()
         if o3d is not None:
             time.sleep(SETTLE_S)
-            s, grid = run_open3d_vbg(o3d, frames, K)
+            _, (s, grid) = OTHERS.timed(lambda: run_open3d_vbg(o3d, frames, K))
             o3d_s.append(s)
             LOAD.sample()
-    ext_s, mesh = timed(fusion.extract_mesh)
+    ext_s, mesh = OTHERS.timed(fusion.extract_mesh)
     ext_again, _ = timed(fusion.extract_mesh)
     f_ours = mesh_metrics(mesh, gt, views=views)["fscore"]
 
@@ -352,7 +405,8 @@ def main_case(args) -> None:
         base = dict(baseline="open3d VoxelBlockGrid", baseline_value=None, baseline_note=o3d_error)
         bases = dict(integrate_fps=base, extract_s=base, fscore=base)
     else:
-        o3d_ext, o3d_mesh = timed(lambda: grid.extract_triangle_mesh(weight_threshold=1.0))
+        o3d_ext, o3d_mesh = OTHERS.timed(
+            lambda: grid.extract_triangle_mesh(weight_threshold=1.0))
         LOAD.sample()
         o3d_tm = to_trimesh(o3d_mesh.vertex.positions.numpy(), o3d_mesh.triangle.indices.numpy())
         f_o3d = mesh_metrics(o3d_tm, gt, views=views)["fscore"]
