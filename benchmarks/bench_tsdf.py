@@ -8,7 +8,8 @@ the driver's allocation), extract_s, fscore (@5 cm against the scene mesh, compl
 ground-truth surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block
 resolution 8, extraction weight threshold 1 = ours) is the baseline when importable; its legacy
 `ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two,
-each timed pass after 1 s idle.
+each timed pass after 1 s idle; each round's fresh volume is also meshed, extract_s being the
+median of those extractions.
 
 The machine load (`os.getloadavg()`, per core) is printed with every number. A ratio to Open3D
 is not a ratio of the two systems when other work runs beside them (Open3D's threads suffer more
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import resource
@@ -376,7 +378,7 @@ def main_case(args) -> None:
     run_ours(frames, K)[1].extract_mesh()  # warm-up: compiles every kernel
     if o3d is not None:
         run_open3d_vbg(o3d, frames, K)
-    ours_s, o3d_s, legacy_s, alt_s = [], [], [], []
+    ours_s, o3d_s, legacy_s, alt_s, ext_ours, ext_o3d = [], [], [], [], [], []
     alt = args.compare_stride
     if alt:
         run_ours(frames, K, alt)  # compiles the other allocation
@@ -386,6 +388,8 @@ def main_case(args) -> None:
         time.sleep(SETTLE_S)
         _, (s, fusion) = OTHERS.timed(lambda: run_ours(frames, K))
         ours_s.append(s)
+        ext_s, mesh = OTHERS.timed(fusion.extract_mesh)  # the fresh volume's full extraction
+        ext_ours.append(ext_s)
         LOAD.sample()
         if alt:
             time.sleep(SETTLE_S)
@@ -396,8 +400,10 @@ def main_case(args) -> None:
             time.sleep(SETTLE_S)
             _, (s, grid) = OTHERS.timed(lambda: run_open3d_vbg(o3d, frames, K))
             o3d_s.append(s)
+            s, o3d_mesh = OTHERS.timed(functools.partial(grid.extract_triangle_mesh,
+                                                            weight_threshold=1.0))
+            ext_o3d.append(s)
             LOAD.sample()
-    ext_s, mesh = OTHERS.timed(fusion.extract_mesh)
     ext_again, _ = timed(fusion.extract_mesh)
     f_ours = mesh_metrics(mesh, gt, views=views)["fscore"]
 
@@ -405,18 +411,16 @@ def main_case(args) -> None:
         base = dict(baseline="open3d VoxelBlockGrid", baseline_value=None, baseline_note=o3d_error)
         bases = dict(integrate_fps=base, extract_s=base, fscore=base)
     else:
-        o3d_ext, o3d_mesh = OTHERS.timed(
-            lambda: grid.extract_triangle_mesh(weight_threshold=1.0))
-        LOAD.sample()
         o3d_tm = to_trimesh(o3d_mesh.vertex.positions.numpy(), o3d_mesh.triangle.indices.numpy())
         f_o3d = mesh_metrics(o3d_tm, gt, views=views)["fscore"]
         name = f"open3d {o3d.__version__} VoxelBlockGrid"
         bases = dict(integrate_fps=versus(name, n / statistics.median(o3d_s), args.force),
-                     extract_s=versus(name, o3d_ext, args.force),
+                     extract_s=versus(name, statistics.median(ext_o3d), args.force),
                      fscore=dict(baseline=name, baseline_value=f_o3d))
     emit(case, "integrate_fps", n / statistics.median(ours_s), "frames/s",
          rounds=[round(n / s, 1) for s in ours_s], **bases["integrate_fps"])
-    emit(case, "extract_s", ext_s, "s", **bases["extract_s"])
+    emit(case, "extract_s", statistics.median(ext_ours), "s",
+         rounds=[round(x, 4) for x in ext_ours], **bases["extract_s"])
     emit(case, "extract_again_s", ext_again, "s", note="nothing dirty: incremental re-extraction")
     emit(case, "fscore", f_ours, "F@5cm", **bases["fscore"])
     emit(case, "blocks", fusion.num_blocks, "blocks")
