@@ -14,7 +14,7 @@ median of those extractions.
 The machine load (`os.getloadavg()`, per core) is printed with every number. A ratio to Open3D
 is not a ratio of the two systems when other work runs beside them (Open3D's threads suffer more
 from a busy machine than one JAX process): the baseline value is withheld unless `--force` when
-the load exceeds 0.5 per core as the timed passes begin, or when other processes use more than
+the load exceeds 0.5 per core when the bench starts, or when other processes use more than
 0.1 of each core during any timed pass (busy time in /proc/stat less this process's own; the
 load average also counts this bench's own threads, which a long run drives past 0.5 per core by
 itself).
@@ -176,7 +176,7 @@ class Others:
 
 LOAD = Load()
 OTHERS = Others()
-MAX_LOAD = 0.5  # 1-minute load per core when the timed passes start
+MAX_LOAD = 0.5  # 1-minute load per core when the bench starts
 MAX_OTHERS = 0.1  # other processes' CPU per core during any timed pass
 # idle seconds before each timed pass: a pass started right after Open3D's ran at 96-116
 # frames/s against 90-159 one second later (its worker threads linger), so each system
@@ -193,14 +193,14 @@ def busy() -> str | None:
     """Why the machine was too busy for a ratio of the two systems, or None."""
     why = []
     if START_LOAD[0] > MAX_LOAD:
-        why.append(f"load {START_LOAD[0]:.2f} per core > {MAX_LOAD} when the timed passes began")
+        why.append(f"load {START_LOAD[0]:.2f} per core > {MAX_LOAD} when the bench started")
     if OTHERS.peak > MAX_OTHERS:
         why.append(f"other processes used {OTHERS.peak:.2f} of each core > {MAX_OTHERS} during "
                    "a timed pass")
     return "; ".join(why) or None
 
 
-START_LOAD = [0.0]  # 1-minute load per core when the timed passes began
+START_LOAD = [0.0]  # 1-minute load per core when the bench started
 
 
 def versus(name: str, value, force: bool) -> dict:
@@ -348,6 +348,7 @@ def main() -> None:
                     help="main case: also time block allocation from every N-th pixel "
                          "(TSDFFusion touch_stride), alternating in the same rounds")
     args = ap.parse_args()
+    START_LOAD[0] = load_per_core()  # before this bench's own work raises it
     emit("machine", "loadavg", list(os.getloadavg()), "1/5/15 min",
          cores=len(os.sched_getaffinity(0)))
     if not args.skip_main:
@@ -383,7 +384,7 @@ def main_case(args) -> None:
     if alt:
         run_ours(frames, K, alt)  # compiles the other allocation
     time.sleep(SETTLE_S)
-    LOAD.peak = START_LOAD[0] = load_per_core()
+    LOAD.peak = load_per_core()
     for _ in range(rounds):
         time.sleep(SETTLE_S)
         _, (s, fusion) = OTHERS.timed(lambda: run_ours(frames, K))
