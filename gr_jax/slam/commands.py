@@ -91,6 +91,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def observation_lines(t: float, fp) -> list[str]:
+    """observations.txt lines `timestamp u v depth` of one frame's FramePoints."""
+    return [f"{t:.6f} {u:.3f} {v:.3f} {d:.5f}\n"
+            for (u, v), d in zip(fp.uv, fp.depth, strict=True)]
+
+
+def merge_observations(lines: list[str], late: list) -> list[str]:
+    """The per-frame lines with those of frames posed late (backfill: (timestamp,
+    FramePoints)) in time order. A frame with late points keeps only those: it was tracked
+    in a map too small to keep, whose scale differs, and posed again in the next."""
+    again = {f"{t:.6f}" for t, _ in late}
+    kept = [line for line in lines if line.split(" ", 1)[0] not in again]
+    new = [line for t, fp in late for line in observation_lines(t, fp)]
+    return sorted(kept + new, key=lambda line: float(line.split(" ", 1)[0]))
+
+
 def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> dict:
     """Monocular SLAM over seq (images only; ground truth is read by evaluation alone) with
     cfg.slam, writing the module docstring's files into the folder out; returns the one-line
@@ -112,14 +128,10 @@ def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> d
         f = seq[i]
         r = slam.track(f.rgb, f.timestamp)
         fp = r.frame_points
-        obs_lines += [f"{f.timestamp:.6f} {u:.3f} {v:.3f} {d:.5f}\n"
-                      for (u, v), d in zip(fp.uv, fp.depth, strict=True)]
+        obs_lines += observation_lines(f.timestamp, fp)
     slam.finish()  # work waiting for later frames (a deferred backfill)
     wall = time.perf_counter() - t0
-    late = [f"{t:.6f} {u:.3f} {v:.3f} {d:.5f}\n" for t, fp in slam.late_frame_points()
-            for (u, v), d in zip(fp.uv, fp.depth, strict=True)]
-    # frames posed late (backfill) join the others in time order
-    obs_lines = sorted(late + obs_lines, key=lambda line: float(line.split(" ", 1)[0]))
+    obs_lines = merge_observations(obs_lines, slam.late_frame_points())
     t, T, st = slam.trajectory()
     tracked = st == TrackingState.OK
     poses = np.where(tracked[:, None, None], T, np.nan)

@@ -122,6 +122,7 @@ class Slam:
         """End of the stream: run the work still waiting for later frames (a backfill deferred
         by slam.backfill_after_keyframes) and wait for local mapping. Frames it poses were
         reported unposed when they came; `trajectory()` has their poses after it."""
+        self.flush()  # a mapping thread maps its queued keyframes first
         with self._lock:
             self._run_pending_backfill()
         self.flush()
@@ -292,7 +293,8 @@ class Slam:
         if before and self.cfg.backfill_after_keyframes > len(mp.keyframes):
             self._pending_backfill = (kf0.id, before)
         elif before and self._backfill(kf0, before):
-            frame.T_wc = kf1.T_wc.copy()  # keyframes made going back may have moved it
+            # keyframes made going back may have moved it, culled or fused its points
+            frame.T_wc, frame.point_ids = kf1.T_wc.copy(), kf1.point_ids.copy()
         return int(ids.size)
 
     def _run_pending_backfill(self) -> None:
@@ -341,7 +343,7 @@ class Slam:
                 ref_kf = self.map.add_keyframe(f.index, f.timestamp, f.T_wc, f.features,
                                                f.point_ids)
                 self.mapper.process(self.map, ref_kf)
-                f.T_wc = ref_kf.T_wc.copy()
+                f.T_wc, f.point_ids = ref_kf.T_wc.copy(), ref_kf.point_ids.copy()
             self._frames[i] = (f.timestamp, TrackingState.OK, ref_kf.id,
                                np.linalg.inv(ref_kf.T_wc) @ f.T_wc)
             self._frame_map[i] = self._map_index
@@ -399,7 +401,10 @@ class Slam:
             if self._pending_backfill is not None and \
                     len(self.map.keyframes) >= cfg.backfill_after_keyframes:
                 self._run_pending_backfill()
-                frame.T_wc = self._ref_kf.T_wc.copy()  # the keyframe it made may have moved
+                # the keyframe just made: the backfill's mapping may have moved it, culled or
+                # fused its points
+                frame.T_wc = self._ref_kf.T_wc.copy()
+                frame.point_ids = self._ref_kf.point_ids.copy()
         return n
 
     def _motion_prior(self, prev: Frame, T_pred: np.ndarray

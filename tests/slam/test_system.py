@@ -144,13 +144,13 @@ def test_deferred_backfill_waits_for_the_map_then_for_the_end(handheld_clip, han
     slam, results = run_slam(handheld_clip, handheld_gray,
                              SlamConfig(init_max_frames=5, backfill_frames=100,
                                         backfill_after_keyframes=k))
-    slam.finish()
     ref = slam.initializer.ref_index
     assert ref > 5
     ok = slam.trajectory()[2] == TrackingState.OK
-    assert ok[:ref].all()
+    assert ok[:ref].all()  # posed during the run, not by finish()
     back = [kf.id for kf in slam.keyframes if kf.frame_index < ref]
-    assert back and min(back) >= k  # made after the forward map's k-th keyframe
+    assert back and min(back) == k  # made right after the forward map's k-th keyframe
+    slam.finish()
     # what the backfilled frames observe, for refinement (they came before any TrackResult
     # had points)
     late = slam.late_frame_points()
@@ -232,3 +232,21 @@ def _check_observations(mp):
 
 def test_keyframe_point_ids_agree_with_the_observations(handheld_run):
     _check_observations(handheld_run[0].map)
+
+
+def test_late_observations_replace_a_frames_earlier_ones_in_time_order():
+    """observations.txt: frames posed late (backfill) slot in by time; a frame that had points
+    from a map since dropped keeps only its late ones (another map, another scale)."""
+    from gr_jax.slam.commands import merge_observations, observation_lines
+    from gr_jax.slam.system import FramePoints
+
+    def fp(n, d):
+        return FramePoints(np.arange(n), np.full((n, 2), 5.0, np.float32),
+                           np.full(n, d, np.float32))
+
+    lines = observation_lines(1.0, fp(2, 1.0)) + observation_lines(3.0, fp(1, 1.0))
+    out = merge_observations(lines, [(0.5, fp(1, 2.0)), (1.0, fp(3, 4.0))])
+    stamps = [float(line.split()[0]) for line in out]
+    assert stamps == [0.5, 1.0, 1.0, 1.0, 3.0]
+    assert [float(line.split()[3]) for line in out if line.startswith("1.000000")] == [4.0] * 3
+    assert merge_observations(lines, []) == lines
