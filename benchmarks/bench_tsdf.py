@@ -47,6 +47,10 @@ VOXEL = 0.02
 TRUNC_VOXELS = 3.0
 DEPTH_MAX = 10.0
 W, H = 320, 240
+# main case: both systems start with room for this many blocks (Open3D's block_count; gr_jax's
+# pool, past which it evicts to host: TSDFFusion's default 8192 made a 300-frame fast pan of
+# test/fast evict 10 times and mesh through the host merge)
+POOL_BLOCKS = 20000
 
 
 def synthetic_clip(num_frames: int, sequence: str = "test/handheld"):
@@ -74,7 +78,8 @@ def run_ours(frames, K, touch_stride: int | None = None):
     """(seconds for the pass, fusion) integrating every frame into a fresh volume (blocks
     allocated from every touch_stride-th pixel; None: TSDFFusion's default)."""
     kw = {} if touch_stride is None else {"touch_stride": touch_stride}
-    fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX, **kw)
+    fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX,
+                        capacity_blocks=POOL_BLOCKS, **kw)
     t0 = time.perf_counter()
     for depth, rgb, T in frames:
         fusion.integrate(depth, rgb, T, K)
@@ -88,7 +93,7 @@ def run_open3d_vbg(o3d, frames, K):
     grid = o3d.t.geometry.VoxelBlockGrid(
         attr_names=("tsdf", "weight", "color"),
         attr_dtypes=(o3c.float32, o3c.float32, o3c.float32), attr_channels=((1), (1), (3)),
-        voxel_size=VOXEL, block_resolution=8, block_count=20000, device=o3c.Device("CPU:0"))
+        voxel_size=VOXEL, block_resolution=8, block_count=POOL_BLOCKS, device=o3c.Device("CPU:0"))
     intr = o3c.Tensor(K, o3c.float64)
     t0 = time.perf_counter()
     for depth, rgb, T in frames:

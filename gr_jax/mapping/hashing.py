@@ -10,6 +10,8 @@ Keys that find no place within `PROBES` positions (a table far above half full) 
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -73,6 +75,7 @@ def insert(table: jax.Array, coords: jax.Array, slots: jax.Array,
     return table, placed
 
 
+@functools.partial(jax.jit, static_argnums=2)  # eager, its while_loop compiled on every call
 def build(block_coords: jax.Array, used: jax.Array, size: int) -> tuple[jax.Array, jax.Array]:
     """(table [size], placed [C]) holding every used slot of block_coords [C, 3]."""
     table = jnp.full(size, -1, jnp.int32)
