@@ -138,10 +138,11 @@ def load_per_core() -> float:
 
 
 class Load:
-    """The highest 1-minute load per core seen at the calls of `.sample()`."""
+    """The highest 1-minute load per core seen at the calls of `.sample()`; `start`: the load
+    when the bench started (set by main before the bench's own work raises it)."""
 
     def __init__(self) -> None:
-        self.peak = load_per_core()
+        self.peak = self.start = load_per_core()
 
     def sample(self) -> float:
         self.peak = max(self.peak, load_per_core())
@@ -169,9 +170,8 @@ class Others:
 
     def timed(self, fn):
         """(seconds, fn()) with the other processes' CPU per core over it noted in peak."""
-        b0, o0, t0 = self._busy_s(), os.times(), time.perf_counter()
-        out = fn()
-        wall = time.perf_counter() - t0
+        b0, o0 = self._busy_s(), os.times()
+        wall, out = timed(fn)
         b1, o1 = self._busy_s(), os.times()
         if b0 is not None and b1 is not None and wall > 0:
             own = (o1.user + o1.system) - (o0.user + o0.system)
@@ -197,15 +197,12 @@ def emit(case, metric, value, unit, **extra):
 def busy() -> str | None:
     """Why the machine was too busy for a ratio of the two systems, or None."""
     why = []
-    if START_LOAD[0] > MAX_LOAD:
-        why.append(f"load {START_LOAD[0]:.2f} per core > {MAX_LOAD} when the bench started")
+    if LOAD.start > MAX_LOAD:
+        why.append(f"load {LOAD.start:.2f} per core > {MAX_LOAD} when the bench started")
     if OTHERS.peak > MAX_OTHERS:
         why.append(f"other processes used {OTHERS.peak:.2f} of each core > {MAX_OTHERS} during "
                    "a timed pass")
     return "; ".join(why) or None
-
-
-START_LOAD = [0.0]  # 1-minute load per core when the bench started
 
 
 def versus(name: str, value, force: bool) -> dict:
@@ -353,7 +350,9 @@ def main() -> None:
                     help="main case: also time block allocation from every N-th pixel "
                          "(TSDFFusion touch_stride), alternating in the same rounds")
     args = ap.parse_args()
-    START_LOAD[0] = load_per_core()  # before this bench's own work raises it
+    if args.sequence.count("/") != 1:
+        ap.error(f"--sequence: expected SPLIT/NAME (e.g. test/mav), got {args.sequence!r}")
+    LOAD.start = load_per_core()  # before this bench's own work raises it
     emit("machine", "loadavg", list(os.getloadavg()), "1/5/15 min",
          cores=len(os.sched_getaffinity(0)))
     if not args.skip_main:
@@ -362,7 +361,7 @@ def main() -> None:
     if n_long:
         long_case(n_long, args.capacity, args.evict, fscore=args.long_mesh)
     emit("machine", "loadavg_end", list(os.getloadavg()), "1/5/15 min",
-         peak_load_per_core=round(LOAD.peak, 2), start_load_per_core=round(START_LOAD[0], 2),
+         peak_load_per_core=round(LOAD.peak, 2), start_load_per_core=round(LOAD.start, 2),
          others_cpu_per_core_peak=round(OTHERS.peak, 3))
 
 

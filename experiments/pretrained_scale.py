@@ -51,6 +51,8 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=5)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
+    if args.sequence.count("/") != 1:
+        ap.error(f"sequence: expected SPLIT/NAME (e.g. val/mav), got {args.sequence!r}")
     cfg = load_config(None, args.set)
     split, name = args.sequence.split("/")
     seq = load_sequence(split, name, num_frames=args.frames, progress=False)
