@@ -43,9 +43,12 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
                         metric=getattr(args, "trajectory_scale", None) == "metric")
     seq = open_sequence(sequence, start=getattr(args, "start", 0),
                         frames=getattr(args, "frames", None))
-    missing = [what for what, absent in (("poses", seq.gt_poses is None),
-                                          ("depth", seq[0].depth is None)) if absent]
-    if source.oracle and (getattr(args, "slam", False) or missing):  # oracle mode needs both
+    slam = getattr(args, "slam", False)
+    # oracle mode needs both (frame 0 is read only to find out)
+    missing = [] if slam or not source.oracle else [
+        what for what, absent in (("poses", seq.gt_poses is None),
+                                  ("depth", seq[0].depth is None)) if absent]
+    if source.oracle and (slam or missing):
         source = slam_source(args, sequence, seq, cfg, missing)
     model = DepthModel.load(cfg.model)
     check_freeze(cfg.refine.freeze, model, cfg.model)
