@@ -2,6 +2,10 @@
 # (stage 5 found the recipe short of steps, not of capacity) on 960 randomised rooms (320 new)
 # plus the 48 train-split rooms, at stage 2's peak learning rate. Validated every 250 steps;
 # the best val step (raw + median-scaled AbsRel) is exported.
+# Shipped as gr_jax_base: best val step 5000 (raw / median-scaled AbsRel 0.211 / 0.120 against
+# stage 3's 0.227 / 0.134); 8000 steps in 53 min (0.4 s a step on a quiet 2-core machine). The
+# run was started with steps 3000 and resumed at step 200 with --steps 8000 (the schedule
+# stretched just after its 100-step warm-up).
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s6 \
 #       --config experiments/pretrain/gr_jax_base_stage6.yaml --init-from gr_jax_base
 net:
@@ -24,7 +28,7 @@ augment:
   gamma: 0.2
   noise: 0.02
   flip_prob: 0.5
-steps: 3000
+steps: 8000
 batch_size: 8
 lr: 3.0e-4
 end_lr_ratio: 0.03
