@@ -39,6 +39,7 @@ import time
 import numpy as np
 import trimesh
 
+from gr_jax.data.open import synthetic_name
 from gr_jax.eval.mesh_metrics import mesh_metrics
 from gr_jax.mapping import TSDFFusion
 from gr_jax.mapping import testing as box
@@ -350,8 +351,10 @@ def main() -> None:
                     help="main case: also time block allocation from every N-th pixel "
                          "(TSDFFusion touch_stride), alternating in the same rounds")
     args = ap.parse_args()
-    if args.sequence.count("/") != 1:
-        ap.error(f"--sequence: expected SPLIT/NAME (e.g. test/mav), got {args.sequence!r}")
+    try:
+        synthetic_name(args.sequence, prefix="")
+    except ValueError as e:
+        ap.error(f"--sequence: {e}")
     LOAD.start = load_per_core()  # before this bench's own work raises it
     emit("machine", "loadavg", list(os.getloadavg()), "1/5/15 min",
          cores=len(os.sched_getaffinity(0)))

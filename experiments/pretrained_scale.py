@@ -41,6 +41,7 @@ def frame_ratios(seq, model, every: int, min_depth: float, max_depth: float
 
 def main() -> None:
     from gr_jax.config import load_config
+    from gr_jax.data.open import synthetic_name
     from gr_jax.data.synthetic import load_sequence
     from gr_jax.models.depth_model import DepthModel
 
@@ -51,10 +52,11 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=5)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
-    if args.sequence.count("/") != 1:
-        ap.error(f"sequence: expected SPLIT/NAME (e.g. val/mav), got {args.sequence!r}")
+    try:
+        split, name = synthetic_name(args.sequence, prefix="")
+    except ValueError as e:
+        ap.error(str(e))
     cfg = load_config(None, args.set)
-    split, name = args.sequence.split("/")
     seq = load_sequence(split, name, num_frames=args.frames, progress=False)
     model = DepthModel.load(cfg.model)
     index, ratio = frame_ratios(seq, model, args.every, cfg.eval.min_depth, cfg.eval.max_depth)

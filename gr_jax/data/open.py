@@ -26,15 +26,9 @@ def open_sequence(path, *, start: int = 0, frames: int | None = None, **kwargs) 
 
 def _open(path, start: int, frames: int | None, kwargs: dict) -> Sequence:
     if str(path).startswith("synthetic:"):
-        from gr_jax.data.synthetic import list_sequences, load_sequence
-        from gr_jax.data.synthetic.splits import SPLITS
+        from gr_jax.data.synthetic import load_sequence
 
-        split, _, name = str(path)[len("synthetic:"):].partition("/")
-        if split not in SPLITS or name not in list_sequences(split):
-            known = f"{split} has {list_sequences(split)}" if split in SPLITS else \
-                f"splits are {', '.join(SPLITS)}"
-            raise ValueError(f"sequence {path}: no such synthetic sequence ({known}); pass "
-                             "synthetic:SPLIT/NAME as `gr-jax make-synthetic --list` shows")
+        split, name = synthetic_name(str(path)[len("synthetic:"):])
         if frames is not None:
             kwargs = {**kwargs, "num_frames": start + frames}
         return load_sequence(split, name, **kwargs)
@@ -52,3 +46,18 @@ def _open(path, start: int, frames: int | None, kwargs: dict) -> Sequence:
     if image_files(p):
         return read_images(p, **kwargs)
     raise ValueError(f"sequence {p} is not {LAYOUTS}; pass the folder that holds one of those")
+
+
+def synthetic_name(spec: str, prefix: str = "synthetic:") -> tuple[str, str]:
+    """(split, name) of the synthetic sequence spec "SPLIT/NAME"; ValueError (one line, naming
+    what exists) if there is none. prefix: how the caller's users write it, for the message."""
+    from gr_jax.data.synthetic import list_sequences
+    from gr_jax.data.synthetic.splits import SPLITS
+
+    split, _, name = spec.partition("/")
+    if split not in SPLITS or name not in list_sequences(split):
+        known = f"{split} has {list_sequences(split)}" if split in SPLITS else \
+            f"splits are {', '.join(SPLITS)}"
+        raise ValueError(f"sequence {prefix}{spec}: no such synthetic sequence ({known}); pass "
+                         f"{prefix}SPLIT/NAME as `gr-jax make-synthetic --list` shows")
+    return split, name
