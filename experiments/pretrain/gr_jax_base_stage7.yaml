@@ -6,6 +6,9 @@
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s7 \
 #       --config experiments/pretrain/gr_jax_base_stage7.yaml --init-from gr_jax_base
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s7 --resume
+# Weight averaging (ema_decay 0.999) was added on resume at step 1000 (--ema-decay 0.999): the
+# live weights' val AbsRel moved 0.21-0.36 from one evaluation to the next in stage 6, so picking
+# the best of them was part luck; the average is what is validated, selected and exported.
 net:
   arch: resnet_convex
   height: 192
@@ -47,4 +50,5 @@ test_stride: 5
 seed: 7
 val_every: 500
 select_best: true
+ema_decay: 0.999
 checkpoint_every: 100

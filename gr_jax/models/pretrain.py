@@ -38,6 +38,7 @@ from gr_jax.models.network import DepthNetConfig
 from gr_jax.models.supervised_loss import pretrain_loss
 
 TRAIN_DATA = ("synthetic", "randomized", "mixed")
+EMA_FILE = "ema_params.msgpack"  # ema_decay > 0: the averaged weights
 BEST_INFO = "best_params.json"  # select_best: which step-named parameter file is the best
 _NO_BEST = {"step": None, "score": None, "file": None}
 
@@ -76,6 +77,13 @@ class PretrainConfig:
     # with the lowest val raw + median-scaled AbsRel instead of the last step's
     val_every: int = 0
     select_best: bool = False
+    # > 0: an exponential moving average of the weights (Polyak averaging) with this decay,
+    # its warm-up as TensorFlow's ExponentialMovingAverage(num_updates): decay
+    # min(ema_decay, (1 + n) / (10 + n)) at the n-th step of the run. Validation, select_best
+    # and the exported model use the average; history also logs the live weights
+    # ("live_val_abs_rel*"). Kept in OUT/ema_params.msgpack next to the state; a resumed run
+    # without that file (one started without EMA) starts the average at its current weights
+    ema_decay: float = 0.0
     val_stride: int = 5
     test_stride: int = 5
     seed: int = 0
@@ -95,6 +103,8 @@ class PretrainConfig:
         cfg = cls(net=net, augment=aug, **d)
         if cfg.train_data not in TRAIN_DATA:
             raise ValueError(f"train_data: expected one of {TRAIN_DATA}, got {cfg.train_data!r}")
+        if not 0.0 <= cfg.ema_decay < 1.0:
+            raise ValueError(f"ema_decay: expected in [0, 1) (0: off), got {cfg.ema_decay}")
         if cfg.train_data in ("randomized", "mixed") and cfg.train_sequences < 1:
             raise ValueError(f"train_data {cfg.train_data!r} needs train_sequences >= 1 "
                              "(rooms)")
@@ -148,6 +158,15 @@ def training_functions(cfg: PretrainConfig):
     network = FlaxDepthNetwork(cfg.net)
     optimizer = make_optimizer(cfg)
     return network, optimizer, make_train_step(cfg, network, optimizer), jax.jit(network.apply)
+
+
+@jax.jit
+def ema_update(ema, params, n: jax.Array, decay: float):
+    """The moving average after the n-th update (n counts from 0 within a run):
+    ema * d + params * (1 - d) with d = min(decay, (1 + n) / (10 + n))."""
+    n = jnp.asarray(n, jnp.float32)
+    d = jnp.minimum(decay, (1.0 + n) / (10.0 + n))
+    return jax.tree.map(lambda e, p: e * d + p * (1.0 - d), ema, params)
 
 
 def batch_indices(num_frames: int, batch_size: int, step: int, seed: int) -> np.ndarray:
@@ -293,15 +312,18 @@ def _write_json(path: Path, obj) -> None:
 
 
 def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: bool = False,
-             steps: int | None = None, stop_at: int | None = None, source=None,
+             steps: int | None = None, stop_at: int | None = None,
+             ema_decay: float | None = None, source=None,
              name: str = DEFAULT_MODEL, evaluate_test: bool = True,
              progress: bool = True) -> DepthModel | None:
     """Train into out_dir; returns the trained model, also saved as OUT/<name>.{msgpack,json}.
 
     resume: continue from OUT/state.msgpack with the run's saved config (cfg must be None).
     steps: override cfg.steps (the cosine schedule spans it). stop_at: checkpoint and return
-    None after that step. source: has list_sequences(split), load_sequence(split, name, ...)
-    (default gr_jax.data.synthetic).
+    None after that step. ema_decay: override cfg.ema_decay, also of a resumed run (the average
+    does not change the training itself; one added on resume starts at the current weights).
+    source: has list_sequences(split), load_sequence(split, name, ...) (default
+    gr_jax.data.synthetic).
     """
     out = Path(out_dir)
     state_path, progress_path = out / "state.msgpack", out / "progress.json"
@@ -320,6 +342,8 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         wall_before = 0.0
     if steps is not None:
         cfg = dataclasses.replace(cfg, steps=int(steps))
+    if ema_decay is not None:
+        cfg = PretrainConfig.from_dict({**cfg.to_dict(), "ema_decay": float(ema_decay)})
     source = source or _default_source(cfg)
     train_names = train_sequence_names(cfg, source)
     val_names = list(source.list_sequences("val"))
@@ -331,6 +355,8 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         best = _saved_best(out, int(state.step))
         if cfg.select_best and best["step"] is not None:
             state = state.replace(params=checkpoint.load(out / best["file"], state.params))
+        elif cfg.ema_decay > 0:
+            state = state.replace(params=checkpoint.load(out / EMA_FILE, state.params))
         return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
                             wall_before, evaluate_test,
                             best_step=best["step"] if cfg.select_best else None)
@@ -350,8 +376,16 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         state = state.replace(params=params, opt_state=optimizer.init(params))
 
     history = (out / "history.jsonl").open("a")
+    use_ema = cfg.ema_decay > 0
+    averaged = None
+    if use_ema:
+        averaged = checkpoint.load(out / EMA_FILE, state.params) \
+            if resume and (out / EMA_FILE).is_file() else state.params
+    ema_start = int(state.step) if not (resume and (out / EMA_FILE).is_file()) else 0
 
     def save_progress(state: TrainState, wall: float) -> None:
+        if use_ema:
+            checkpoint.save(out / EMA_FILE, averaged)
         checkpoint.save(state_path, state)
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
                                     "config": cfg.to_dict(), "train_frames": len(rgb)})
@@ -368,6 +402,8 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     for s in range(start, end):
         idx = batch_indices(len(rgb), cfg.batch_size, s, cfg.seed)
         state, parts = train_step(state, rgb[idx], depth[idx])
+        if use_ema:
+            averaged = ema_update(averaged, state.params, s - ema_start, cfg.ema_decay)
         loss = float(parts["loss"])
         if not np.isfinite(loss):
             raise ValueError(f"pretrain: loss became {loss} at step {s}")
@@ -376,16 +412,21 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         bar.set_postfix(loss=f"{ema:.4f}", refresh=False)
         done = s + 1
         if done % val_every == 0 or done == cfg.steps:
-            m = validate(apply, state.params, val_rgb, val_depth, cfg.net)
+            judged = averaged if use_ema else state.params
+            m = validate(apply, judged, val_rgb, val_depth, cfg.net)
             row = {"step": done, "epoch": done / per_epoch, "loss_ema": ema,
                    "val_abs_rel": m["raw"]["abs_rel"],
-                   "val_abs_rel_median": m["median_scaled"]["abs_rel"],
-                   "wall_s": wall_before + time.perf_counter() - t0}
+                   "val_abs_rel_median": m["median_scaled"]["abs_rel"]}
+            if use_ema:
+                live = validate(apply, state.params, val_rgb, val_depth, cfg.net)
+                row.update(live_val_abs_rel=live["raw"]["abs_rel"],
+                           live_val_abs_rel_median=live["median_scaled"]["abs_rel"])
+            row["wall_s"] = wall_before + time.perf_counter() - t0
             score = row["val_abs_rel"] + row["val_abs_rel_median"]
             if cfg.select_best and np.isfinite(score) and (best["score"] is None
                                                            or score < best["score"]):
                 name_ = f"best_params_{done}.msgpack"
-                checkpoint.save(out / name_, state.params)
+                checkpoint.save(out / name_, judged)
                 old_file, best = best["file"], {"step": done, "score": score, "file": name_}
                 _write_json(out / BEST_INFO, best)
                 if old_file and old_file != name_:
@@ -403,6 +444,8 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         return None
     if cfg.select_best and best["step"] is not None:
         state = state.replace(params=checkpoint.load(out / best["file"], state.params))
+    elif use_ema:
+        state = state.replace(params=averaged)
     return export_model(out, name, cfg, source, state, train_names, len(rgb), wall,
                         evaluate_test, best_step=best["step"] if cfg.select_best else None)
 

@@ -109,3 +109,56 @@ def test_mixed_source_lists_randomised_and_split_rooms():
     assert src.list_sequences("val") == list_sequences("val")
     with pytest.raises(ValueError, match="split_frames"):
         MixedSource(3, 4, split_frames=0)
+
+
+def test_ema_update_warms_up_then_holds_the_decay():
+    from gr_jax.models.pretrain import ema_update
+    e, p = {"w": np.zeros(3, np.float32)}, {"w": np.ones(3, np.float32)}
+    # n = 0: d = min(0.99, 1 / 10) = 0.1, so the average moves 90 % of the way
+    np.testing.assert_allclose(ema_update(e, p, 0, 0.99)["w"], 0.9, rtol=1e-6)
+    # late in a run the decay itself: 1 - 0.99
+    np.testing.assert_allclose(ema_update(e, p, 100000, 0.99)["w"], 0.01, rtol=1e-4)
+
+
+def test_ema_run_exports_the_average_and_resumes_exactly(tmp_path, fake_source_module):
+    import flax.serialization
+
+    from gr_jax.models import checkpoint
+    cfg = dataclasses.replace(CFG, ema_decay=0.5, val_every=2)
+    model = pretrain(tmp_path / "a", cfg, source=fake_source_module, name="m",
+                     evaluate_test=False, progress=False)
+    averaged = checkpoint.load(tmp_path / "a" / "ema_params.msgpack", model.params)
+    live = flax.serialization.from_state_dict(
+        model.params, checkpoint.load(tmp_path / "a" / "state.msgpack")["params"])
+    for a, b in zip(jax.tree.leaves(model.params), jax.tree.leaves(averaged), strict=True):
+        np.testing.assert_array_equal(a, b)
+    moved = [not np.array_equal(a, b) for a, b in zip(jax.tree.leaves(model.params),
+                                                      jax.tree.leaves(live), strict=True)]
+    assert any(moved), "the exported weights are the live ones, not their average"
+    rows = [json.loads(r) for r in (tmp_path / "a" / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [2, 4]
+    assert all(np.isfinite(r["live_val_abs_rel"]) for r in rows)
+    assert pretrain(tmp_path / "b", cfg, stop_at=2, source=fake_source_module,
+                    progress=False) is None
+    resumed = pretrain(tmp_path / "b", resume=True, source=fake_source_module, name="m",
+                       evaluate_test=False, progress=False)
+    for a, b in zip(jax.tree.leaves(resumed.params), jax.tree.leaves(model.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_ema_decay_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="ema_decay"):
+        PretrainConfig.from_dict({"ema_decay": 1.0})
+
+
+def test_ema_added_on_resume_starts_at_the_current_weights(tmp_path, fake_source_module):
+    from gr_jax.models import checkpoint
+    assert pretrain(tmp_path, CFG, stop_at=2, source=fake_source_module,
+                    progress=False) is None
+    assert not (tmp_path / "ema_params.msgpack").exists()
+    model = pretrain(tmp_path, resume=True, ema_decay=0.5, source=fake_source_module,
+                     name="m", evaluate_test=False, progress=False)
+    assert json.loads((tmp_path / "progress.json").read_text())["config"]["ema_decay"] == 0.5
+    averaged = checkpoint.load(tmp_path / "ema_params.msgpack", model.params)
+    for a, b in zip(jax.tree.leaves(model.params), jax.tree.leaves(averaged), strict=True):
+        np.testing.assert_array_equal(a, b)
