@@ -65,7 +65,7 @@ class PoseSource:
         if self.oracle and seq.gt_poses is None:
             raise ValueError(f"{seq.name}: no ground-truth poses for oracle mode; pass --slam, "
                              "or --trajectory FILE (TUM, T_wc) with --observations or --points")
-        if self.oracle and seq[0].depth is None:
+        if self.oracle and not has_gt_depth(seq):
             raise ValueError(f"{seq.name}: no ground-truth depth for oracle map points; pass "
                              "--slam, or --trajectory FILE with --observations or --points")
 
@@ -75,6 +75,18 @@ class PoseSource:
             return None
         return trajectory_frames(seq, model.input_size, self.trajectory, self.points,
                                  cfg.refine.max_map_points, observations=self.observations)
+
+
+def has_gt_depth(seq: Sequence) -> bool:
+    """Whether seq's first frame with a ground-truth pose (else frame 0) has ground-truth
+    depth: readers that make depth from a scan (EuRoC) have none where the pose is missing,
+    and real ground truth often starts after the images do."""
+    poses = seq.gt_poses
+    i = 0
+    if poses is not None and len(poses):
+        ok = np.flatnonzero(np.isfinite(np.asarray(poses)).all((1, 2)))
+        i = int(ok[0]) if len(ok) else 0
+    return seq[i].depth is not None
 
 
 def fused_depth(seq: Sequence, model, result: dict, cfg: Config, batch: int = 8):

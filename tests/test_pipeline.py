@@ -48,3 +48,33 @@ def test_pose_source_checks():
         PoseSource().check(seq)
     assert PoseSource("t.txt").align == "sim3"
     assert PoseSource("t.txt", metric=True).align == "se3"
+
+
+class _ScanDepthSequence(InMemorySequence):
+    """As EuRoC's reader: depth comes from a scan, so a frame without a pose has none."""
+
+    def load_frame(self, i):
+        f = super().load_frame(i)
+        if f.T_wc is None or not np.isfinite(f.T_wc).all():
+            f.T_wc, f.depth = None, None
+        return f
+
+
+def test_oracle_takes_frames_outside_the_ground_truth_as_lost():
+    from gr_jax.pipeline import has_gt_depth
+    from gr_jax.refine.inputs import oracle_frames
+    n = 5
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[[0, 4]] = np.nan  # ground truth starts after the images and ends before them
+    depth = np.full((n, 8, 10), 2.0, np.float32)
+    seq = _ScanDepthSequence("s", Intrinsics.create(10, 10, 4.5, 3.5, 10, 8),
+                             np.arange(n) * 0.1, np.zeros((n, 8, 10, 3), np.float32), depth,
+                             poses)
+    assert seq[0].depth is None and has_gt_depth(seq)
+    PoseSource().check(seq)
+    frames = list(oracle_frames(seq, (8, 10)))
+    assert [f.tracking_ok for f in frames] == [False, True, True, True, False]
+    assert not frames[0].mp_mask.any() and frames[1].mp_mask.any()
+    bare = _ScanDepthSequence("s", seq.intrinsics, seq.timestamps, np.zeros((n, 8, 10, 3)),
+                              depth, np.full((n, 4, 4), np.nan))
+    assert not has_gt_depth(bare)

@@ -66,6 +66,11 @@ def _stamps(files: list[Path], fps: float) -> tuple[list[Path], np.ndarray, str]
     stems = [p.stem for p in files]
     if not all(_NUMBER.fullmatch(s) for s in stems):
         files = sorted(files, key=lambda p: natural_key(p.name))
+        seen: dict[str, Path] = {}
+        for f in files:  # frame_0001.png and frame_0001.jpg
+            if (a := seen.setdefault(f.stem.lower(), f)) is not f:
+                raise ValueError(f"{FMT}: {a.name} and {f.name} in {f.parent} are one frame "
+                                 "under two names; keep one of the two")
         return files, np.arange(len(files)) / fps, "fps"
     integer = all(s.isdigit() for s in stems)
     values = [int(s) if integer else float(s) for s in stems]

@@ -41,7 +41,9 @@ class Sequence(abc.ABC):
     Subclasses set `name`, `intrinsics` (of the delivered, undistorted images), `distortion`
     (None once images are rectified) and implement `__len__`, `timestamps`, `load_frame`.
     Optional: `gt_poses` ([N, 4, 4] or None), `imu` (all samples [M, 7] or None),
-    `T_cam_imu` (4x4 extrinsic, camera <- IMU, or None), `gt_mesh` (trimesh.Trimesh or None).
+    `T_cam_imu` (4x4 extrinsic, camera <- IMU, or None), `gt_mesh` (trimesh.Trimesh or None),
+    `gt_points` (a ground-truth scan, [P, 3] world points, or None), `gt_trajectory` (camera
+    poses at every ground-truth sample: (stamps [K], T_wc [K, 4, 4]), or None).
     """
 
     name: str = "sequence"
@@ -73,6 +75,14 @@ class Sequence(abc.ABC):
 
     @property
     def gt_mesh(self):
+        return None
+
+    @property
+    def gt_points(self) -> np.ndarray | None:
+        return None
+
+    @property
+    def gt_trajectory(self) -> tuple[np.ndarray, np.ndarray] | None:
         return None
 
     def __getitem__(self, i: int) -> Frame:
@@ -191,6 +201,19 @@ class SliceSequence(Sequence):
     @property
     def gt_mesh(self):
         return self.base.gt_mesh
+
+    @property
+    def gt_points(self):
+        return getattr(self.base, "gt_points", None)
+
+    @property
+    def gt_trajectory(self):
+        return getattr(self.base, "gt_trajectory", None)
+
+    @property
+    def timestamps_ns(self):
+        ns = getattr(self.base, "timestamps_ns", None)
+        return None if ns is None else np.asarray(ns)[self.idx]
 
     def load_frame(self, i: int) -> Frame:
         f = self.base.load_frame(int(self.idx[i]))

@@ -10,7 +10,9 @@ Layout (cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats):
 
 Frames are the rgb stamps matched to a depth stamp (when depth.txt exists) by `associate.py`'s
 greedy unique nearest matching with |dt| < max_time_diff; rgb images without a depth match are
-dropped, as associate.py drops them. Ground truth is matched to the frames the same way
+dropped, as associate.py drops them, unless `drop_unmatched=False` (what monocular runs use, so
+they number frames as `gr-jax slam` does): then every rgb.txt image is a frame and those without
+a match have no depth. Ground truth is matched to the frames the same way
 (default) or, with `interpolate_gt`, interpolated to the rgb stamp (linear translation + SLERP
 between samples at most 2 * max_time_diff apart). Frames without ground truth keep a NaN row in
 `gt_poses` and `Frame.T_wc = None`; `gt_trajectory` holds every ground-truth sample.
@@ -86,10 +88,15 @@ def _intrinsics(root: Path, size: tuple[int, int], intrinsics: Intrinsics | None
         if m:
             params, dist = FREIBURG[int(m.group(1))]
         else:
-            warnings.warn(f"{FMT}: no calibration.txt and no freiburg1/2/3 in the name of "
-                          f"{root}; using the ROS default intrinsics {ROS_DEFAULT}", stacklevel=3)
             params, dist = ROS_DEFAULT, None
         intr = rescale(Intrinsics.create(*params, *CALIB_SIZE), size)
+        if not m:
+            got = ", ".join(f"{float(v):g}" for v in (intr.fx, intr.fy, intr.cx, intr.cy))
+            warnings.warn(f"{FMT}: no calibration.txt and no freiburg1/2/3 in the name of "
+                          f"{root}; using the ROS default intrinsics {ROS_DEFAULT} (for "
+                          f"640x480), at {size[0]}x{size[1]} fx, fy, cx, cy = {got}; write the "
+                          f"camera's 'fx fy cx cy [k1 k2 p1 p2 [k3]]' into "
+                          f"{root / 'calibration.txt'}", stacklevel=3)
         K = intrinsics_numpy(intr)
     if distortion is not None:
         dist = distortion
@@ -117,7 +124,8 @@ class TUMSequence(StampedSequence):
 
     def __init__(self, root, *, max_time_diff: float = 0.02, depth_scale: float = 5000.0,
                  interpolate_gt: bool = False, intrinsics: Intrinsics | None = None,
-                 distortion=None, undistort: bool = True, use_depth: bool = True):
+                 distortion=None, undistort: bool = True, use_depth: bool = True,
+                 drop_unmatched: bool = True):
         root = Path(root)
         if not root.is_dir():
             raise FileNotFoundError(f"{FMT}: {root} is not a folder")
@@ -134,15 +142,20 @@ class TUMSequence(StampedSequence):
         if use_depth and (root / "depth.txt").is_file():
             t_d, d_rows = read_stamped_table(root / "depth.txt", FMT, 2, "timestamp filename")
             i, j = associate(t, t_d, max_time_diff)
-            if not len(i):
+            if not len(i) and drop_unmatched:
                 raise ValueError(f"{FMT}: no stamp of rgb.txt has a depth.txt stamp within "
                                  f"{max_time_diff} s in {root}")
-            if len(i) < len(t):
+            if len(i) < len(t) and drop_unmatched:
                 warnings.warn(f"{FMT}: {len(t) - len(i)} of {len(t)} rgb.txt images have no "
                               f"depth.txt stamp within {max_time_diff} s and are left out",
                               stacklevel=2)
-            t, rgb, depth = t[i], [rgb[k] for k in i], [d_rows[k][0] for k in j]
-            _check_files(root, depth, "depth.txt")
+            if drop_unmatched:
+                t, rgb, depth = t[i], [rgb[k] for k in i], [d_rows[k][0] for k in j]
+            else:
+                depth = [None] * len(t)
+                for k, m in zip(i.tolist(), j.tolist(), strict=True):
+                    depth[k] = d_rows[m][0]
+            _check_files(root, [d for d in depth if d is not None], "depth.txt")
         _check_files(root, rgb, "rgb.txt")
         self._t, self._rgb, self._depth = t, rgb, depth
 
@@ -182,7 +195,7 @@ class TUMSequence(StampedSequence):
                              f"{rgb.shape[0]}, the sequence's first image is {W}x{H}; every "
                              "image of a sequence must have one size")
         depth = None
-        if self._depth is not None:
+        if self._depth is not None and self._depth[i] is not None:
             depth = read_depth(self.root / self._depth[i], FMT, self.depth_scale)
             if depth.shape != (H, W):
                 raise ValueError(f"{FMT}: {self.root / self._depth[i]} is {depth.shape[1]}x"
@@ -199,12 +212,15 @@ class TUMSequence(StampedSequence):
 
 def read_tum(root, *, max_time_diff: float = 0.02, depth_scale: float = 5000.0,
              interpolate_gt: bool = False, intrinsics: Intrinsics | None = None,
-             distortion=None, undistort: bool = True, use_depth: bool = True) -> TUMSequence:
+             distortion=None, undistort: bool = True, use_depth: bool = True,
+             drop_unmatched: bool = True) -> TUMSequence:
     """Open a TUM RGB-D folder (see the module docstring for matching and intrinsics).
-    use_depth=False ignores depth.txt: every rgb.txt image is a frame (monocular input)."""
+    use_depth=False ignores depth.txt: every rgb.txt image is a frame (monocular input).
+    drop_unmatched=False keeps every rgb.txt image too, with depth where one matches."""
     return TUMSequence(root, max_time_diff=max_time_diff, depth_scale=depth_scale,
                        interpolate_gt=interpolate_gt, intrinsics=intrinsics,
-                       distortion=distortion, undistort=undistort, use_depth=use_depth)
+                       distortion=distortion, undistort=undistort, use_depth=use_depth,
+                       drop_unmatched=drop_unmatched)
 
 
 def _header(kind: str, name: str, columns: str) -> str:

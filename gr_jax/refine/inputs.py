@@ -79,8 +79,12 @@ def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | N
     net = rescale(seq.intrinsics, (size_hw[1], size_hw[0]))
     for i in range(len(seq)):
         f = seq[i]
-        if f.depth is None:
-            raise ValueError(f"{seq.name}: frame {i} has no ground-truth depth for oracle points")
+        if f.depth is None:  # e.g. a EuRoC frame outside its ground truth: as a lost frame
+            yield RefineFrame(i, f.timestamp, network_image(f.rgb, size_hw),
+                              np.eye(4, dtype=np.float32),
+                              *pad_points(np.zeros((0, 2)), np.zeros(0), max_points, rng),
+                              tracking_ok=False)
+            continue
         v, u = np.nonzero(np.isfinite(f.depth) & (f.depth > 0))
         n = int(round(cfg.point_fraction * f.depth.size))
         pick = rng.choice(len(u), min(n, len(u)), replace=False) if len(u) else np.zeros(0, int)
@@ -171,9 +175,13 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
     j = nearest_index(t, stamps)
     posed = np.abs(t[j] - stamps) <= max_time_diff
     if not posed.any():
+        hint = "are both in the same clock?"
+        if t.max() > 1e11 >= stamps.max():  # past the year 5000 in seconds
+            hint = ("its stamps look like nanoseconds (ORB-SLAM3 writes EuRoC trajectories so): "
+                    "divide the first column by 1e9")
         raise ValueError(f"trajectory {trajectory}: no pose within {max_time_diff} s of any frame "
                          f"of {seq.name} (trajectory {t[0]:.3f}-{t[-1]:.3f} s, frames "
-                         f"{stamps[0]:.3f}-{stamps[-1]:.3f} s): are both in the same clock?")
+                         f"{stamps[0]:.3f}-{stamps[-1]:.3f} s): {hint}")
     pts = None
     if points is not None:
         try:

@@ -87,6 +87,12 @@ def test_round_trip_exact(tmp_path, make_seq):
     np.testing.assert_allclose(np.max(np.abs(pts) / half, axis=1), 1.0, atol=1e-5)
     assert type(open_sequence(out)) is type(back)
     assert len(open_sequence(out / "mav0")) == len(seq)
+    # a frame range keeps the scan, the ground-truth samples and the ns stamps
+    part = open_sequence(out, start=1, frames=3)
+    assert len(part) == 3
+    np.testing.assert_array_equal(part.gt_points, pts)
+    np.testing.assert_array_equal(part.gt_trajectory[0], back.gt_trajectory[0])
+    np.testing.assert_array_equal(part.timestamps_ns, back.timestamps_ns[1:4])
 
 
 def test_default_export_is_grayscale_like_euroc(tmp_path, make_seq):

@@ -73,6 +73,10 @@ def test_two_names_on_one_stamp_are_an_error(tmp_path):
     with pytest.raises(ValueError, match=r"1\.5.* and 1\.50.* are one timestamp") as e:
         read_images(root)
     assert "\n" not in str(e.value)
+    named = image_folder(tmp_path / "named", ["frame_0001.png", "frame_0001.JPG",
+                                               "frame_0002.png"])
+    with pytest.raises(ValueError, match=r"frame_0001\..* and frame_0001\..* are one frame"):
+        read_images(named)
 
 
 def test_calibration_txt_is_read_and_undistorted_as_tum(tmp_path):

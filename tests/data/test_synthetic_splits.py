@@ -69,6 +69,12 @@ def test_shorter_sequence_is_a_prefix(cache):
                           progress=False)
     assert np.array_equal(short.gt_poses, long.gt_poses[:2])
     assert np.array_equal(np.asarray(short.depths), np.asarray(long.depths[:2]))
+    # the sensor (gain, vignetting, noise) and the IMU too, not only the geometry: one grey
+    # level of slack for the rounding of separately dispatched renders
+    diff = np.abs(np.asarray(short.images, int) - np.asarray(long.images[:2], int))
+    assert diff.max() <= 1, diff.max()
+    np.testing.assert_array_equal(short.imu, long.imu[: len(short.imu)])
+    assert short.imu[-1, 0] <= short.timestamps[-1] + 0.1 + 1e-9
 
 
 def test_stale_cache_is_rerendered(cache):

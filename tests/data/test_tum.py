@@ -163,6 +163,15 @@ def test_association_matches_associate_py_on_offset_unsorted_stamps(tmp_path, an
             assert seq[i].T_wc is None and np.all(np.isnan(seq.gt_poses[i]))
     assert any(t not in ref_gt for t in seq.timestamps)
     assert seq.gt_trajectory[0].shape == (len(t_gt),)
+    # every rgb image, depth where associate.py matched one: numbered as the monocular reader
+    every = read_tum(root, drop_unmatched=False)
+    np.testing.assert_array_equal(every.timestamps, mono.timestamps)
+    matched = {a for a, _ in ref}
+    for i, t in enumerate(every.timestamps):
+        f = every[i]
+        assert (f.depth is not None) == (t in matched), t
+        if f.depth is not None:
+            np.testing.assert_allclose(f.depth, 1.0)
 
 
 def test_interpolated_ground_truth_is_slerp(tmp_path, analytic):
@@ -275,6 +284,7 @@ def test_empty_and_unmatched_sequences_raise(tmp_path):
     root = tum_folder(tmp_path / "s", [1.0], [1.5])
     with pytest.raises(ValueError, match="no stamp of rgb.txt has a depth.txt stamp"):
         read_tum(root)
+    assert read_tum(root, drop_unmatched=False)[0].depth is None  # monocular: still a frame
     (root / "rgb.txt").write_text("# only comments\n")
     with pytest.raises(ValueError, match="lists no images"):
         read_tum(root)

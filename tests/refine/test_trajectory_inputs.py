@@ -42,6 +42,10 @@ def test_trajectory_in_another_clock_is_an_error(tmp_path):
     write_tum_trajectory(tmp_path / "t.txt", seq.timestamps + 100.0, seq.gt_poses)
     with pytest.raises(ValueError, match="same clock"):
         next(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt"))
+    # EuRoC stamps in nanoseconds, as ORB-SLAM3 writes them
+    write_tum_trajectory(tmp_path / "ns.txt", (seq.timestamps + 1.4e9) * 1e9, seq.gt_poses)
+    with pytest.raises(ValueError, match="nanoseconds.*1e9"):
+        next(trajectory_frames(seq, SIZE_HW, tmp_path / "ns.txt"))
 
 
 def test_observations_reach_their_frame_at_network_resolution(tmp_path):

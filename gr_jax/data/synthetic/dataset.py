@@ -95,10 +95,15 @@ def plan_sequence(spec: SequenceSpec, width: int, height: int, num_frames: int) 
     duration = FRAME_T0 + n_traj / FPS + 0.5
     scene = spec_scene(spec)
     traj = make_trajectory(spec, scene, duration)
-    t = FRAME_T0 + np.arange(num_frames) / FPS
+    t = FRAME_T0 + np.arange(n_traj) / FPS
     rng = np.random.default_rng(spec.motion_seed + 1)
+    # The IMU is drawn over the canonical length at least and cut after: the sensor model,
+    # drawn next, and the IMU samples are then those of the canonical clip for any shorter one
     imu, bias = synthesize_imu(traj, motions.T_CAM_IMU, 0.0, float(t[-1]) + 0.1, rng)
     sensor = SensorModel.random(rng, spec.exposure, spec.blur_samples)
+    t = t[:num_frames]
+    keep = imu[:, 0] <= float(t[-1]) + 0.1 + 1e-9
+    imu, bias = imu[keep], bias[keep]
     return Plan(spec, scene, traj, synthetic_intrinsics(width, height), t, traj.poses(t), imu,
                 bias, sensor)
 
@@ -193,7 +198,8 @@ def _write(folder: Path, plan: Plan, rgb: np.ndarray, depth: np.ndarray) -> None
     np.save(tmp / "depth.npy", depth)
     np.savez(tmp / "meta.npz", **_meta(plan))
     info = dict(version=CACHE_VERSION, spec=dataclasses.asdict(plan.spec),
-                width=plan.intrinsics.width, height=plan.intrinsics.height, frames=len(rgb))
+                width=plan.intrinsics.width, height=plan.intrinsics.height, frames=len(rgb),
+                canonical_prefix=True)
     (tmp / "meta.json").write_text(json.dumps(info, indent=1))
     if folder.exists():  # stale (another version or spec): move it out of the way first
         stale = folder.with_name(f"{folder.name}.stale-{os.getpid()}")
@@ -212,6 +218,8 @@ def _read(folder: Path, spec: SequenceSpec) -> SyntheticSequence | None:
         info = json.loads((folder / "meta.json").read_text())
         if info.get("version") != CACHE_VERSION or info.get("spec") != dataclasses.asdict(spec):
             return None
+        if info.get("frames", 0) < spec.num_frames and not info.get("canonical_prefix"):
+            return None  # a short clip rendered before its sensor was the canonical one's
         meta = dict(np.load(folder / "meta.npz"))
         rgb = np.load(folder / "rgb.npy", mmap_mode="r")
         depth = np.load(folder / "depth.npy", mmap_mode="r")
