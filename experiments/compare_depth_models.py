@@ -1,14 +1,15 @@
 """Pretrained depth models side by side on the synthetic val / test sequences.
 
     python experiments/compare_depth_models.py [--models gr_jax_small gr_jax_base]
-        [--splits val test] [--stride 5] [--out experiments/results/depth_model_compare]
+        [--splits val test] [--stride 5] [--gray] [--out experiments/results/depth_model_compare]
 
 Per sequence (every stride-th frame at the sequence's own 320x240) and model: raw and
 median-scaled AbsRel, delta1, and the edge error: median-scaled AbsRel over the pixels within
 3 px (Chebyshev) of a ground-truth depth edge (a jump of > 10 % in depth between 4-neighbours,
 i.e. an occlusion boundary; creases where depth is continuous do not count). Median scaling is
 per frame over all valid pixels (the edge band uses the frame's scale too). Evaluation range
-0.1-10 m for every model. Writes OUT.md (table) and OUT.json (all numbers).
+0.1-10 m for every model. Writes OUT.md (table) and OUT.json (all numbers). --gray feeds the
+frames' grey level in all three channels, as a monochrome camera (EuRoC's) is read, into OUT_gray.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from scipy.ndimage import maximum_filter
 from gr_jax.data import synthetic
 from gr_jax.eval.depth_metrics import depth_metrics
 from gr_jax.eval.report import format_table
+from gr_jax.geometry.image import rgb_to_gray
 from gr_jax.models.depth_model import DepthModel
 from gr_jax.models.evaluate import predict_frames, sequence_frames
 
@@ -77,13 +79,18 @@ def main() -> None:
     p.add_argument("--splits", nargs="+", default=["val", "test"])
     p.add_argument("--stride", type=int, default=5)
     p.add_argument("--out", default="experiments/results/depth_model_compare")
+    p.add_argument("--gray", action="store_true", help="grey frames (monochrome camera)")
     args = p.parse_args()
+    if args.gray:
+        args.out += "_gray"
     models = {name: DepthModel.load(name) for name in args.models}
     results: dict = {}
     t0 = time.perf_counter()
     for split in args.splits:
         for seq_name in synthetic.list_sequences(split):
             rgb, gt = sequence_frames(synthetic.load_sequence(split, seq_name), args.stride)
+            if args.gray:
+                rgb = np.repeat(np.asarray(rgb_to_gray(rgb))[..., None], 3, -1)
             key = f"{split}/{seq_name}"
             results[key] = {m: evaluate(model, rgb, gt) for m, model in models.items()}
             print(key, json.dumps(results[key]), flush=True)
@@ -103,7 +110,7 @@ def main() -> None:
                            "status": models[m].manifest.get("training", {}).get("status",
                                                                                  "finished")}
                        for m in args.models},
-            "stride": args.stride, "range_m": [MIN_DEPTH, MAX_DEPTH],
+            "stride": args.stride, "gray": args.gray, "range_m": [MIN_DEPTH, MAX_DEPTH],
             "edge": {"px": EDGE_PX, "jump": "10 % depth between 4-neighbours"},
             "wall_s": round(time.perf_counter() - t0, 1), "loadavg": os.getloadavg()}
     out = Path(args.out)
@@ -111,8 +118,11 @@ def main() -> None:
     out.with_suffix(".json").write_text(json.dumps({"meta": meta, "results": results},
                                                    indent=1) + "\n")
     lines = [f"# Pretrained depth models: {' vs '.join(args.models)}", "",
-             f"`python experiments/compare_depth_models.py --models {' '.join(args.models)}`",
-             "", f"Every {args.stride}th frame at 320x240, range {MIN_DEPTH}-{MAX_DEPTH} m. "
+             f"`python experiments/compare_depth_models.py --models {' '.join(args.models)}"
+             f"{' --gray' if args.gray else ''}`",
+             "", ("Grey input (the frames' grey level in all three channels). " if args.gray
+                  else "") +
+             f"Every {args.stride}th frame at 320x240, range {MIN_DEPTH}-{MAX_DEPTH} m. "
              "AbsRel med: per-frame median-scaled. Edge AbsRel med: median-scaled AbsRel "
              f"within {EDGE_PX} px of ground-truth depth edges (> 10 % jump); edge ratio: "
              "second model's over the first's.", "",

@@ -6,9 +6,13 @@
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s7 \
 #       --config experiments/pretrain/gr_jax_base_stage7.yaml --init-from gr_jax_base
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s7 --resume
-# Weight averaging (ema_decay 0.999) was added on resume at step 1000 (--ema-decay 0.999): the
-# live weights' val AbsRel moved 0.21-0.36 from one evaluation to the next in stage 6, so picking
-# the best of them was part luck; the average is what is validated, selected and exported.
+# Weight averaging (ema_decay 0.999) was added on resume at step 1000 (--set ema_decay=0.999):
+# the live weights' val AbsRel moved 0.21-0.36 from one evaluation to the next in stage 6, so
+# picking the best of them was part luck; the average is what is validated, selected and
+# exported. Grey images (augment.grayscale 0.25) were added on resume at step 3900 (--set
+# augment.grayscale=0.25): on grey-converted val/mav frames stage 6's raw AbsRel was 0.382
+# against 0.219 on colour (median-scaled 0.149 / 0.119; /tmp check), and EuRoC's cameras are
+# monochrome.
 net:
   arch: resnet_convex
   height: 192
@@ -29,6 +33,7 @@ augment:
   gamma: 0.2
   noise: 0.02
   flip_prob: 0.5
+  grayscale: 0.25
 steps: 30000
 batch_size: 8
 lr: 2.0e-4

@@ -7,8 +7,9 @@
 The recipe is experiments/pretrain/gr_jax_base.yaml, read by `PretrainConfig.from_dict`, which
 knows the base network's `net.arch: resnet_convex` section (the config-validating
 `gr-jax pretrain --config` checks `net` against the small network's fields). A resumed run
-keeps its saved config; --steps N stretches its cosine schedule to N steps; --ema-decay D
-validates and exports a moving average of the weights (also when added on resume).
+keeps its saved config; --steps N stretches its cosine schedule to N steps; --set KEY=VALUE
+changes a setting, also of a resumed run (`--set ema_decay=0.999 --set augment.grayscale=0.3`;
+not the network, the data or their order).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ def main() -> None:
     p.add_argument("--steps", type=int)
     p.add_argument("--config", default=str(RECIPE))
     p.add_argument("--no-test", action="store_true")
-    p.add_argument("--ema-decay", type=float, help="weight averaging (sets ema_decay)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a recipe setting (YAML value; augment.X for augmentation)")
     p.add_argument("--init-from", help="start from this model's weights (sets init_from)")
     args = p.parse_args()
     cfg = None if args.resume else PretrainConfig.from_dict(
@@ -41,8 +43,18 @@ def main() -> None:
         if cfg is None:
             p.error("--init-from starts a run; a resumed run keeps its saved config")
         cfg = dataclasses.replace(cfg, init_from=args.init_from)
+    overrides: dict = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            p.error(f"--set {item!r}: expected KEY=VALUE")
+        *parents, leaf = key.split(".")
+        node = overrides
+        for k in parents:
+            node = node.setdefault(k, {})
+        node[leaf] = yaml.safe_load(value)
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps,
-                     ema_decay=args.ema_decay, name="gr_jax_base",
+                     overrides=overrides, name="gr_jax_base",
                      evaluate_test=not args.no_test)
     if model is not None:
         print(model.manifest["training"]["steps"], "steps;", Path(args.out) / "gr_jax_base")

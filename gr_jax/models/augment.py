@@ -1,4 +1,5 @@
-"""Training augmentation: per-image photometric jitter and horizontal flips (pure, jit-able)."""
+"""Training augmentation: per-image photometric jitter, grey images and horizontal flips (pure,
+jit-able)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,10 @@ from gr_jax.geometry.image import rgb_to_gray
 
 @dataclasses.dataclass(frozen=True)
 class AugmentConfig:
-    """Each factor is drawn uniformly in [1 - x, 1 + x] per image; noise std in [0, noise]."""
+    """Each factor is drawn uniformly in [1 - x, 1 + x] per image; noise std in [0, noise];
+    grayscale: the probability that an image becomes its grey level in all three channels, as
+    a monochrome camera (EuRoC's) delivers it (0: never, and the random draws of the other
+    terms are those of a config without it)."""
 
     brightness: float = 0.2
     contrast: float = 0.2
@@ -20,6 +24,7 @@ class AugmentConfig:
     gamma: float = 0.2
     noise: float = 0.02
     flip_prob: float = 0.5
+    grayscale: float = 0.0
 
 
 def _factor(key: jax.Array, batch: int, spread: float) -> jax.Array:
@@ -53,4 +58,14 @@ def augment(key: jax.Array, images: jax.Array, depth: jax.Array, cfg: AugmentCon
     """Photometric jitter + flips: (images [B, H, W, 3], depth [B, H, W]) -> the same shapes."""
     kp, kf = jax.random.split(key)
     images, depth = random_flip(kf, images, depth, cfg.flip_prob)
+    if cfg.grayscale > 0:
+        kp, kg = jax.random.split(kp)
+        return random_gray(kg, photometric(kp, images, cfg), cfg.grayscale), depth
     return photometric(kp, images, cfg), depth
+
+
+def random_gray(key: jax.Array, images: jax.Array, prob: float) -> jax.Array:
+    """Each image [B, H, W, 3] replaced by its grey level (in every channel) with probability
+    prob."""
+    gray = jax.random.bernoulli(key, prob, (images.shape[0],))
+    return jnp.where(gray[:, None, None, None], rgb_to_gray(images)[..., None], images)

@@ -160,6 +160,23 @@ def training_functions(cfg: PretrainConfig):
     return network, optimizer, make_train_step(cfg, network, optimizer), jax.jit(network.apply)
 
 
+# what a resumed run cannot change: its network, its data and their order
+RESUME_FIXED = ("net", "train_data", "train_sequences", "train_frames", "mixed_split_frames",
+                "batch_size", "seed", "init_from")
+
+
+def with_overrides(cfg: PretrainConfig, overrides: dict, resume: bool = False) -> PretrainConfig:
+    """cfg with `overrides` merged in (nested dicts for net / augment), validated as a recipe."""
+    fixed = sorted(set(overrides) & set(RESUME_FIXED)) if resume else []
+    if fixed:
+        raise ValueError(f"a resumed run keeps {fixed} (they define its state and data); start "
+                         "a new run for that")
+    d = cfg.to_dict()
+    for k, v in overrides.items():
+        d[k] = {**d[k], **v} if isinstance(d.get(k), dict) and isinstance(v, dict) else v
+    return PretrainConfig.from_dict(d)
+
+
 @jax.jit
 def ema_update(ema, params, n: jax.Array, decay: float):
     """The moving average after the n-th update (n counts from 0 within a run):
@@ -313,15 +330,16 @@ def _write_json(path: Path, obj) -> None:
 
 def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: bool = False,
              steps: int | None = None, stop_at: int | None = None,
-             ema_decay: float | None = None, source=None,
+             overrides: dict | None = None, source=None,
              name: str = DEFAULT_MODEL, evaluate_test: bool = True,
              progress: bool = True) -> DepthModel | None:
     """Train into out_dir; returns the trained model, also saved as OUT/<name>.{msgpack,json}.
 
     resume: continue from OUT/state.msgpack with the run's saved config (cfg must be None).
     steps: override cfg.steps (the cosine schedule spans it). stop_at: checkpoint and return
-    None after that step. ema_decay: override cfg.ema_decay, also of a resumed run (the average
-    does not change the training itself; one added on resume starts at the current weights).
+    None after that step. overrides: config keys to change ({"ema_decay": 0.999, "augment":
+    {"grayscale": 0.3}}), also of a resumed run, except those that define the state or its data
+    (`RESUME_FIXED`); an average added on resume starts at the current weights.
     source: has list_sequences(split), load_sequence(split, name, ...) (default
     gr_jax.data.synthetic).
     """
@@ -342,8 +360,8 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         wall_before = 0.0
     if steps is not None:
         cfg = dataclasses.replace(cfg, steps=int(steps))
-    if ema_decay is not None:
-        cfg = PretrainConfig.from_dict({**cfg.to_dict(), "ema_decay": float(ema_decay)})
+    if overrides:
+        cfg = with_overrides(cfg, overrides, resume)
     source = source or _default_source(cfg)
     train_names = train_sequence_names(cfg, source)
     val_names = list(source.list_sequences("val"))

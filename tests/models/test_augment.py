@@ -35,3 +35,19 @@ def test_photometric_range_determinism_and_identity():
     ai, di = jax.jit(augment, static_argnums=3)(jax.random.PRNGKey(2), img, dep, off)
     np.testing.assert_allclose(ai, img, atol=1e-6)
     np.testing.assert_array_equal(di, dep)
+
+
+def test_grayscale_makes_some_images_grey_and_leaves_the_rest():
+    from gr_jax.geometry.image import rgb_to_gray
+    img, dep = _batch()
+    off = AugmentConfig(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    cfg = AugmentConfig(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, grayscale=0.5)
+    out, d = jax.jit(augment, static_argnums=3)(jax.random.PRNGKey(5), img, dep, cfg)
+    np.testing.assert_array_equal(d, dep)
+    grey = [bool(jnp.allclose(out[i, ..., 0], out[i, ..., 2])) for i in range(8)]
+    assert 0 < sum(grey) < 8
+    for i, g in enumerate(grey):
+        ref = jnp.repeat(rgb_to_gray(img[i])[..., None], 3, -1) if g else img[i]
+        np.testing.assert_allclose(out[i], ref, atol=1e-6)
+    assert not any(bool(jnp.allclose(img[i, ..., 0], img[i, ..., 2])) for i in range(8))
+    np.testing.assert_allclose(augment(jax.random.PRNGKey(5), img, dep, off)[0], img, atol=1e-6)

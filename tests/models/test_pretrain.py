@@ -156,8 +156,14 @@ def test_ema_added_on_resume_starts_at_the_current_weights(tmp_path, fake_source
     assert pretrain(tmp_path, CFG, stop_at=2, source=fake_source_module,
                     progress=False) is None
     assert not (tmp_path / "ema_params.msgpack").exists()
-    model = pretrain(tmp_path, resume=True, ema_decay=0.5, source=fake_source_module,
-                     name="m", evaluate_test=False, progress=False)
+    with pytest.raises(ValueError, match="keeps .*batch_size"):
+        pretrain(tmp_path, resume=True, overrides={"batch_size": 2},
+                 source=fake_source_module, progress=False)
+    model = pretrain(tmp_path, resume=True, overrides={"ema_decay": 0.5,
+                                                       "augment": {"grayscale": 0.5}},
+                     source=fake_source_module, name="m", evaluate_test=False, progress=False)
+    saved = json.loads((tmp_path / "progress.json").read_text())["config"]
+    assert saved["augment"]["grayscale"] == 0.5 and saved["augment"]["flip_prob"] == 0.5
     assert json.loads((tmp_path / "progress.json").read_text())["config"]["ema_decay"] == 0.5
     averaged = checkpoint.load(tmp_path / "ema_params.msgpack", model.params)
     for a, b in zip(jax.tree.leaves(model.params), jax.tree.leaves(averaged), strict=True):
