@@ -35,30 +35,24 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
     """Open the sequence, load the model, run the pipeline into args.out; returns metrics."""
     from gr_jax.data import open_sequence
     from gr_jax.models.depth_model import DepthModel
-    from gr_jax.pipeline import PoseSource, has_gt_depth, run_pipeline
+    from gr_jax.pipeline import PoseSource, run_pipeline
+    from gr_jax.refine.inputs import has_gt_depth
 
     cfg = config_from_args(args)
     source = PoseSource(getattr(args, "trajectory", None), getattr(args, "points", None),
                         getattr(args, "observations", None),
                         metric=getattr(args, "trajectory_scale", None) == "metric")
     slam = getattr(args, "slam", False)
-    tum = (Path(sequence) / "rgb.txt").is_file()
-
-    def open_(monocular: bool):
-        # monocular on TUM: every rgb.txt image, numbered as `gr-jax slam` numbers them
-        # (depth.txt then only scores the frames it matches)
-        kw = {"drop_unmatched": False} if monocular and tum else {}
-        return open_sequence(sequence, start=getattr(args, "start", 0),
-                             frames=getattr(args, "frames", None), **kw)
-
-    seq = open_(slam or not source.oracle)
+    # TUM: every rgb.txt image, numbered as `gr-jax slam` numbers them; depth.txt scores (and,
+    # in oracle mode, samples points on) the frames it matches, the others are lost to oracle
+    kw = {"drop_unmatched": False} if (Path(sequence) / "rgb.txt").is_file() else {}
+    seq = open_sequence(sequence, start=getattr(args, "start", 0),
+                        frames=getattr(args, "frames", None), **kw)
     # oracle mode needs both (one frame is read only to find out)
     missing = [] if slam or not source.oracle else [
         what for what, absent in (("poses", seq.gt_poses is None),
                                   ("depth", not has_gt_depth(seq))) if absent]
     if source.oracle and (slam or missing):
-        if missing and tum:
-            seq = open_(True)
         source = slam_source(args, sequence, seq, cfg, missing)
     model = DepthModel.load(cfg.model)
     check_freeze(cfg.refine.freeze, model, cfg.model)

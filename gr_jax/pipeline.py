@@ -24,7 +24,7 @@ from gr_jax.eval.report import write_run_report
 from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
 from gr_jax.mapping import TSDFFusion, save_mesh
 from gr_jax.outputs import start_output, write_depth_pngs, write_metrics, write_tum_trajectory
-from gr_jax.refine.inputs import trajectory_frames
+from gr_jax.refine.inputs import has_gt_depth, trajectory_frames
 from gr_jax.refine.run import refine_sequence, score
 
 
@@ -75,18 +75,6 @@ class PoseSource:
             return None
         return trajectory_frames(seq, model.input_size, self.trajectory, self.points,
                                  cfg.refine.max_map_points, observations=self.observations)
-
-
-def has_gt_depth(seq: Sequence) -> bool:
-    """Whether seq's first frame with a ground-truth pose (else frame 0) has ground-truth
-    depth: readers that make depth from a scan (EuRoC) have none where the pose is missing,
-    and real ground truth often starts after the images do."""
-    poses = seq.gt_poses
-    i = 0
-    if poses is not None and len(poses):
-        ok = np.flatnonzero(np.isfinite(np.asarray(poses)).all((1, 2)))
-        i = int(ok[0]) if len(ok) else 0
-    return seq[i].depth is not None
 
 
 def fused_depth(seq: Sequence, model, result: dict, cfg: Config, batch: int = 8):

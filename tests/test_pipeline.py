@@ -61,8 +61,7 @@ class _ScanDepthSequence(InMemorySequence):
 
 
 def test_oracle_takes_frames_outside_the_ground_truth_as_lost():
-    from gr_jax.pipeline import has_gt_depth
-    from gr_jax.refine.inputs import oracle_frames
+    from gr_jax.refine.inputs import has_gt_depth, oracle_frames
     n = 5
     poses = np.tile(np.eye(4), (n, 1, 1))
     poses[[0, 4]] = np.nan  # ground truth starts after the images and ends before them
@@ -72,9 +71,13 @@ def test_oracle_takes_frames_outside_the_ground_truth_as_lost():
                              poses)
     assert seq[0].depth is None and has_gt_depth(seq)
     PoseSource().check(seq)
-    frames = list(oracle_frames(seq, (8, 10)))
+    with pytest.warns(UserWarning, match="2 of 5 frames have no ground-truth depth"):
+        frames = list(oracle_frames(seq, (8, 10)))
     assert [f.tracking_ok for f in frames] == [False, True, True, True, False]
     assert not frames[0].mp_mask.any() and frames[1].mp_mask.any()
     bare = _ScanDepthSequence("s", seq.intrinsics, seq.timestamps, np.zeros((n, 8, 10, 3)),
                               depth, np.full((n, 4, 4), np.nan))
     assert not has_gt_depth(bare)
+    with pytest.raises(ValueError, match="needs ground-truth depth"):
+        next(oracle_frames(_ScanDepthSequence("s", seq.intrinsics, seq.timestamps,
+                                              np.zeros((n, 8, 10, 3)), None, poses), (8, 10)))

@@ -6,13 +6,15 @@
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s7 \
 #       --config experiments/pretrain/gr_jax_base_stage7.yaml --init-from gr_jax_base
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s7 --resume
-# Weight averaging (ema_decay 0.999) was added on resume at step 1000 (--set ema_decay=0.999):
+# Weight averaging (ema_decay 0.999) was added on resume at step 1000 (then the --ema-decay flag;
+# now --set ema_decay=0.999):
 # the live weights' val AbsRel moved 0.21-0.36 from one evaluation to the next in stage 6, so
 # picking the best of them was part luck; the average is what is validated, selected and
 # exported. Grey images (augment.grayscale 0.25) were added on resume at step 3900 (--set
 # augment.grayscale=0.25): on grey-converted val/mav frames stage 6's raw AbsRel was 0.382
 # against 0.219 on colour (median-scaled 0.149 / 0.119; /tmp check), and EuRoC's cameras are
-# monochrome.
+# monochrome. Both are set below, so a fresh run from this recipe has them from step 0: it is the
+# recipe to go on with, not a replay of stage 7's first 3900 steps.
 net:
   arch: resnet_convex
   height: 192

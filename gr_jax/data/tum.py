@@ -10,9 +10,9 @@ Layout (cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats):
 
 Frames are the rgb stamps matched to a depth stamp (when depth.txt exists) by `associate.py`'s
 greedy unique nearest matching with |dt| < max_time_diff; rgb images without a depth match are
-dropped, as associate.py drops them, unless `drop_unmatched=False` (what monocular runs use, so
-they number frames as `gr-jax slam` does): then every rgb.txt image is a frame and those without
-a match have no depth. Ground truth is matched to the frames the same way
+dropped, as associate.py drops them, unless `drop_unmatched=False` (what `gr-jax run` and
+`refine` use, so they number frames as `gr-jax slam` does): then every rgb.txt image is a frame
+and those without a match have no depth. Ground truth is matched to the frames the same way
 (default) or, with `interpolate_gt`, interpolated to the rgb stamp (linear translation + SLERP
 between samples at most 2 * max_time_diff apart). Frames without ground truth keep a NaN row in
 `gt_poses` and `Frame.T_wc = None`; `gt_trajectory` holds every ground-truth sample.

@@ -26,6 +26,12 @@ class AugmentConfig:
     flip_prob: float = 0.5
     grayscale: float = 0.0
 
+    def __post_init__(self) -> None:
+        for name in ("flip_prob", "grayscale"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"augment.{name}: a probability in [0, 1], got "
+                                 f"{getattr(self, name)}")
+
 
 def _factor(key: jax.Array, batch: int, spread: float) -> jax.Array:
     return jax.random.uniform(key, (batch, 1, 1, 1), minval=1.0 - spread, maxval=1.0 + spread)

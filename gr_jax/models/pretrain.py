@@ -173,8 +173,23 @@ def with_overrides(cfg: PretrainConfig, overrides: dict, resume: bool = False) -
                          "a new run for that")
     d = cfg.to_dict()
     for k, v in overrides.items():
-        d[k] = {**d[k], **v} if isinstance(d.get(k), dict) and isinstance(v, dict) else v
+        if isinstance(d.get(k), dict) and isinstance(v, dict):
+            d[k] = {**d[k], **{kk: _like(d[k].get(kk), vv, f"{k}.{kk}") for kk, vv in v.items()}}
+        else:
+            d[k] = _like(d.get(k), v, k)
     return PretrainConfig.from_dict(d)
+
+
+def _like(current, value, key: str):
+    """value as the type of the setting's current value (YAML reads `2e-4` as a string)."""
+    if isinstance(current, bool) or current is None or isinstance(value, type(current)):
+        return value
+    if isinstance(current, (int, float)):
+        try:
+            return type(current)(float(value)) if isinstance(current, float) else int(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{key}: expected a number, got {value!r}") from None
+    return value
 
 
 @jax.jit
@@ -370,11 +385,12 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
-        best = _saved_best(out, int(state.step))
+        best = _saved_best(out, int(state.step), {"averaged": cfg.ema_decay > 0,
+                                                 "val_stride": cfg.val_stride})
         if cfg.select_best and best["step"] is not None:
             state = state.replace(params=checkpoint.load(out / best["file"], state.params))
-        elif cfg.ema_decay > 0:
-            state = state.replace(params=checkpoint.load(out / EMA_FILE, state.params))
+        elif cfg.ema_decay > 0:  # none saved (added now): the average of no step
+            state = state.replace(params=load_average(out, state.params, int(state.step))[0])
         return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
                             wall_before, evaluate_test,
                             best_step=best["step"] if cfg.select_best else None)
@@ -395,20 +411,22 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
 
     history = (out / "history.jsonl").open("a")
     use_ema = cfg.ema_decay > 0
-    averaged = None
-    if use_ema:
-        averaged = checkpoint.load(out / EMA_FILE, state.params) \
-            if resume and (out / EMA_FILE).is_file() else state.params
-    ema_start = int(state.step) if not (resume and (out / EMA_FILE).is_file()) else 0
+    averaged, ema_start = None, int(state.step)
+    if use_ema and resume:
+        averaged, ema_start = load_average(out, state.params, int(state.step))
+    elif use_ema:
+        averaged = state.params
 
     def save_progress(state: TrainState, wall: float) -> None:
         if use_ema:
-            checkpoint.save(out / EMA_FILE, averaged)
+            checkpoint.save(out / EMA_FILE, {"params": averaged, "step": int(state.step),
+                                             "start": ema_start})
         checkpoint.save(state_path, state)
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
                                     "config": cfg.to_dict(), "train_frames": len(rgb)})
 
-    best = _saved_best(out, int(state.step)) if resume else dict(_NO_BEST)
+    judge = {"averaged": use_ema, "val_stride": cfg.val_stride}  # what a best score means
+    best = _saved_best(out, int(state.step), judge) if resume else dict(_NO_BEST)
     val_every = cfg.val_every or per_epoch
 
     t0 = time.perf_counter()
@@ -445,7 +463,8 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
                                                            or score < best["score"]):
                 name_ = f"best_params_{done}.msgpack"
                 checkpoint.save(out / name_, judged)
-                old_file, best = best["file"], {"step": done, "score": score, "file": name_}
+                old_file, best = best["file"], {"step": done, "score": score, "file": name_,
+                                                **judge}
                 _write_json(out / BEST_INFO, best)
                 if old_file and old_file != name_:
                     (out / old_file).unlink(missing_ok=True)
@@ -468,18 +487,42 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
                         evaluate_test, best_step=best["step"] if cfg.select_best else None)
 
 
-def _saved_best(out: Path, step: int) -> dict:
+def _saved_best(out: Path, step: int, judge: dict | None = None) -> dict:
     """The best val step so far (select_best) of the run in out, as of checkpoint `step`.
 
     Its parameters go to a file named by the step, then BEST_INFO points at it, so the two
-    agree whenever a run stops; a best from beyond `step` (a step a resume replays) is dropped.
+    agree whenever a run stops; a best from beyond `step` (a step a resume replays) is dropped,
+    and so is one scored otherwise than `judge` says (live against averaged weights, another
+    val stride): its file goes when the next best is saved. A best saved before the judge was
+    recorded is kept.
     """
     path = out / BEST_INFO
     if path.is_file():
         best = json.loads(path.read_text())
-        if best["step"] <= step:
-            return best
+        if best["step"] > step:
+            return dict(_NO_BEST)
+        if judge and any(k in best and best[k] != v for k, v in judge.items()):
+            return dict(_NO_BEST, file=best["file"])
+        return best
     return dict(_NO_BEST)
+
+
+def load_average(out: Path, params, step: int) -> tuple:
+    """(averaged weights, the step the average started at) to go on with at checkpoint `step`:
+    OUT/EMA_FILE when it was written with that checkpoint, else the current weights `params`
+    from `step` (none saved, or a stale one, e.g. from before the average was switched off or
+    ahead of a state a kill left behind). A file of bare weights (written before the file held
+    its step) is taken as current, counted from step 0."""
+    path = out / EMA_FILE
+    if not path.is_file():
+        return params, step
+    try:
+        saved = checkpoint.load(path, {"params": params, "start": 0, "step": 0})
+    except ValueError:
+        return checkpoint.load(path, params), 0
+    if int(saved["step"]) != step:
+        return params, step
+    return saved["params"], int(saved["start"])
 
 
 def export_model(out: Path, name: str, cfg: PretrainConfig, source, state: TrainState,

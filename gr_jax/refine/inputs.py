@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -69,17 +70,38 @@ def network_image(rgb: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
     return np.asarray(resize(jnp.asarray(rgb, jnp.float32)[None], (w, h))[0][0])
 
 
+def has_gt_depth(seq: Sequence, look: int = 5) -> bool:
+    """Whether one of seq's first `look` frames with a ground-truth pose (else frame 0) has
+    ground-truth depth: readers that make depth from a scan (EuRoC) have none where the pose is
+    missing, real ground truth often starts after the images, and a TUM rgb image without a
+    depth match has none either."""
+    poses = seq.gt_poses
+    idx = [0]
+    if poses is not None and len(poses):
+        ok = np.flatnonzero(np.isfinite(np.asarray(poses)).all((1, 2)))
+        idx = ok[:look].tolist() or [0]
+    return any(seq[int(i)].depth is not None for i in idx)
+
+
 def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | None = None,
                   max_points: int = 512) -> Iterator[RefineFrame]:
-    """Ground-truth poses + GT depth sampled at cfg.point_fraction of pixels with noise."""
+    """Ground-truth poses + GT depth sampled at cfg.point_fraction of pixels with noise.
+
+    A frame without a ground-truth pose or depth (outside the ground truth) is a lost frame
+    (tracking_ok False, no points); a warning counts those without depth."""
     if seq.gt_poses is None:
         raise ValueError(f"{seq.name}: oracle mode needs ground-truth poses")
+    if not has_gt_depth(seq):
+        raise ValueError(f"{seq.name}: oracle mode needs ground-truth depth (none on its first "
+                         "frames with a ground-truth pose)")
     cfg = cfg or OracleConfig()
     rng = np.random.default_rng(cfg.seed)
     net = rescale(seq.intrinsics, (size_hw[1], size_hw[0]))
+    no_depth = 0
     for i in range(len(seq)):
         f = seq[i]
         if f.depth is None:  # e.g. a EuRoC frame outside its ground truth: as a lost frame
+            no_depth += 1
             yield RefineFrame(i, f.timestamp, network_image(f.rgb, size_hw),
                               np.eye(4, dtype=np.float32),
                               *pad_points(np.zeros((0, 2)), np.zeros(0), max_points, rng),
@@ -94,6 +116,9 @@ def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | N
         T = f.T_wc.astype(np.float32) if ok else np.eye(4, dtype=np.float32)
         yield RefineFrame(i, f.timestamp, network_image(f.rgb, size_hw), T,
                           *pad_points(uv, d, max_points, rng), tracking_ok=ok)
+    if no_depth:
+        warnings.warn(f"{seq.name}: {no_depth} of {len(seq)} frames have no ground-truth depth "
+                      "(outside the ground truth) and were taken as lost", stacklevel=2)
 
 
 def read_observations(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

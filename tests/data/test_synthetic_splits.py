@@ -77,6 +77,21 @@ def test_shorter_sequence_is_a_prefix(cache):
     assert short.imu[-1, 0] <= short.timestamps[-1] + 0.1 + 1e-9
 
 
+def test_short_cache_from_before_the_prefix_rule_is_rerendered(cache):
+    import json
+    seq = load_sequence("train", "room_003", width=64, height=48, num_frames=2, progress=False)
+    folder = sequence_folder("train", "room_003", 64, 48, 2)
+    info = json.loads((folder / "meta.json").read_text())
+    assert info["canonical_prefix"] is True
+    del info["canonical_prefix"]
+    (folder / "meta.json").write_text(json.dumps(info))
+    np.save(folder / "rgb.npy", np.zeros_like(np.asarray(seq.images)))  # marks the old render
+    again = load_sequence("train", "room_003", width=64, height=48, num_frames=2,
+                          progress=False)
+    assert np.asarray(again.images).any()
+    assert json.loads((folder / "meta.json").read_text())["canonical_prefix"] is True
+
+
 def test_stale_cache_is_rerendered(cache):
     seq = load_sequence("train", "room_002", width=64, height=48, num_frames=2, progress=False)
     folder = sequence_folder("train", "room_002", 64, 48, 2)

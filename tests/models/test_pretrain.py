@@ -127,7 +127,8 @@ def test_ema_run_exports_the_average_and_resumes_exactly(tmp_path, fake_source_m
     cfg = dataclasses.replace(CFG, ema_decay=0.5, val_every=2)
     model = pretrain(tmp_path / "a", cfg, source=fake_source_module, name="m",
                      evaluate_test=False, progress=False)
-    averaged = checkpoint.load(tmp_path / "a" / "ema_params.msgpack", model.params)
+    averaged = checkpoint.load(tmp_path / "a" / "ema_params.msgpack",
+                               {"params": model.params, "start": 0, "step": 0})["params"]
     live = flax.serialization.from_state_dict(
         model.params, checkpoint.load(tmp_path / "a" / "state.msgpack")["params"])
     for a, b in zip(jax.tree.leaves(model.params), jax.tree.leaves(averaged), strict=True):
@@ -151,20 +152,87 @@ def test_ema_decay_out_of_range_is_refused():
         PretrainConfig.from_dict({"ema_decay": 1.0})
 
 
+def _leaves(tree):
+    return jax.tree.leaves(tree)
+
+
 def test_ema_added_on_resume_starts_at_the_current_weights(tmp_path, fake_source_module):
     from gr_jax.models import checkpoint
     assert pretrain(tmp_path, CFG, stop_at=2, source=fake_source_module,
                     progress=False) is None
     assert not (tmp_path / "ema_params.msgpack").exists()
+    w2 = checkpoint.load(tmp_path / "state.msgpack")["params"]
     with pytest.raises(ValueError, match="keeps .*batch_size"):
         pretrain(tmp_path, resume=True, overrides={"batch_size": 2},
                  source=fake_source_module, progress=False)
-    model = pretrain(tmp_path, resume=True, overrides={"ema_decay": 0.5,
-                                                       "augment": {"grayscale": 0.5}},
-                     source=fake_source_module, name="m", evaluate_test=False, progress=False)
-    saved = json.loads((tmp_path / "progress.json").read_text())["config"]
-    assert saved["augment"]["grayscale"] == 0.5 and saved["augment"]["flip_prob"] == 0.5
-    assert json.loads((tmp_path / "progress.json").read_text())["config"]["ema_decay"] == 0.5
-    averaged = checkpoint.load(tmp_path / "ema_params.msgpack", model.params)
-    for a, b in zip(jax.tree.leaves(model.params), jax.tree.leaves(averaged), strict=True):
+    # one step: n = 0 of the average, d = min(0.5, 1 / 10) = 0.1
+    assert pretrain(tmp_path, resume=True, stop_at=3, overrides={
+        "ema_decay": 0.5, "augment": {"grayscale": 0.5}}, source=fake_source_module,
+        progress=False) is None
+    w3 = checkpoint.load(tmp_path / "state.msgpack")["params"]
+    saved = checkpoint.load(tmp_path / "ema_params.msgpack")
+    assert int(saved["step"]) == 3 and int(saved["start"]) == 2
+    for a, b2, b3 in zip(_leaves(saved["params"]), _leaves(w2), _leaves(w3), strict=True):
+        np.testing.assert_allclose(a, 0.1 * b2 + 0.9 * b3, rtol=1e-5, atol=1e-7)
+    config = json.loads((tmp_path / "progress.json").read_text())["config"]
+    assert config["augment"]["grayscale"] == 0.5 and config["augment"]["flip_prob"] == 0.5
+    # resumed again (its saved config now has the average): the same as going on at once
+    again = pretrain(tmp_path, resume=True, source=fake_source_module, name="m",
+                     evaluate_test=False, progress=False)
+    ref = tmp_path / "ref"
+    pretrain(ref, CFG, stop_at=2, source=fake_source_module, progress=False)
+    once = pretrain(ref, resume=True, overrides={"ema_decay": 0.5, "augment": {
+        "grayscale": 0.5}}, source=fake_source_module, name="m", evaluate_test=False,
+        progress=False)
+    for a, b in zip(_leaves(again.params), _leaves(once.params), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+
+
+def test_a_stale_average_restarts_at_the_current_weights(tmp_path, fake_source_module):
+    from gr_jax.models import checkpoint
+    from gr_jax.models.pretrain import load_average
+    cfg = dataclasses.replace(CFG, ema_decay=0.5)
+    assert pretrain(tmp_path, cfg, stop_at=2, source=fake_source_module,
+                    progress=False) is None
+    params = checkpoint.load(tmp_path / "state.msgpack")["params"]
+    avg, start = load_average(tmp_path, params, 2)
+    assert start == 0 and any(not np.array_equal(a, b) for a, b in
+                              zip(_leaves(avg), _leaves(params), strict=True))
+    avg, start = load_average(tmp_path, params, 3)  # the file is from step 2: stale
+    assert start == 3 and all(np.array_equal(a, b) for a, b in
+                              zip(_leaves(avg), _leaves(params), strict=True))
+    checkpoint.save(tmp_path / "ema_params.msgpack", params)  # bare weights, as written before
+    assert load_average(tmp_path, params, 5)[1] == 0
+
+
+def test_a_finished_run_reexports_with_an_average_added(full_run, tmp_path, fake_source_module):
+    import shutil
+    out_full, model = full_run
+    shutil.copytree(out_full, tmp_path / "run")
+    again = pretrain(tmp_path / "run", resume=True, overrides={"ema_decay": 0.9},
+                     source=fake_source_module, name="again", evaluate_test=False,
+                     progress=False)
+    for a, b in zip(_leaves(again.params), _leaves(model.params), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_overrides_take_the_settings_types_and_ranges():
+    from gr_jax.models.pretrain import with_overrides
+    cfg = with_overrides(CFG, {"lr": "2e-4", "steps": 10.0, "augment": {"noise": "1e-2"}})
+    assert cfg.lr == 2e-4 and cfg.steps == 10 and isinstance(cfg.steps, int)
+    assert cfg.augment.noise == 0.01
+    with pytest.raises(ValueError, match="lr: expected a number"):
+        with_overrides(CFG, {"lr": "fast"})
+    with pytest.raises(ValueError, match="augment.grayscale"):
+        with_overrides(CFG, {"augment": {"grayscale": 1.5}})
+
+
+def test_best_of_live_weights_is_not_compared_with_averaged_scores(tmp_path):
+    from gr_jax.models.pretrain import BEST_INFO, _saved_best
+    (tmp_path / BEST_INFO).write_text(json.dumps(
+        {"step": 4, "score": 0.1, "file": "best_params_4.msgpack", "averaged": False,
+         "val_stride": 5}))
+    assert _saved_best(tmp_path, 6, {"averaged": False, "val_stride": 5})["step"] == 4
+    fresh = _saved_best(tmp_path, 6, {"averaged": True, "val_stride": 5})
+    assert fresh["step"] is None and fresh["file"] == "best_params_4.msgpack"
+    assert _saved_best(tmp_path, 3, {"averaged": False, "val_stride": 5})["step"] is None
