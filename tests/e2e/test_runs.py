@@ -182,13 +182,16 @@ def test_monocular_scale_is_undone(run_cli, tum_dir, estimate, estimate_scaled):
     _, T2 = read_tum_lines(r.out / "trajectory.txt")
     np.testing.assert_allclose(T2, T1, atol=POSE_ATOL)
     # The aligned inputs agree to ~1e-6 relative, but Adam's normalised steps turn such
-    # differences into lr-sized parameter changes: the refined metrics agree to ~1e-3 relative
-    # (measured), not to ulps. What a wrong alignment would leave is far larger: SCALE itself
-    # (abs_rel > 1), or the pretrained network's own scale error, |1 - s1| (~14% on this clip),
-    # had the poses been taken as metric. 1e-2 sits between the two.
+    # differences into lr-sized parameter changes: the refined metrics agree to 1e-3 - 1.2e-2
+    # relative (measured on two renders of the clip, before and after its sensor model became
+    # the canonical clip's), not to ulps. What a wrong alignment would leave is far larger:
+    # SCALE itself (abs_rel > 1), or the pretrained network's own scale error |1 - s1|, had the
+    # poses been taken as metric; the tolerance stays well below the latter.
+    tol = 3e-2
+    assert abs(1.0 - s1) > 2 * tol, s1  # else this clip could not tell that failure apart
     for block in ("refined", "refined_median_scaled", "pretrained"):
         for k, v in m["depth"][block].items():
-            assert math.isclose(v, base["depth"][block][k], rel_tol=1e-2, abs_tol=1e-4), (
+            assert math.isclose(v, base["depth"][block][k], rel_tol=tol, abs_tol=1e-4), (
                 block, k, v, base["depth"][block][k])
     # ATE after Sim3 is scale-free too.
     assert math.isclose(m["trajectory"]["ate_rmse"], base["trajectory"]["ate_rmse"],
