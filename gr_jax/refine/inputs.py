@@ -118,7 +118,8 @@ def oracle_frames(seq: Sequence, size_hw: tuple[int, int], cfg: OracleConfig | N
                           *pad_points(uv, d, max_points, rng), tracking_ok=ok)
     if no_depth:
         warnings.warn(f"{seq.name}: {no_depth} of {len(seq)} frames have no ground-truth depth "
-                      "(outside the ground truth) and were taken as lost", stacklevel=2)
+                      "(TUM: no depth.txt stamp near theirs; EuRoC: outside the ground truth) "
+                      "and were taken as lost", stacklevel=2)
 
 
 def read_observations(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
