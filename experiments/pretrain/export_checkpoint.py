@@ -2,9 +2,12 @@
 
     python experiments/pretrain/export_checkpoint.py /work/runs/pretrain_base \
         [--name gr_jax_base] [--to gr_jax/assets/models] [--no-test]
+        [--weights auto|best|average|live]
 
 Reads RUN/progress.json (config, step) and RUN/state.msgpack (written every checkpoint_every
-steps), evaluates on val (and test) like a finished run does, and writes RUN/<name>.{msgpack,
+steps) and takes the weights a finished run would export (`auto`): the best val step's with
+select_best, else the moving average with ema_decay, else the live ones; evaluates them on
+val (and test) like a finished run does, and writes RUN/<name>.{msgpack,
 json} (a finished run's own export of the same step is reused, not re-evaluated); --to also
 copies both files there. The manifest's `training` gains `status`
 ("finished" or "snapshot at step S of N"), `resume` (the command that continues the run) and
@@ -23,8 +26,10 @@ from gr_jax.models.depth_model import DepthModel
 from gr_jax.models.pretrain import (
     PretrainConfig,
     _default_source,
+    _saved_best,
     export_model,
     init_state,
+    load_average,
     train_sequence_names,
     training_functions,
 )
@@ -37,6 +42,7 @@ def main() -> None:
     p.add_argument("--name", default="gr_jax_base")
     p.add_argument("--to", help="folder to copy <name>.msgpack / .json into")
     p.add_argument("--no-test", action="store_true")
+    p.add_argument("--weights", choices=("auto", "best", "average", "live"), default="auto")
     args = p.parse_args()
     run = Path(args.run)
     saved = json.loads((run / "progress.json").read_text())
@@ -48,17 +54,22 @@ def main() -> None:
     source = _default_source(cfg)
     names = train_sequence_names(cfg, source)
     step = int(state.step)
+    weights, best_step = pick_weights(run, cfg, state, args.weights)
     stem = run / args.name
     done = stem.with_suffix(".json")
-    if done.is_file() and json.loads(done.read_text())["training"]["steps"] == step:
+    if done.is_file() and json.loads(done.read_text())["training"]["steps"] == step \
+            and step >= cfg.steps and args.weights == "auto":
         model = DepthModel.load(stem)  # the run exported this step itself: keep its metrics
     else:
-        model = export_model(run, args.name, cfg, source, state, names, saved["train_frames"],
-                             float(saved["wall_s"]), not args.no_test)
+        model = export_model(run, args.name, cfg, source, state.replace(params=weights), names,
+                             saved["train_frames"], float(saved["wall_s"]), not args.no_test,
+                             best_step=best_step)
     history = [json.loads(r) for r in (run / "history.jsonl").read_text().splitlines()]
     training = dict(model.manifest["training"])
     training.update(
         status="finished" if step >= cfg.steps else f"snapshot at step {step} of {cfg.steps}",
+        weights=args.weights if args.weights != "auto" else (
+            "best" if best_step is not None else "average" if cfg.ema_decay > 0 else "live"),
         resume=f"nice -n 19 python experiments/pretrain/train_base.py --out {run} --resume "
                f"[--steps N: train on to step N on a cosine stretched to N] (or: gr-jax "
                f"pretrain --out {run} --resume --name {args.name} [--steps N])",
@@ -69,6 +80,21 @@ def main() -> None:
             shutil.copy2(stem.with_suffix(suffix), Path(args.to) / f"{args.name}{suffix}")
     print(json.dumps({"step": step, "of": cfg.steps, "wall_s": saved["wall_s"],
                       "model": str(stem)}))
+
+
+def pick_weights(run: Path, cfg: PretrainConfig, state, which: str):
+    """(params, best step or None) of `which` weights of the run at its checkpoint."""
+    step = int(state.step)
+    if which in ("auto", "best") and (cfg.select_best or which == "best"):
+        best = _saved_best(run, step, {"averaged": cfg.ema_decay > 0,
+                                       "val_stride": cfg.val_stride})
+        if best["step"] is not None:
+            return checkpoint.load(run / best["file"], state.params), best["step"]
+        if which == "best":
+            raise SystemExit(f"{run}: no best val step saved (select_best off, or none yet)")
+    if which == "average" or (which == "auto" and cfg.ema_decay > 0):
+        return load_average(run, state.params, step)[0], None
+    return state.params, None
 
 
 if __name__ == "__main__":
