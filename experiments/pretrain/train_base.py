@@ -20,6 +20,7 @@ from pathlib import Path
 
 import yaml
 
+from gr_jax.models.commands import set_overrides
 from gr_jax.models.pretrain import PretrainConfig, pretrain
 
 RECIPE = Path(__file__).with_name("gr_jax_base.yaml")
@@ -43,16 +44,10 @@ def main() -> None:
         if cfg is None:
             p.error("--init-from starts a run; a resumed run keeps its saved config")
         cfg = dataclasses.replace(cfg, init_from=args.init_from)
-    overrides: dict = {}
     for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
+        if "=" not in item:
             p.error(f"--set {item!r}: expected KEY=VALUE")
-        *parents, leaf = key.split(".")
-        node = overrides
-        for k in parents:
-            node = node.setdefault(k, {})
-        node[leaf] = yaml.safe_load(value)
+    overrides = set_overrides(args.set)
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps,
                      overrides=overrides, name="gr_jax_base",
                      evaluate_test=not args.no_test)

@@ -16,9 +16,26 @@ def _pretrain_config():
 
 
 def _check_resume(args: argparse.Namespace) -> None:
-    if args.resume and (args.config or args.set):
-        raise ValueError("--config / --set: a resumed run keeps its saved config; drop them "
-                         "or start a new run in another --out")
+    if args.resume and args.config:
+        raise ValueError("--config: a resumed run keeps its saved config (--set may change "
+                         "settings that do not define its state or data); drop it or start a "
+                         "new run in another --out")
+
+
+def set_overrides(items) -> dict:
+    """--set KEY=VALUE items (values parsed as YAML, KEY dotted for nested sections) as a
+    nested dict of `pretrain(overrides=...)`."""
+    import yaml
+
+    out: dict = {}
+    for item in items or ():
+        key, _, value = item.partition("=")
+        *parents, leaf = key.strip().split(".")
+        node = out
+        for k in parents:
+            node = node.setdefault(k, {})
+        node[leaf] = yaml.safe_load(value)
+    return out
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_check(p, _check_resume)
     add_config_args(p, _pretrain_config, "YAML/JSON file of PretrainConfig fields (nested "
                     "'net', 'augment'), e.g. experiments/pretrain/gr_jax_small.yaml; "
-                    "--config / --set not with --resume")
+                    "--config not with --resume; --set with --resume changes a setting of "
+                    "the run (e.g. --set ema_decay=0.999), not its network, data or order")
     p.add_argument("--stop-at", type=positive_int, help="checkpoint and stop after this step")
     p.add_argument("--name", default=None, help="model name of the exported files "
                    "(OUT/NAME.msgpack + OUT/NAME.json; default gr_jax_small)")
@@ -47,10 +65,12 @@ def run(args: argparse.Namespace) -> int:
     from gr_jax.models.depth_model import DEFAULT_MODEL
     from gr_jax.models.pretrain import pretrain
 
-    cfg = config_from_args(args) if args.config or args.set else None
+    cfg = config_from_args(args) if not args.resume and (args.config or args.set) else None
+    overrides = set_overrides(args.set) if args.resume else None
     name = args.name or DEFAULT_MODEL
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps, stop_at=args.stop_at,
-                     name=name, evaluate_test=not args.no_test, progress=not args.no_progress)
+                     overrides=overrides, name=name, evaluate_test=not args.no_test,
+                     progress=not args.no_progress)
     if model is None:
         print(json.dumps({"out": args.out, "stopped_at": args.stop_at}))
         return 0
