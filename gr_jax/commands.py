@@ -79,8 +79,10 @@ def slam_source(args: argparse.Namespace, sequence: str, seq, cfg, missing=()):
     fix = "or pass --trajectory FILE (TUM, T_wc) with --observations or --points"
     if not s["tracked_frames"]:
         few = f"{len(seq)} frames may be too few to initialise; " if len(seq) < 30 else ""
+        last = f"; the last frame's try: {s['init_reason']}, so a longer clip or another " \
+            "--start may initialise" if s.get("init_reason") else ""
         raise ValueError(f"{seq.name}: the SLAM tracked none of its {len(seq)} frames ({few}it "
-                         "needs the camera to translate over textured surfaces; see "
+                         f"needs the camera to translate over textured surfaces{last}; see "
                          f"{slam_dir}); {fix}")
     if s["lost_frames"]:
         print(f"gr-jax {args.command}: the SLAM lost {s['lost_frames']} of {len(seq)} frames; "

@@ -62,10 +62,12 @@ def _map_summary(traj: dict, poses, gt, tracked, maps) -> None:
         traj["ate_largest_map"] = ate(poses[big], gt[big])["rmse"] if big.sum() >= 3 else None
 
 
-def _warn_about(traj: dict, gt, tracked, n: int) -> None:
+def _warn_about(traj: dict, gt, tracked, n: int, init_reason: str = "") -> None:
     if not tracked.any():
+        last = f" (the last frame's try: {init_reason}; a longer clip or another --start may " \
+            "initialise)" if init_reason else ""
         warnings.warn(f"no frame of {n} was tracked: initialisation needs the camera to "
-                      "translate (not only turn) over textured surfaces", stacklevel=2)
+                      f"translate (not only turn) over textured surfaces{last}", stacklevel=2)
     elif gt is not None and traj["ate_rmse"] is None:
         both = int((tracked & np.isfinite(gt).all((1, 2))).sum())
         warnings.warn(f"ground truth exists but only {both} tracked frames have a pose in it "
@@ -148,7 +150,7 @@ def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> d
     (out / "maps.txt").write_text("".join(f"{ts:.6f} {m}\n" for ts, m, ok in
                                           zip(t, maps, tracked, strict=True) if ok))
     _map_summary(traj, poses, gt, tracked, maps)
-    _warn_about(traj, gt, tracked, len(seq))
+    _warn_about(traj, gt, tracked, len(seq), slam.initializer.last_reason)
     est_xyz, gt_xyz = poses[:, :3, 3], None if gt is None else gt[:, :3, 3]
     if traj["ate_rmse"] is not None:
         ok = tracked & np.isfinite(gt).all((1, 2))
@@ -159,4 +161,7 @@ def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> d
                "trajectory": traj, "keyframes": len(kfs), "map_points": len(slam.map_points),
                "runtime": {"wall_s": wall, "fps": len(seq) / wall}, "config": to_dict(cfg)}
     write_metrics(out, metrics)
-    return {"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}
+    summary = {"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}
+    if not tracked.any():
+        summary["init_reason"] = slam.initializer.last_reason
+    return summary

@@ -77,10 +77,11 @@ class TwoViewResult:
     fallback: bool = False  # E, taken because the homography's poses were ambiguous
 
 
-def _best_motion(candidates, K, x1, x2, inlier, cfg: SlamConfig, ambiguity: float
-                 ) -> TwoViewResult | None:
+def _best_motion(candidates, K, x1, x2, inlier, cfg: SlamConfig, ambiguity: float,
+                 why: list | None = None) -> TwoViewResult | None:
     """The candidate (R, t) with most good triangulations, if no other comes within
-    `ambiguity` of its count and it has parallax."""
+    `ambiguity` of its count and it has parallax; else None, with the reason appended to
+    `why`."""
     n_in = int(inlier.sum())
     scored = []
     for R, t in candidates:
@@ -98,16 +99,26 @@ def _best_motion(candidates, K, x1, x2, inlier, cfg: SlamConfig, ambiguity: floa
     second = scored[1][0] if len(scored) > 1 else 0
     if n < max(int(0.9 * n_in), cfg.init_min_triangulated) or second > ambiguity * n \
             or parallax < cfg.init_min_parallax_deg or good.sum() < cfg.init_min_triangulated:
+        if why is not None:
+            why.append("two of its motions fit about as well (ambiguous)"
+                       if second > ambiguity * n else
+                       f"parallax {parallax:.1f} deg < {cfg.init_min_parallax_deg:g}"
+                       if parallax < cfg.init_min_parallax_deg else
+                       f"{n} of {n_in} inliers triangulate in front of both cameras, "
+                       f"{int(good.sum())} with parallax (90 % and "
+                       f"{cfg.init_min_triangulated} needed)")
         return None
     return TwoViewResult(T2, X, good, "")
 
 
-def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
-                ) -> TwoViewResult | None:
-    """Relative motion and points from pixel correspondences x1 -> x2 [N, 2], or None.
-    Without cfg.init_e_fallback, no E where the homography was picked and its poses are
-    ambiguous."""
+def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig,
+                why: list | None = None) -> TwoViewResult | None:
+    """Relative motion and points from pixel correspondences x1 -> x2 [N, 2], or None (the
+    reason appended to `why`). Without cfg.init_e_fallback, no E where the homography was
+    picked and its poses are ambiguous."""
+    why = [] if why is None else why
     if len(x1) < 8:
+        why.append(f"{len(x1)} matches")
         return None
     # USAC_ACCURATE (local optimisation on the inliers) is ~50x more accurate than RANSAC here
     H, _ = cv2.findHomography(x1, x2, cv2.USAC_ACCURATE, np.sqrt(CHI2_2DOF) * cfg.init_sigma,
@@ -122,6 +133,7 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
     else:
         sF, inF = 0.0, None
     if sH + sF <= 0:
+        why.append("no homography or essential matrix fits")
         return None
     # the model the scores pick first; the other one when its poses are ambiguous (a planar
     # view's two homography decompositions often both pass the cheirality test)
@@ -133,13 +145,20 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig
     for k, (model, inliers) in enumerate(tries):
         if inliers is None:
             continue
+        tried: list = []
         if model == "H":
             _, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
-            best = _best_motion(list(zip(Rs, ts, strict=True)), K, x1, x2, inliers, cfg, 0.75)
+            best = _best_motion(list(zip(Rs, ts, strict=True)), K, x1, x2, inliers, cfg, 0.75,
+                                tried)
         else:
             R1, R2, t = cv2.decomposeEssentialMat(E)
             best = _best_motion([(R1, t), (R1, -t), (R2, t), (R2, -t)], K, x1, x2, inliers,
-                                cfg, 0.7)
+                                cfg, 0.7, tried)
+        if best is None:
+            planar = " (a near-planar view; the essential matrix is not tried, as in ORB-SLAM)" \
+                if model == "H" and len(tries) == 1 else ""
+            why.append(f"{'homography' if model == 'H' else 'essential matrix'}: "
+                       f"{', '.join(tried)}{planar}")
         if best is not None:
             best.model = model
             # E after the homography was tried and found ambiguous
@@ -164,6 +183,7 @@ class Initializer:
         self.history: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self.tried = 0  # frames since this initialisation attempt began (across references)
         self._fallback_t: np.ndarray | None = None  # translation of the last unconfirmed E
+        self.last_reason = "no frame tried"  # why the latest frame did not initialise
 
     def restart(self) -> None:
         """Forget the reference and the frames tried: a new attempt (a new map) begins."""
@@ -234,6 +254,8 @@ class Initializer:
         self.tried += 1
         if self.ref is None:
             self.reset(detected, index, timestamp)
+            self.last_reason = "a reference frame was taken" if self.ref is not None else \
+                f"{len(detected)} features, {self.cfg.init_min_features} needed"
             return None
         m = self.follow(cur, flow)
         static = self.moved_px() <= self.cfg.init_static_px
@@ -245,21 +267,31 @@ class Initializer:
             self.frames += 1
         n = int((m >= 0).sum())
         if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
+            self.last_reason = (f"{n} features followed from the reference, "
+                                f"{self.cfg.init_min_matches} needed: a new reference"
+                                if n < self.cfg.init_min_matches else
+                                f"{self.cfg.init_max_frames} frames without success: a new "
+                                "reference")
             self.reset(detected, index, timestamp)
             return None
         self.history.append((index, timestamp, self.last_uv.copy(), self.alive.copy()))
         if static:
+            self.last_reason = "the camera has not moved since the reference"
             return None  # nothing to reconstruct without motion
         ok = np.flatnonzero(m >= 0)
         cfg = self.cfg
         if self.min_parallax() != cfg.init_min_parallax_deg:
             cfg = dataclasses.replace(cfg, init_min_parallax_deg=self.min_parallax())
+        why: list = []
         res = reconstruct(self.ref.uv[ok].astype(np.float64), cur.uv[m[ok]].astype(np.float64),
-                          self.K, cfg)
+                          self.K, cfg, why)
         if res is None:
+            self.last_reason = "; ".join(why) or "no reconstruction"
             return None
         if not self.confirmed(res):
+            self.last_reason = "an essential matrix waits for the next frame to confirm it"
             return None
+        self.last_reason = ""
         good = np.full(len(self.ref), False)
         good[ok[res.good]] = True
         pts = np.zeros((len(self.ref), 3))

@@ -175,9 +175,10 @@ def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
     x1, x2 = _views(X, _motion(), noise=0.5)
     tried = []
 
-    def best_motion(candidates, K, x1, x2, inlier, cfg, ambiguity):
+    def best_motion(candidates, K, x1, x2, inlier, cfg, ambiguity, why=None):
         tried.append(ambiguity == 0.7)  # E's threshold (the homography's is 0.75)
         if not tried[-1]:
+            why.append("ambiguous")
             return None  # the homography's poses: ambiguous
         return ini.TwoViewResult(np.eye(4), np.zeros((len(x1), 3)), inlier.copy(), "")
 
@@ -185,5 +186,8 @@ def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
     res = reconstruct(x1, x2, K, dataclasses.replace(SlamConfig(), init_e_fallback=True))
     assert tried == [False, True] and res.model == "E" and res.fallback
     tried.clear()
-    assert reconstruct(x1, x2, K, SlamConfig()) is None  # the default: ORB-SLAM's rule
+    why = []
+    assert reconstruct(x1, x2, K, SlamConfig(), why) is None  # the default: ORB-SLAM's rule
     assert tried == [False]  # H only
+    assert why == ["homography: ambiguous (a near-planar view; the essential matrix is not "
+                   "tried, as in ORB-SLAM)"]
