@@ -73,8 +73,10 @@ class PoseSource:
         """The refinement inputs (None: refine_sequence's oracle frames)."""
         if self.oracle:
             return None
+        # the SLAM's own lost frames are reported where it runs
         return trajectory_frames(seq, model.input_size, self.trajectory, self.points,
-                                 cfg.refine.max_map_points, observations=self.observations)
+                                 cfg.refine.max_map_points, observations=self.observations,
+                                 warn_unposed=self.label != "slam")
 
 
 def fused_depth(seq: Sequence, model, result: dict, cfg: Config, batch: int = 8):

@@ -187,12 +187,13 @@ def _project_world(pts: np.ndarray, T_wc: np.ndarray, K: np.ndarray, size_wh: tu
 
 def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str | Path,
                       points: str | Path | None = None, max_points: int = 512,
-                      max_time_diff: float = 0.02, observations: str | Path | None = None
-                      ) -> Iterator[RefineFrame]:
+                      max_time_diff: float = 0.02, observations: str | Path | None = None,
+                      warn_unposed: bool = True) -> Iterator[RefineFrame]:
     """Frames posed by an external TUM trajectory (pose within max_time_diff seconds of the
     frame, else the frame is lost) with map points from `observations` (what each frame saw,
     see `read_observations`) or world `points` (.npy [M, 3], projected with a visibility test).
-    The files are read and checked here, before the first frame is asked for.
+    The files are read and checked here, before the first frame is asked for; frames without a
+    pose are counted in a warning (warn_unposed).
     """
     if points is not None and observations is not None:
         raise ValueError("pass either world points or an observations file, not both")
@@ -208,6 +209,10 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
         raise ValueError(f"trajectory {trajectory}: no pose within {max_time_diff} s of any frame "
                          f"of {seq.name} (trajectory {t[0]:.3f}-{t[-1]:.3f} s, frames "
                          f"{stamps[0]:.3f}-{stamps[-1]:.3f} s): {hint}")
+    if warn_unposed and not posed.all():
+        warnings.warn(f"trajectory {trajectory}: {int((~posed).sum())} of {len(stamps)} frames of "
+                      f"{seq.name} have no pose within {max_time_diff} s (trajectory "
+                      f"{t[0]:.3f}-{t[-1]:.3f} s) and are taken as lost", stacklevel=2)
     pts = None
     if points is not None:
         try:

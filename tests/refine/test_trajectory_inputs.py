@@ -31,7 +31,8 @@ def test_frames_without_a_pose_are_lost_not_dropped(tmp_path):
     T = seq.gt_poses.copy()
     T[2] = np.nan  # not written: no pose near frame 2
     write_tum_trajectory(tmp_path / "t.txt", seq.timestamps, T)
-    frames = list(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt"))
+    with pytest.warns(UserWarning, match="1 of 6 frames of clip have no pose"):
+        frames = list(trajectory_frames(seq, SIZE_HW, tmp_path / "t.txt"))
     assert [f.index for f in frames] == list(range(6))
     assert [f.tracking_ok for f in frames] == [True, True, False, True, True, True]
     np.testing.assert_allclose(frames[3].T_wc, seq.gt_poses[3], atol=1e-6)
