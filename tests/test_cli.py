@@ -168,7 +168,7 @@ def test_pretrain_takes_set(monkeypatch, tmp_path, capsys):
     seen = {}
 
     def fake_pretrain(out, cfg, **kw):
-        seen["cfg"] = cfg
+        seen["cfg"], seen["overrides"] = cfg, kw.get("overrides")
         return None
 
     monkeypatch.setattr(gr_jax.models.pretrain, "pretrain", fake_pretrain)
@@ -181,7 +181,12 @@ def test_pretrain_takes_set(monkeypatch, tmp_path, capsys):
     capsys.readouterr()
     assert main(["pretrain", "--out", str(tmp_path), "--set", "steps=1.5"]) == 2
     assert "steps" in one_error_line(capsys, "pretrain")
-    assert main(["pretrain", "--out", str(tmp_path), "--set", "steps=1", "--resume"]) == 2
+    # on a resumed run --set changes settings (pretrain checks which); --config is refused
+    assert main(["pretrain", "--out", str(tmp_path), "--set", "steps=1", "--resume"]) == 0
+    assert seen["cfg"] is None and seen["overrides"] == {"steps": 1}
+    (tmp_path / "c.yaml").write_text("steps: 3\n")
+    assert main(["pretrain", "--out", str(tmp_path), "--config", str(tmp_path / "c.yaml"),
+                 "--resume"]) == 2
     assert "saved config" in one_error_line(capsys, "pretrain")
     assert main(["pretrain", "--out", str(tmp_path), "--set", "bogus=1"]) == 2
     assert "bogus" in one_error_line(capsys, "pretrain")

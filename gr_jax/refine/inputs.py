@@ -209,10 +209,6 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
         raise ValueError(f"trajectory {trajectory}: no pose within {max_time_diff} s of any frame "
                          f"of {seq.name} (trajectory {t[0]:.3f}-{t[-1]:.3f} s, frames "
                          f"{stamps[0]:.3f}-{stamps[-1]:.3f} s): {hint}")
-    if warn_unposed and not posed.all():
-        warnings.warn(f"trajectory {trajectory}: {int((~posed).sum())} of {len(stamps)} frames of "
-                      f"{seq.name} have no pose within {max_time_diff} s (trajectory "
-                      f"{t[0]:.3f}-{t[-1]:.3f} s) and are taken as lost", stacklevel=2)
     pts = None
     if points is not None:
         try:
@@ -235,6 +231,10 @@ def trajectory_frames(seq: Sequence, size_hw: tuple[int, int], trajectory: str |
                              f"{o_t.max():.3f} s, frames {stamps[0]:.3f}-{stamps[-1]:.3f} s): "
                              "are both in the same clock?")
         obs = (frame_of[near], o_uv[near], o_d[near])
+    if warn_unposed and not posed.all():  # after every file is checked: errors stay one line
+        warnings.warn(f"trajectory {trajectory}: {int((~posed).sum())} of {len(stamps)} frames of "
+                      f"{seq.name} have no pose within {max_time_diff} s (trajectory "
+                      f"{t[0]:.3f}-{t[-1]:.3f} s) and are taken as lost", stacklevel=2)
     return _trajectory_frames(seq, size_hw, posed, T[j], pts, obs, max_points)
 
 
