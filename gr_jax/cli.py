@@ -90,9 +90,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _one_line_warnings(prog: str) -> None:
-    """Show warnings as `gr-jax CMD: warning: ...` on one line (not Python's two)."""
+    """Show warnings as `gr-jax CMD: warning: ...` on one line (not Python's two), on a line of
+    their own while a progress bar is drawn (tqdm.write clears and redraws it)."""
+    from tqdm import tqdm
+
     def show(message, category, filename, lineno, file=None, line=None):
-        print(f"{prog}: warning: {' '.join(str(message).split())}", file=sys.stderr)
+        tqdm.write(f"{prog}: warning: {' '.join(str(message).split())}", file=sys.stderr)
     warnings.showwarning = show
 
 
