@@ -123,7 +123,7 @@ def _mesh_block(seq: Sequence, mesh, result: dict, alignment, cfg: Config) -> di
     """Mesh accuracy / completeness / F-score against the GT mesh (else a GT point cloud such as
     EuRoC's pointcloud0 scan), in the GT world frame (the mesh of an estimated trajectory is
     moved there by `gt_alignment`)."""
-    cloud = getattr(seq, "gt_points", None) if seq.gt_mesh is None else None
+    cloud = seq.gt_points if seq.gt_mesh is None else None
     if (seq.gt_mesh is None and cloud is None) or not len(mesh.vertices) or alignment is None:
         return None
     gt_poses = seq.gt_poses

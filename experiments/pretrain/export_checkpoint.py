@@ -26,8 +26,10 @@ from gr_jax.models.depth_model import DepthModel
 from gr_jax.models.pretrain import (
     PretrainConfig,
     _default_source,
+    _judge,
     _saved_best,
     export_model,
+    export_weights,
     init_state,
     load_average,
     train_sequence_names,
@@ -45,6 +47,8 @@ def main() -> None:
     p.add_argument("--weights", choices=("auto", "best", "average", "live"), default="auto")
     args = p.parse_args()
     run = Path(args.run)
+    if not (run / "progress.json").is_file():
+        p.error(f"{run}: no progress.json (not a pretraining run folder)")
     saved = json.loads((run / "progress.json").read_text())
     cfg = PretrainConfig.from_dict(saved["config"])
     network, optimizer, _, _ = training_functions(cfg)
@@ -83,16 +87,17 @@ def main() -> None:
 
 
 def pick_weights(run: Path, cfg: PretrainConfig, state, which: str):
-    """(params, best step or None) of `which` weights of the run at its checkpoint."""
+    """(params, best step or None) of `which` weights of the run at its checkpoint; auto: what
+    the run itself exports (`export_weights`)."""
     step = int(state.step)
-    if which in ("auto", "best") and (cfg.select_best or which == "best"):
-        best = _saved_best(run, step, {"averaged": cfg.ema_decay > 0,
-                                       "val_stride": cfg.val_stride})
-        if best["step"] is not None:
-            return checkpoint.load(run / best["file"], state.params), best["step"]
-        if which == "best":
+    if which == "auto":
+        return export_weights(run, cfg, state)
+    if which == "best":
+        best = _saved_best(run, step, _judge(cfg))
+        if best["step"] is None:
             raise SystemExit(f"{run}: no best val step saved (select_best off, or none yet)")
-    if which == "average" or (which == "auto" and cfg.ema_decay > 0):
+        return checkpoint.load(run / best["file"], state.params), best["step"]
+    if which == "average":
         return load_average(run, state.params, step)[0], None
     return state.params, None
 

@@ -44,10 +44,10 @@ def main() -> None:
         if cfg is None:
             p.error("--init-from starts a run; a resumed run keeps its saved config")
         cfg = dataclasses.replace(cfg, init_from=args.init_from)
-    for item in args.set:
-        if "=" not in item:
-            p.error(f"--set {item!r}: expected KEY=VALUE")
-    overrides = set_overrides(args.set)
+    try:
+        overrides = set_overrides(args.set)
+    except ValueError as e:
+        p.error(str(e))
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps,
                      overrides=overrides, name="gr_jax_base",
                      evaluate_test=not args.no_test)

@@ -204,11 +204,11 @@ class SliceSequence(Sequence):
 
     @property
     def gt_points(self):
-        return getattr(self.base, "gt_points", None)
+        return self.base.gt_points
 
     @property
     def gt_trajectory(self):
-        return getattr(self.base, "gt_trajectory", None)
+        return self.base.gt_trajectory
 
     @property
     def timestamps_ns(self):

@@ -29,7 +29,9 @@ def set_overrides(items) -> dict:
 
     out: dict = {}
     for item in items or ():
-        key, _, value = item.partition("=")
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE")
         *parents, leaf = key.strip().split(".")
         node = out
         for k in parents:

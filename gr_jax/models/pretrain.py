@@ -385,15 +385,10 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
-        best = _saved_best(out, int(state.step), {"averaged": cfg.ema_decay > 0,
-                                                 "val_stride": cfg.val_stride})
-        if cfg.select_best and best["step"] is not None:
-            state = state.replace(params=checkpoint.load(out / best["file"], state.params))
-        elif cfg.ema_decay > 0:  # none saved (added now): the average of no step
-            state = state.replace(params=load_average(out, state.params, int(state.step))[0])
-        return export_model(out, name, cfg, source, state, train_names, saved["train_frames"],
-                            wall_before, evaluate_test,
-                            best_step=best["step"] if cfg.select_best else None)
+        params, best_step = export_weights(out, cfg, state)
+        return export_model(out, name, cfg, source, state.replace(params=params), train_names,
+                            saved["train_frames"], wall_before, evaluate_test,
+                            best_step=best_step)
     h, w = cfg.net.height, cfg.net.width
     rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
     val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
@@ -425,7 +420,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
                                     "config": cfg.to_dict(), "train_frames": len(rgb)})
 
-    judge = {"averaged": use_ema, "val_stride": cfg.val_stride}  # what a best score means
+    judge = _judge(cfg)
     best = _saved_best(out, int(state.step), judge) if resume else dict(_NO_BEST)
     val_every = cfg.val_every or per_epoch
 
@@ -505,6 +500,25 @@ def _saved_best(out: Path, step: int, judge: dict | None = None) -> dict:
             return dict(_NO_BEST, file=best["file"])
         return best
     return dict(_NO_BEST)
+
+
+def _judge(cfg: PretrainConfig) -> dict:
+    """What a best val score of a run with cfg means (see `_saved_best`)."""
+    return {"averaged": cfg.ema_decay > 0, "val_stride": cfg.val_stride}
+
+
+def export_weights(out: Path, cfg: PretrainConfig, state: TrainState) -> tuple:
+    """(params, best step or None) a run exports at its checkpoint `state`: the best val step's
+    (select_best, one saved), else the moving average (ema_decay; the current weights when
+    none is saved, e.g. added on a finished run), else the live weights."""
+    step = int(state.step)
+    if cfg.select_best:
+        best = _saved_best(out, step, _judge(cfg))
+        if best["step"] is not None:
+            return checkpoint.load(out / best["file"], state.params), best["step"]
+    if cfg.ema_decay > 0:
+        return load_average(out, state.params, step)[0], None
+    return state.params, None
 
 
 def load_average(out: Path, params, step: int) -> tuple:
