@@ -1,6 +1,6 @@
 """SLAM benchmark: gr_jax mono with and without the flow prior (and ORB-SLAM3 when present).
 
-Every `test` sequence and `val/mav` at 320x240 (rendered on first use): ATE RMSE after Sim3
+Every `val` and `test` sequence at 320x240 (rendered on first use): ATE RMSE after Sim3
 alignment of the tracked frames (Umeyama on positions, evo's definition), RPE (1 frame, Sim3
 scale), tracked fraction (frames tracked OK / all frames), tracking frames/s (wall time of
 `track` less local mapping) and the mean local-mapping cost per keyframe. Kernels are
@@ -304,7 +304,8 @@ def main() -> None:
         a.vocab = None
     elif a.vocab is None:
         a.vocab = _default_vocab()
-    names = a.sequences or ["val/mav"] + [f"test/{n}" for n in list_sequences("test")]
+    names = a.sequences or [f"{split}/{n}" for split in ("val", "test")
+                            for n in list_sequences(split)]
     max_frames = a.max_frames or (120 if a.quick else None)
     warm = load_sequence("train", "room_000", num_frames=60, progress=False)
     warm_gray = [to_gray(warm[i].rgb) for i in range(len(warm))]

@@ -18,9 +18,9 @@ where a run made several: then `--compare` shows the map count and the largest m
 the frames, since splitting a run into maps can lower that figure) and the lowest tracked
 fraction.
 
-`--panel` is the tuning panel, 12 sequences: val/mav and 11 train stand-ins for the test
-motions (hand-held, low texture, rotation, blurred fast pans in furnished rooms, furnished
-static). One
+`--panel` is the tuning panel, 17 sequences: the six of val (one per kind of test sequence,
+since 2026-12-22; only val/mav before) and 11 train stand-ins for the test motions (hand-held,
+low texture, rotation, blurred fast pans in furnished rooms, furnished static). One
 sequence's ATE moves by tens of percent under any change (monocular runs are chaotic), so
 decide on the panel's geometric mean and its per-sequence spread, not on one sequence.
 `--jobs N` runs N sequences at a time (one process each; the same results as serial, but
@@ -47,7 +47,7 @@ import numpy as np
 from gr_jax.config import Config
 from gr_jax.config_tree import override
 from gr_jax.data.sequence import cache_dir
-from gr_jax.data.synthetic import load_sequence
+from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.data.synthetic.dataset import load_spec
 from gr_jax.data.synthetic.scenes import STYLES
 from gr_jax.data.synthetic.splits import get_spec
@@ -58,11 +58,12 @@ from gr_jax.slam.system import largest_map
 
 DEFAULT = ["val/mav", "train/room_000:400", "train/room_002:300", "train/room_003:300",
            "train/room_004:400"]
-PANEL = ["val/mav", "train/room_000:400", "train/room_001:400", "train/room_004:400",
-         "train/room_010:400", "train/room_003:400",
-         "train/room_002:300@exp0.012@furnished", "train/room_038:300@exp0.012@furnished",
-         "train/room_044:300@exp0.012@furnished", "train/room_014:300@exp0.012@furnished",
-         "train/room_017:400@furnished", "train/room_005:400@furnished"]
+PANEL = [f"val/{n}" for n in list_sequences("val")] + [
+    "train/room_000:400", "train/room_001:400", "train/room_004:400", "train/room_010:400",
+    "train/room_003:400",
+    "train/room_002:300@exp0.012@furnished", "train/room_038:300@exp0.012@furnished",
+    "train/room_044:300@exp0.012@furnished", "train/room_014:300@exp0.012@furnished",
+    "train/room_017:400@furnished", "train/room_005:400@furnished"]
 
 
 def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:

@@ -58,7 +58,8 @@ def main() -> None:
     source = _default_source(cfg)
     names = train_sequence_names(cfg, source)
     step = int(state.step)
-    weights, best_step = pick_weights(run, cfg, state, args.weights)
+    weights, best_step = pick_weights(run, cfg, state, args.weights,
+                                      list(source.list_sequences("val")))
     stem = run / args.name
     done = stem.with_suffix(".json")
     if done.is_file() and json.loads(done.read_text())["training"]["steps"] == step \
@@ -86,16 +87,18 @@ def main() -> None:
                       "model": str(stem)}))
 
 
-def pick_weights(run: Path, cfg: PretrainConfig, state, which: str):
+def pick_weights(run: Path, cfg: PretrainConfig, state, which: str, val_names: list[str]):
     """(params, best step or None) of `which` weights of the run at its checkpoint; auto: what
-    the run itself exports (`export_weights`)."""
+    the run itself exports (`export_weights`); a best val step counts only if it was judged on
+    val_names."""
     step = int(state.step)
     if which == "auto":
-        return export_weights(run, cfg, state)
+        return export_weights(run, cfg, state, val_names)
     if which == "best":
-        best = _saved_best(run, step, _judge(cfg))
+        best = _saved_best(run, step, _judge(cfg, val_names))
         if best["step"] is None:
-            raise SystemExit(f"{run}: no best val step saved (select_best off, or none yet)")
+            raise SystemExit(f"{run}: no best val step saved on val {val_names} (select_best "
+                             "off, none yet, or judged on other val sequences)")
         return checkpoint.load(run / best["file"], state.params), best["step"]
     if which == "average":
         return load_average(run, state.params, step)[0], None

@@ -74,7 +74,8 @@ class PretrainConfig:
     # the new blocks start as identities, so step 0 computes the start model's function)
     init_from: str = ""
     # validate every val_every steps (0: once per epoch); select_best: export the parameters
-    # with the lowest val raw + median-scaled AbsRel instead of the last step's
+    # with the lowest val raw + median-scaled AbsRel (each the mean over the val sequences,
+    # each sequence weighing the same) instead of the last step's
     val_every: int = 0
     select_best: bool = False
     # > 0: an exponential moving average of the weights (Polyak averaging) with this decay,
@@ -235,6 +236,18 @@ def validate(apply, params, rgb: np.ndarray, depth: np.ndarray,
     return metrics_pair(pred, depth, net.min_depth, net.max_depth)
 
 
+def validate_split(apply, params, frames: dict[str, tuple], net) -> dict:
+    """AbsRel of apply(params, .) on each val sequence's frames ({name: (rgb, depth)}):
+    {"abs_rel", "abs_rel_median"}: the means over sequences, each sequence weighing the same
+    however many frames it has, and "sequences": {name: [raw, median-scaled]}."""
+    per = {}
+    for name, (rgb, depth) in frames.items():
+        m = validate(apply, params, rgb, depth, net)
+        per[name] = [m["raw"]["abs_rel"], m["median_scaled"]["abs_rel"]]
+    return {"abs_rel": float(np.mean([v[0] for v in per.values()])),
+            "abs_rel_median": float(np.mean([v[1] for v in per.values()])), "sequences": per}
+
+
 def final_metrics(model: DepthModel, source, cfg: PretrainConfig, evaluate_test: bool) -> dict:
     """Per-sequence metrics on `val` (and `test`) at each sequence's native resolution."""
     c = cfg.net
@@ -385,13 +398,13 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
     if resume and saved["step"] >= cfg.steps:  # finished: evaluate and export again
         network, optimizer, _, _ = training_functions(cfg)
         state = checkpoint.load(state_path, init_state(cfg, network, optimizer))
-        params, best_step = export_weights(out, cfg, state)
+        params, best_step = export_weights(out, cfg, state, val_names)
         return export_model(out, name, cfg, source, state.replace(params=params), train_names,
                             saved["train_frames"], wall_before, evaluate_test,
                             best_step=best_step)
     h, w = cfg.net.height, cfg.net.width
     rgb, depth = load_frames(source, "train", train_names, h, w, cfg.train_frames)
-    val_rgb, val_depth = load_frames(source, "val", val_names, h, w, None, cfg.val_stride)
+    val = {n: load_frames(source, "val", [n], h, w, None, cfg.val_stride) for n in val_names}
     if len(rgb) < cfg.batch_size:
         raise ValueError(f"pretrain: {len(rgb)} train frames < batch size {cfg.batch_size}")
     per_epoch = len(rgb) // cfg.batch_size
@@ -420,7 +433,7 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         _write_json(progress_path, {"step": int(state.step), "wall_s": wall,
                                     "config": cfg.to_dict(), "train_frames": len(rgb)})
 
-    judge = _judge(cfg)
+    judge = _judge(cfg, val_names)
     best = _saved_best(out, int(state.step), judge) if resume else dict(_NO_BEST)
     val_every = cfg.val_every or per_epoch
 
@@ -444,14 +457,15 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
         done = s + 1
         if done % val_every == 0 or done == cfg.steps:
             judged = averaged if use_ema else state.params
-            m = validate(apply, judged, val_rgb, val_depth, cfg.net)
+            m = validate_split(apply, judged, val, cfg.net)
             row = {"step": done, "epoch": done / per_epoch, "loss_ema": ema,
-                   "val_abs_rel": m["raw"]["abs_rel"],
-                   "val_abs_rel_median": m["median_scaled"]["abs_rel"]}
+                   "val_abs_rel": m["abs_rel"], "val_abs_rel_median": m["abs_rel_median"],
+                   "val_sequences": m["sequences"]}
             if use_ema:
-                live = validate(apply, state.params, val_rgb, val_depth, cfg.net)
-                row.update(live_val_abs_rel=live["raw"]["abs_rel"],
-                           live_val_abs_rel_median=live["median_scaled"]["abs_rel"])
+                live = validate_split(apply, state.params, val, cfg.net)
+                row.update(live_val_abs_rel=live["abs_rel"],
+                           live_val_abs_rel_median=live["abs_rel_median"],
+                           live_val_sequences=live["sequences"])
             row["wall_s"] = wall_before + time.perf_counter() - t0
             score = row["val_abs_rel"] + row["val_abs_rel_median"]
             if cfg.select_best and np.isfinite(score) and (best["score"] is None
@@ -488,32 +502,36 @@ def _saved_best(out: Path, step: int, judge: dict | None = None) -> dict:
     Its parameters go to a file named by the step, then BEST_INFO points at it, so the two
     agree whenever a run stops; a best from beyond `step` (a step a resume replays) is dropped,
     and so is one scored otherwise than `judge` says (live against averaged weights, another
-    val stride): its file goes when the next best is saved. A best saved before the judge was
-    recorded is kept.
+    val stride, other val sequences) or with no record of one of judge's items (saved before
+    that item was recorded): its file goes when the next best is saved.
     """
     path = out / BEST_INFO
     if path.is_file():
         best = json.loads(path.read_text())
         if best["step"] > step:
             return dict(_NO_BEST)
-        if judge and any(k in best and best[k] != v for k, v in judge.items()):
+        if judge and any(best.get(k) != v for k, v in judge.items()):
             return dict(_NO_BEST, file=best["file"])
         return best
     return dict(_NO_BEST)
 
 
-def _judge(cfg: PretrainConfig) -> dict:
-    """What a best val score of a run with cfg means (see `_saved_best`)."""
-    return {"averaged": cfg.ema_decay > 0, "val_stride": cfg.val_stride}
+def _judge(cfg: PretrainConfig, val_names: list[str]) -> dict:
+    """What a best val score of a run with cfg on the val sequences val_names means (see
+    `_saved_best`)."""
+    return {"averaged": cfg.ema_decay > 0, "val_stride": cfg.val_stride,
+            "val": list(val_names)}
 
 
-def export_weights(out: Path, cfg: PretrainConfig, state: TrainState) -> tuple:
+def export_weights(out: Path, cfg: PretrainConfig, state: TrainState,
+                   val_names: list[str]) -> tuple:
     """(params, best step or None) a run exports at its checkpoint `state`: the best val step's
-    (select_best, one saved), else the moving average (ema_decay; the current weights when
-    none is saved, e.g. added on a finished run), else the live weights."""
+    (select_best, one saved and judged on val_names, as a run validates now), else the moving
+    average (ema_decay; the current weights when none is saved, e.g. added on a finished run),
+    else the live weights."""
     step = int(state.step)
     if cfg.select_best:
-        best = _saved_best(out, step, _judge(cfg))
+        best = _saved_best(out, step, _judge(cfg, val_names))
         if best["step"] is not None:
             return checkpoint.load(out / best["file"], state.params), best["step"]
     if cfg.ema_decay > 0:

@@ -21,13 +21,21 @@ def cache(tmp_path, monkeypatch):
 
 def test_splits_are_named_and_disjoint():
     assert REQUIRED <= set(list_sequences("test"))
-    assert len(list_sequences("train")) >= 40 and len(list_sequences("val")) == 1
+    assert len(list_sequences("train")) >= 40
+    # val holds one sequence of each kind test has, under the same names; the demo's is first
+    assert set(list_sequences("val")) == set(list_sequences("test"))
+    assert list_sequences("val")[0] == "mav"
     specs = {s: [get_spec(s, n) for n in list_sequences(s)] for s in ("train", "val", "test")}
     rooms = {s: {x.room_seed for x in v} for s, v in specs.items()}
     assert not rooms["train"] & rooms["test"] and not rooms["val"] & rooms["test"]
     assert all(x.texture_group == s for s, v in specs.items() for x in v)
     assert not set(PHOTO_GROUPS["train"]) & set(PHOTO_GROUPS["test"])
-    assert all(300 <= x.num_frames <= 600 for x in specs["test"])
+    assert all(300 <= x.num_frames <= 600 for x in specs["test"] + specs["val"])
+    for name in list_sequences("val"):  # the same kind of motion and room as its test twin
+        v, t = get_spec("val", name), get_spec("test", name)
+        assert (v.motion, v.style, v.exposure > 0) == (t.motion, t.style, t.exposure > 0)
+        assert v.motion_seed != t.motion_seed and (v.mav_start != t.mav_start
+                                                   or v.motion != "mav")
 
 
 def test_unknown_names_raise():

@@ -2,6 +2,7 @@ import dataclasses
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from model_helpers import TINY
@@ -229,10 +230,33 @@ def test_overrides_take_the_settings_types_and_ranges():
 
 def test_best_of_live_weights_is_not_compared_with_averaged_scores(tmp_path):
     from gr_jax.models.pretrain import BEST_INFO, _saved_best
+    judge = {"averaged": False, "val_stride": 5, "val": ["v"]}
+    (tmp_path / BEST_INFO).write_text(json.dumps(
+        {"step": 4, "score": 0.1, "file": "best_params_4.msgpack", **judge}))
+    assert _saved_best(tmp_path, 6, judge)["step"] == 4
+    fresh = _saved_best(tmp_path, 6, {**judge, "averaged": True})
+    assert fresh["step"] is None and fresh["file"] == "best_params_4.msgpack"
+    assert _saved_best(tmp_path, 3, judge)["step"] is None
+    # scored on other val sequences, or before the val sequences were recorded: not comparable
+    assert _saved_best(tmp_path, 6, {**judge, "val": ["v", "w"]})["step"] is None
     (tmp_path / BEST_INFO).write_text(json.dumps(
         {"step": 4, "score": 0.1, "file": "best_params_4.msgpack", "averaged": False,
          "val_stride": 5}))
-    assert _saved_best(tmp_path, 6, {"averaged": False, "val_stride": 5})["step"] == 4
-    fresh = _saved_best(tmp_path, 6, {"averaged": True, "val_stride": 5})
-    assert fresh["step"] is None and fresh["file"] == "best_params_4.msgpack"
-    assert _saved_best(tmp_path, 3, {"averaged": False, "val_stride": 5})["step"] is None
+    assert _saved_best(tmp_path, 6, judge)["step"] is None
+
+
+def test_validation_weighs_each_val_sequence_the_same():
+    from gr_jax.models.pretrain import validate_split
+    net = PretrainConfig().net
+    gt = np.full((1, 4, 4), 2.0, np.float32)
+    frames = {"short": (np.zeros((1, 4, 4, 3), np.uint8), gt),  # predicted 1.0: AbsRel 0.5
+              "long": (np.ones((9, 4, 4, 3), np.uint8), np.repeat(gt, 9, axis=0))}  # exact
+
+    def apply(params, x):  # depth 1 on the all-zero frames, 2 on the others
+        return jnp.where(jnp.max(x, axis=(1, 2, 3)) > 0, 2.0, 1.0)[:, None, None] + 0 * x[..., 0]
+
+    m = validate_split(apply, None, frames, net)
+    np.testing.assert_allclose(m["sequences"]["short"][0], 0.5, rtol=1e-6)
+    np.testing.assert_allclose(m["sequences"]["long"][0], 0.0, atol=1e-6)
+    np.testing.assert_allclose(m["abs_rel"], 0.25, rtol=1e-6)  # pooled frames would give 0.05
+    np.testing.assert_allclose(m["abs_rel_median"], 0.0, atol=1e-6)

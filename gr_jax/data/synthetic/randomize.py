@@ -1,6 +1,6 @@
 """Domain-randomised training views: hundreds of rooms, independent random cameras, rendered
 once at the network resolution and cached. Train side only: textures come from the `train`
-photographs, room seeds (20000+) are disjoint from the splits' (train 1000+, val 5000,
+photographs, room seeds (20000+) are disjoint from the splits' (train 1000+, val 5000+,
 test 9000+), and val/test are served unchanged by `gr_jax.data.synthetic.load_sequence`.
 
 What varies per room: size class (office 3-5 m ... hall 12-18 m, ceilings 2.3-6 m), style

@@ -1,7 +1,11 @@
 """Named, deterministic synthetic splits.
 
 - `train`: 48 random rooms (seeds 1000+), 80 frames each, mixed motions, train photographs.
-- `val`: one sequence for tuning (real MAV motion, MH_04 from 75 s), val photographs, seed 5000.
+- `val`: the sequences for tuning and model selection, val photographs, seeds 5000+, one per
+  kind of test sequence under the same names: mav (real MH_04 motion from 75 s; the first, so
+  `list_sequences("val")[0]` stays the demo's sequence), handheld, fast, lowtex,
+  degenerate_rotation, degenerate_static. Rooms, motions and photographs are not those of
+  `test`, so a choice made on val is not a choice made on test.
 - `test`: rooms with seeds 9000+ and test photographs, none of which `train` or `val` uses:
   handheld, mav (real MH_04 motion from 50 s), fast (motion blur), lowtex (low-texture room),
   degenerate_rotation (long pure-rotation segments), degenerate_static (static segments).
@@ -40,7 +44,18 @@ def _train() -> list[SequenceSpec]:
 
 
 def _val() -> list[SequenceSpec]:
-    return [SequenceSpec("val", "mav", 5000, "open", "val", "mav", 5001, 400, mav_start=75.0)]
+    # mav was the only val sequence until 2026-12-22; its spec is unchanged
+    return [
+        SequenceSpec("val", "mav", 5000, "open", "val", "mav", 5001, 400, mav_start=75.0),
+        SequenceSpec("val", "handheld", 5002, "furnished", "val", "handheld", 5102, 400),
+        SequenceSpec("val", "fast", 5003, "furnished", "val", "fast", 5103, 300,
+                     exposure=0.012, blur_samples=5),
+        SequenceSpec("val", "lowtex", 5004, "lowtex", "val", "handheld", 5104, 400),
+        SequenceSpec("val", "degenerate_rotation", 5005, "furnished", "val", "rotation",
+                     5105, 400),
+        SequenceSpec("val", "degenerate_static", 5006, "furnished", "val", "static", 5106,
+                     400),
+    ]
 
 
 def _test() -> list[SequenceSpec]:
