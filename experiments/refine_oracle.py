@@ -66,7 +66,7 @@ def main() -> None:
             "kf_steps", "frame_steps", "s_per_frame"]
     cmd = "python experiments/refine_oracle.py " + " ".join(
         [f"--split {args.split}", "--configs " + " ".join(args.configs)]
-        + (["--set " + " ".join(args.set)] if args.set else [])
+        + [f"--set {item}" for item in args.set]  # one --set per item, as argparse takes them
         + ([f"--max-frames {args.max_frames}"] if args.max_frames else [])
         + (["--sequences " + " ".join(args.sequences)] if args.sequences else []))
     stem.with_suffix(".md").write_text(f"`{cmd}`\n\n" + format_table(rows, cols))

@@ -15,6 +15,8 @@
 # against 0.219 on colour (median-scaled 0.149 / 0.119; /tmp check), and EuRoC's cameras are
 # monochrome. Both are set below, so a fresh run from this recipe has them from step 0: it is the
 # recipe to go on with, not a replay of stage 7's first 3900 steps.
+# From step 15000 (resumed 2026-12-22) the run validates on the six-sequence val split (it was
+# val/mav alone); the best step then, 17000, shipped as gr_jax_base at step 19300.
 net:
   arch: resnet_convex
   height: 192
