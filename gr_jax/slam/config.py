@@ -56,8 +56,15 @@ class SlamConfig:
     init_min_matches: int = 100
     init_min_triangulated: int = 50
     # ORB-SLAM takes 1 deg; at 320x240 a 1-deg pair of frames a few cm apart fixes the
-    # translation direction badly and the map inherits it (tuned on train rooms and val)
-    init_min_parallax_deg: float = 3.0
+    # translation direction badly and the map inherits it (tuned on train rooms and val).
+    # 5, not 3 (2026-12-22, the 17-sequence panel of slam_diagnose.py with all six val
+    # sequences): val/handheld initialised at frame 10 at 3 deg with the direction of travel
+    # 79 deg off and its map shrank 5x over 60 frames (ATE 0.311 m; 0.062 at 5). Panel
+    # geometric-mean ATE 0.0761 -> 0.0648 m, and 0.0813 -> 0.0702 with --dither 1; 4 gave
+    # 0.0770. Worse at 5: val/degenerate_static (0.018 -> 0.069, dither 0.022 -> 0.056: it
+    # initialises 12 frames later, tracking 100 points there instead of 236) and, in the
+    # dithered run only, train room_002 blurred (0.073 -> 0.688)
+    init_min_parallax_deg: float = 5.0
     init_fallback_parallax_deg: float = 1.0  # ORB-SLAM's, taken after init_relax_frames frames
     init_relax_frames: int = 30
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H

@@ -332,7 +332,7 @@ CASES = [
     Case("depth_txt_lists_missing_file", "depth.txt lists a PNG that is not there",
          depth_txt_lists_missing_file, "listed in depth.txt"),
     Case("unknown_synthetic", "synthetic:val/nope (no such sequence)", unknown_synthetic,
-         "no such synthetic sequence (val has ['mav'])"),
+         "no such synthetic sequence (val has ['mav', 'handheld'"),
     Case("unknown_split", "synthetic:nosplit/x", lambda x: ["refine", "synthetic:nosplit/x"],
          "splits are train, val, test"),
     Case("euroc_garbage_csv_line", "EuRoC cam0/data.csv with a line 'garbage,,,'",

@@ -9,8 +9,13 @@ from gr_jax.slam import Slam, SlamConfig, TrackingState
 
 @pytest.fixture(scope="module")
 def lost_run(handheld_clip, handheld_gray):
-    """Frames 0-44 of the clip with frame 36 black and 40 saturated."""
-    slam = Slam(handheld_clip.intrinsics, SlamConfig())
+    """Frames 0-44 of the clip with frame 36 black and 40 saturated.
+
+    Initialised at 3 deg of parallax (frame 7; the default 5 deg takes until frame 13): by
+    frame 36 the map then has more than reinit_max_keyframes keyframes, so a loss there is
+    relocalised against it, which is what this fixture exercises, instead of the young map
+    being dropped (ORB-SLAM's rule)."""
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(init_min_parallax_deg=3.0))
     results = []
     for i in range(45):
         img = handheld_gray[i]

@@ -53,7 +53,8 @@ def test_planar_scene_scores_the_homography_higher():
     sH, _ = score_homography(H, x1, x2, 1.0)
     sF, _ = score_fundamental(np.linalg.inv(K).T @ E @ np.linalg.inv(K), x1, x2, 1.0)
     assert sH / (sH + sF) > SlamConfig().init_homography_ratio
-    res = reconstruct(x1, x2, K, SlamConfig())
+    # the pair has ~4 deg of parallax (0.3 m at 4 m): below the default gate of 5
+    res = reconstruct(x1, x2, K, SlamConfig(init_min_parallax_deg=3.0))
     assert res is not None and res.model == "H"
     t_true = _motion()[:3, 3] / np.linalg.norm(_motion()[:3, 3])
     assert np.degrees(np.arccos(np.clip(res.T_21[:3, 3] @ t_true, -1, 1))) < 5.0
@@ -122,7 +123,9 @@ def test_frames_of_a_static_start_are_posed_once_the_camera_moves(handheld_clip,
     """A camera that stands still for longer than init_max_frames, then moves: every frame
     of the wait is posed at the start pose (ORB-SLAM loses them all)."""
     from gr_jax.eval.trajectory import align_trajectory
-    wait, cfg = 12, SlamConfig(init_max_frames=8)
+    # 3 deg: the camera moves from frame 12 and this initialises at frame 18; at the default
+    # 5 deg it initialises at frame 39 of these 51, too late for the 95 % asserted below
+    wait, cfg = 12, SlamConfig(init_max_frames=8, init_min_parallax_deg=3.0)
     gray = np.concatenate([np.repeat(handheld_gray[:1], wait, 0), handheld_gray[1:40]])
     gt = np.concatenate([np.repeat(np.asarray(handheld_clip.gt_poses[:1]), wait, 0),
                          np.asarray(handheld_clip.gt_poses[1:40])]).astype(np.float64)
