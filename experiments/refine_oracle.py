@@ -2,6 +2,7 @@
 
     python experiments/refine_oracle.py --split test --configs paper no_consistency
     python experiments/refine_oracle.py --split val --configs paper --set refine.lr=3e-4
+        [--sequences mav]  # val has six sequences since 2026-12-22 (it was mav alone)
 
 Writes experiments/results/refine_oracle_<split>.{md,csv,json}; with --out, also each run's
 depth PNGs and metrics.json.

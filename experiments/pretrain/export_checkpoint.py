@@ -62,8 +62,9 @@ def main() -> None:
                                       list(source.list_sequences("val")))
     stem = run / args.name
     done = stem.with_suffix(".json")
-    if done.is_file() and json.loads(done.read_text())["training"]["steps"] == step \
-            and step >= cfg.steps and args.weights == "auto":
+    done_training = json.loads(done.read_text())["training"] if done.is_file() else {}
+    if done_training.get("steps") == step and step >= cfg.steps and args.weights == "auto" \
+            and done_training.get("selected_step") == best_step:
         model = DepthModel.load(stem)  # the run exported this step itself: keep its metrics
     else:
         model = export_model(run, args.name, cfg, source, state.replace(params=weights), names,
@@ -89,13 +90,13 @@ def main() -> None:
 
 def pick_weights(run: Path, cfg: PretrainConfig, state, which: str, val_names: list[str]):
     """(params, best step or None) of `which` weights of the run at its checkpoint; auto: what
-    the run itself exports (`export_weights`); a best val step counts only if it was judged on
-    val_names."""
+    the run itself exports (`export_weights`); a best val step counts if it was judged on
+    val_names or saved before val sequences were recorded."""
     step = int(state.step)
     if which == "auto":
         return export_weights(run, cfg, state, val_names)
     if which == "best":
-        best = _saved_best(run, step, _judge(cfg, val_names))
+        best = _saved_best(run, step, _judge(cfg, val_names), legacy_ok=True)
         if best["step"] is None:
             raise SystemExit(f"{run}: no best val step saved on val {val_names} (select_best "
                              "off, none yet, or judged on other val sequences)")

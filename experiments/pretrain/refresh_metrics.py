@@ -59,11 +59,14 @@ def refresh(path: Path, splits: list[str], everything: bool) -> dict:
     if added:
         manifest.setdefault("metrics_added", []).append(
             {"sequences": added, "date": datetime.date.today().isoformat(),
-             "git_commit": _git_commit(),
+             "git_commit": _git_commit(), "which": "every sequence" if everything else
+             "the missing sequences",
              "how": "experiments/pretrain/refresh_metrics.py (weights unchanged)"})
         lines = path.read_text().splitlines()  # keep the file's indent: a small diff
         indent = len(lines[1]) - len(lines[1].lstrip()) if len(lines) > 1 else 2
-        path.write_text(json.dumps(manifest, indent=indent or 2) + "\n")
+        tmp = path.with_name(path.name + ".tmp")  # written whole, then moved over the old
+        tmp.write_text(json.dumps(manifest, indent=indent or 2) + "\n")
+        tmp.replace(path)
     return added
 
 

@@ -496,22 +496,26 @@ def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: 
                         evaluate_test, best_step=best["step"] if cfg.select_best else None)
 
 
-def _saved_best(out: Path, step: int, judge: dict | None = None) -> dict:
+def _saved_best(out: Path, step: int, judge: dict | None = None,
+                legacy_ok: bool = False) -> dict:
     """The best val step so far (select_best) of the run in out, as of checkpoint `step`.
 
     Its parameters go to a file named by the step, then BEST_INFO points at it, so the two
     agree whenever a run stops; a best from beyond `step` (a step a resume replays) is dropped,
     and so is one scored otherwise than `judge` says (live against averaged weights, another
-    val stride, other val sequences) or with no record of one of judge's items (saved before
-    that item was recorded): its file goes when the next best is saved.
+    val stride, other val sequences). One with no record of some of judge's items (saved
+    before they were recorded) is dropped too, unless legacy_ok: training does not compare a
+    new score with it, but a finished run's export still takes it. A dropped best's file is
+    kept (its step is in its name); it is just no longer the run's best.
     """
     path = out / BEST_INFO
     if path.is_file():
         best = json.loads(path.read_text())
         if best["step"] > step:
             return dict(_NO_BEST)
-        if judge and any(best.get(k) != v for k, v in judge.items()):
-            return dict(_NO_BEST, file=best["file"])
+        if judge and any(best[k] != v if k in best else not legacy_ok
+                         for k, v in judge.items()):
+            return dict(_NO_BEST)
         return best
     return dict(_NO_BEST)
 
@@ -526,12 +530,12 @@ def _judge(cfg: PretrainConfig, val_names: list[str]) -> dict:
 def export_weights(out: Path, cfg: PretrainConfig, state: TrainState,
                    val_names: list[str]) -> tuple:
     """(params, best step or None) a run exports at its checkpoint `state`: the best val step's
-    (select_best, one saved and judged on val_names, as a run validates now), else the moving
-    average (ema_decay; the current weights when none is saved, e.g. added on a finished run),
-    else the live weights."""
+    (select_best, one saved and judged on val_names, or saved before its val sequences were
+    recorded), else the moving average (ema_decay; the current weights when none is saved,
+    e.g. added on a finished run), else the live weights."""
     step = int(state.step)
     if cfg.select_best:
-        best = _saved_best(out, step, _judge(cfg, val_names))
+        best = _saved_best(out, step, _judge(cfg, val_names), legacy_ok=True)
         if best["step"] is not None:
             return checkpoint.load(out / best["file"], state.params), best["step"]
     if cfg.ema_decay > 0:

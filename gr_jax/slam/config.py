@@ -63,7 +63,8 @@ class SlamConfig:
     # geometric-mean ATE 0.0761 -> 0.0648 m, and 0.0813 -> 0.0702 with --dither 1; 4 gave
     # 0.0770. Worse at 5: val/degenerate_static (0.018 -> 0.069, dither 0.022 -> 0.056: it
     # initialises 12 frames later, tracking 100 points there instead of 236) and, in the
-    # dithered run only, train room_002 blurred (0.073 -> 0.688)
+    # dithered run only, train room_002 blurred (0.073 -> 0.688);
+    # experiments/results/slam_panel_val6.md
     init_min_parallax_deg: float = 5.0
     init_fallback_parallax_deg: float = 1.0  # ORB-SLAM's, taken after init_relax_frames frames
     init_relax_frames: int = 30

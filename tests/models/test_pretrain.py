@@ -235,14 +235,18 @@ def test_best_of_live_weights_is_not_compared_with_averaged_scores(tmp_path):
         {"step": 4, "score": 0.1, "file": "best_params_4.msgpack", **judge}))
     assert _saved_best(tmp_path, 6, judge)["step"] == 4
     fresh = _saved_best(tmp_path, 6, {**judge, "averaged": True})
-    assert fresh["step"] is None and fresh["file"] == "best_params_4.msgpack"
+    assert fresh["step"] is None and fresh["file"] is None  # its file is not the new best's
     assert _saved_best(tmp_path, 3, judge)["step"] is None
-    # scored on other val sequences, or before the val sequences were recorded: not comparable
-    assert _saved_best(tmp_path, 6, {**judge, "val": ["v", "w"]})["step"] is None
+    # scored on other val sequences: not comparable, not even for export
+    other = {**judge, "val": ["v", "w"]}
+    assert _saved_best(tmp_path, 6, other)["step"] is None
+    assert _saved_best(tmp_path, 6, other, legacy_ok=True)["step"] is None
+    # saved before the val sequences were recorded: not compared in training, but exported
     (tmp_path / BEST_INFO).write_text(json.dumps(
         {"step": 4, "score": 0.1, "file": "best_params_4.msgpack", "averaged": False,
          "val_stride": 5}))
     assert _saved_best(tmp_path, 6, judge)["step"] is None
+    assert _saved_best(tmp_path, 6, judge, legacy_ok=True)["step"] == 4
 
 
 def test_validation_weighs_each_val_sequence_the_same():

@@ -11,11 +11,12 @@ from gr_jax.slam import Slam, SlamConfig, TrackingState
 def lost_run(handheld_clip, handheld_gray):
     """Frames 0-44 of the clip with frame 36 black and 40 saturated.
 
-    Initialised at 3 deg of parallax (frame 7; the default 5 deg takes until frame 13): by
-    frame 36 the map then has more than reinit_max_keyframes keyframes, so a loss there is
-    relocalised against it, which is what this fixture exercises, instead of the young map
-    being dropped (ORB-SLAM's rule)."""
-    slam = Slam(handheld_clip.intrinsics, SlamConfig(init_min_parallax_deg=3.0))
+    Initialised at 3 deg of parallax (frame 7; the default 5 deg takes until frame 13) and
+    with reinit_max_keyframes 2: the map (6 keyframes by frame 36 here, 5 at the default
+    gate) is then past the size below which a loss drops it (ORB-SLAM's rule, default 5), so
+    the losses are relocalised against it, which is what this fixture exercises."""
+    slam = Slam(handheld_clip.intrinsics,
+                SlamConfig(init_min_parallax_deg=3.0, reinit_max_keyframes=2))
     results = []
     for i in range(45):
         img = handheld_gray[i]
