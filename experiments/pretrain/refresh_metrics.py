@@ -22,7 +22,7 @@ from pathlib import Path
 from gr_jax.data import synthetic
 from gr_jax.models.depth_model import DepthModel
 from gr_jax.models.evaluate import evaluate_sequence
-from gr_jax.models.pretrain import _git_commit
+from gr_jax.models.pretrain import _git_commit, _write_json
 
 
 def split_stride(manifest: dict, split: str) -> int:
@@ -64,9 +64,7 @@ def refresh(path: Path, splits: list[str], everything: bool) -> dict:
              "how": "experiments/pretrain/refresh_metrics.py (weights unchanged)"})
         lines = path.read_text().splitlines()  # keep the file's indent: a small diff
         indent = len(lines[1]) - len(lines[1].lstrip()) if len(lines) > 1 else 2
-        tmp = path.with_name(path.name + ".tmp")  # written whole, then moved over the old
-        tmp.write_text(json.dumps(manifest, indent=indent or 2) + "\n")
-        tmp.replace(path)
+        _write_json(path, manifest, indent or 2)
     return added
 
 

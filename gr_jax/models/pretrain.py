@@ -350,9 +350,10 @@ def train_sequence_names(cfg: PretrainConfig, source) -> list[str]:
     return names
 
 
-def _write_json(path: Path, obj) -> None:
+def _write_json(path: Path, obj, indent: int = 2) -> None:
+    """obj as JSON at path, written whole to a temporary file and moved over the old one."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    tmp.write_text(json.dumps(obj, indent=indent) + "\n")
     tmp.replace(path)
 
 
