@@ -88,15 +88,18 @@ class TSDFFusion:
         if self.touch_stride is None:  # fixed by the first frame's camera
             self.touch_stride = auto_touch_stride(np.asarray(K), self.volume)
         lagged = self._lagged
-        self.volume = step_donated(self.volume, depth, rgb, T_wc, K, stride=self.touch_stride)
-        self._snapshot()
+        self.volume, *counts = step_donated(self.volume, depth, rgb, T_wc, K,
+                                            stride=self.touch_stride)
+        self._snapshot(counts)
         self.frames += 1
         if lagged is not None:
             self._check(int(lagged[0]), np.asarray(lagged[1]), T_wc)
 
-    def _snapshot(self) -> None:
-        """Copy the pool's scalars to host, to be read one frame late: no stall per frame."""
-        self._lagged = (jnp.copy(self.volume.n_free), jnp.copy(self.volume.stats))
+    def _snapshot(self, counts=None) -> None:
+        """Copy the pool's scalars (n_free, stats; copies of the volume's own unless given) to
+        host, to be read one frame late: no stall per frame."""
+        self._lagged = tuple(counts) if counts is not None else (
+            jnp.copy(self.volume.n_free), jnp.copy(self.volume.stats))
         for a in self._lagged:
             a.copy_to_host_async()
 

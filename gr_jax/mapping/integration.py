@@ -179,8 +179,15 @@ def integrate_step(volume: TSDFVolume, depth, rgb, T_wc, K, stride: int = 1) -> 
     return dataclasses.replace(volume, voxels=voxels)
 
 
+def _step_counted(volume: TSDFVolume, depth, rgb, T_wc, K, stride: int = 1):
+    """(volume after the frame, its n_free, its stats): the counters as outputs of their own,
+    which outlive the volume's buffers when the next step takes them (donation)."""
+    volume = integrate_step(volume, depth, rgb, T_wc, K, stride)
+    return volume, volume.n_free, volume.stats
+
+
 step = jax.jit(integrate_step, static_argnames=("stride",))
-step_donated = jax.jit(integrate_step, static_argnames=("stride",), donate_argnums=0)
+step_donated = jax.jit(_step_counted, static_argnames=("stride",), donate_argnums=0)
 
 
 def check_frame(depth, rgb, T_wc, K) -> tuple[int, int]:
@@ -205,12 +212,20 @@ def as_K(K) -> np.ndarray:
 
 
 def as_frame(depth, rgb, T_wc, K):
-    """Validated float32 device arrays (depth, rgb in [0, 1], T_wc, K); uint8 rgb is scaled."""
+    """Validated float32 arrays (depth, rgb in [0, 1], T_wc, K); uint8 rgb is scaled.
+
+    Host (numpy) input stays numpy, converted on the host: a jitted call moves it to the
+    device in its own fast path, where `jnp.asarray` per array cost ~0.5 ms of Python dispatch
+    each (a fifth of a frame's integration at 320x240). Device arrays stay on the device.
+    """
     K = as_K(K)
     check_frame(depth, rgb, T_wc, K)
-    f32 = lambda a: jnp.asarray(a, jnp.float32)
-    if np.issubdtype(np.asarray(rgb).dtype, np.integer):
-        rgb = np.asarray(rgb, np.float32) / 255.0
+
+    def f32(a):
+        return a.astype(jnp.float32) if isinstance(a, jax.Array) else np.asarray(a, np.float32)
+
+    if np.issubdtype(rgb.dtype if hasattr(rgb, "dtype") else np.asarray(rgb).dtype, np.integer):
+        rgb = f32(rgb) / 255.0
     return f32(depth), f32(rgb), f32(T_wc), f32(K)
 
 
