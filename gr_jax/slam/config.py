@@ -150,6 +150,15 @@ class SlamConfig:
     # succeeded in 10 frames rarely did later (experiments/slam_diagnose.py)
     reinit_after_lost: int = 10
     reinit_max_keyframes: int = 5  # a map this small is dropped at once on loss (ORB-SLAM)
+    # a new map started after a loss is placed in an earlier map's frame and scale once one
+    # of its keyframes relocalises there (Slam._try_align; ORB-SLAM3's map merge without
+    # fusing the duplicate points): the earlier maps kept (0: off, every map stands alone),
+    # the keyframes of one searched per attempt, the features tied in both maps needed and
+    # the most median relative deviation of their depth ratios (the scale's consistency)
+    align_maps: int = 2
+    align_keyframes: int = 3
+    align_min_common: int = 20
+    align_max_scale_spread: float = 0.15
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0
@@ -181,3 +190,10 @@ class SlamConfig:
         if not self.motion_prior >= 0:
             raise ValueError(f"SlamConfig.motion_prior: expected >= 0 (0: off), got "
                              f"{self.motion_prior}")
+        if self.align_maps < 0 or self.align_keyframes < 1 or self.align_min_common < 3:
+            raise ValueError(f"SlamConfig: align_maps >= 0 (0: off), align_keyframes >= 1 and "
+                             f"align_min_common >= 3 expected, got {self.align_maps}, "
+                             f"{self.align_keyframes}, {self.align_min_common}")
+        if not self.align_max_scale_spread > 0:
+            raise ValueError(f"SlamConfig.align_max_scale_spread: expected > 0, got "
+                             f"{self.align_max_scale_spread}")

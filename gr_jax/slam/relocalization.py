@@ -9,7 +9,7 @@ import numpy as np
 
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.map import Map
-from gr_jax.slam.matching import match_brute_force
+from gr_jax.slam.matching import hamming_matrix, match_brute_force
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame
 
 
@@ -20,6 +20,26 @@ def candidate_keyframes(mp: Map, last_ref: int | None, n: int) -> list[int]:
         out = [last_ref] + mp.covisible(last_ref, n)
     out += [k for k in sorted(mp.keyframes, reverse=True) if k not in out]
     return out[:n]
+
+
+def align_candidates(mp: Map, desc: np.ndarray, n: int, threshold: int,
+                     sample: int = 128) -> list[int]:
+    """The n keyframes of map mp that observe the best matches (within `threshold` bits) of
+    most of (up to `sample`, evenly spread) descriptors desc [N, 32]: place recognition over
+    a whole earlier map, standing in for a DBoW query (one brute-force pass of the sample
+    over the map's points)."""
+    ids = mp.all_points()[0]
+    if n <= 0 or len(desc) == 0 or ids.size == 0:
+        return []
+    q = desc[np.linspace(0, len(desc) - 1, min(sample, len(desc))).astype(np.int64)]
+    d = hamming_matrix(q, mp.desc[ids])
+    best = d.argmin(1)
+    hit = d[np.arange(len(q)), best] <= threshold
+    score: dict[int, int] = {}
+    for pid in ids[best[hit]].tolist():
+        for k in mp.obs[pid]:
+            score[k] = score.get(k, 0) + 1
+    return sorted(score, key=lambda k: (-score[k], -k))[:n]
 
 
 def relocalize(frame: Frame, mp: Map, K: np.ndarray, cfg: SlamConfig, opt: PoseOptimizer,

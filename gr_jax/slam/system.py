@@ -26,7 +26,7 @@ from gr_jax.slam.initializer import Initializer
 from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.mapping_thread import MappingThread
-from gr_jax.slam.relocalization import candidate_keyframes, relocalize
+from gr_jax.slam.relocalization import align_candidates, candidate_keyframes, relocalize
 from gr_jax.slam.tracking import Frame, PoseOptimizer, optimize_frame, project
 from gr_jax.slam.tracks import FlowTracks, follow_tracks, start_tracks, track_endpoints
 
@@ -100,7 +100,12 @@ class Slam:
         self._last_good_T = np.eye(4)
         # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
-        self._map_index = 0  # maps started so far - 1 (a new one after a reset)
+        self._map_index = 0  # the map index of the current map's frames (see map_ids)
+        self._map_count = 0  # maps started so far - 1 (a new one after a reset)
+        # earlier maps kept for alignment (slam.align_maps): (map, its map index)
+        self._old_maps: list[tuple[Map, int]] = []
+        self._aligned = True  # the current map is in an earlier map's frame (or is the first)
+        self.alignments: list[dict] = []  # one entry per new map aligned to an earlier one
         self._frame_map: list[int] = []  # per frame: the map its pose is in, -1 if unposed
         # the latest backfill_frames frames, for posing unposed ones later (see _backfill)
         self._recent: collections.deque[Frame] = collections.deque(
@@ -492,8 +497,13 @@ class Slam:
                     self._frame_map[i] = -1
                     self._late_points.pop(i, None)
         self._pending_backfill = None  # its frames stay unposed; a new map may pose them
+        if not small and self.cfg.align_maps > 0:
+            self._old_maps = (self._old_maps + [(self.map, self._map_index)])[
+                -self.cfg.align_maps:]
         self.map = Map()
-        self._map_index += 1
+        self._map_count += 1
+        self._map_index = self._map_count
+        self._aligned = not self._old_maps
         self.initializer.restart()
         self._ref_kf = None
         self._last = None
@@ -539,6 +549,89 @@ class Slam:
         self._start_tracks(frame, kf, kept)
         self._ref_kf = kf
         self._last_kf_index = frame.index
+        if not self._aligned and len(self.map.keyframes) >= 2:
+            self._try_align(frame)
+
+    # -- map alignment -----------------------------------------------------------------------
+    def _try_align(self, frame: Frame) -> bool:
+        """Place the current map in an earlier map's frame and scale (ORB-SLAM3's Atlas merge
+        without the fusion of duplicate points): the new keyframe `frame` is relocalised in an
+        earlier map (its align_keyframes keyframes sharing most descriptors, then
+        `relocalize`); the features tied in both maps give the scale (median ratio of their
+        depths in this camera), the two poses of the camera the rotation and translation.
+        The whole current map, the frames posed in it and the tracking state are moved by
+        that Sim3 and its frames report the earlier map's index. Returns True if aligned.
+        With a mapping thread (slam.threads) it is tried only while the thread is idle, which
+        a keyframe just handed to it is not: maps are then in effect not aligned (waiting
+        here would deadlock on the map's lock, and a BA it runs would write back unmoved
+        poses)."""
+        if self._worker is not None and not self._worker.idle():
+            return False
+        cfg = self.cfg
+        for old, index in reversed(self._old_maps):
+            probe = Frame(frame.index, frame.timestamp, frame.features,
+                          np.full(len(frame.features), -1, np.int64), np.eye(4))
+            cand = align_candidates(old, frame.features.desc, cfg.align_keyframes,
+                                    cfg.triangulation_threshold)
+            if not cand or relocalize(probe, old, self.K, cfg, self.opt, cand) is None:
+                continue
+            both = np.flatnonzero((frame.point_ids >= 0) & (probe.point_ids >= 0))
+            if both.size < cfg.align_min_common:
+                continue
+            z_new = project(frame.T_wc, self.map.xyz[frame.point_ids[both]], self.K)[1]
+            z_old = project(probe.T_wc, old.xyz[probe.point_ids[both]], self.K)[1]
+            front = (z_new > 0) & (z_old > 0)
+            if front.sum() < cfg.align_min_common:
+                continue
+            ratio = z_old[front] / z_new[front]
+            scale = float(np.median(ratio))
+            spread = float(np.median(np.abs(ratio / scale - 1.0)))
+            if not np.isfinite(scale) or scale <= 0 or spread > cfg.align_max_scale_spread:
+                continue
+            R = probe.T_wc[:3, :3] @ frame.T_wc[:3, :3].T
+            t = probe.T_wc[:3, 3] - scale * R @ frame.T_wc[:3, 3]
+            self._apply_sim3(scale, R, t, frame)
+            self.alignments.append(dict(frame=frame.index, to_map=index, scale=scale,
+                                        common=int(front.sum()), scale_spread=spread))
+            for i, m in enumerate(self._frame_map):
+                if m == self._map_index:
+                    self._frame_map[i] = index
+            self._map_index = index
+            self._aligned = True
+            return True
+        return False
+
+    def _apply_sim3(self, scale: float, R: np.ndarray, t: np.ndarray, frame: Frame) -> None:
+        """Move the current map and everything posed in it by X -> scale * R @ X + t."""
+        def move(T_wc: np.ndarray) -> np.ndarray:
+            out = T_wc.copy()
+            out[:3, :3] = R @ T_wc[:3, :3]
+            out[:3, 3] = scale * R @ T_wc[:3, 3] + t
+            return out
+
+        for kf in self.map.keyframes.values():
+            kf.T_wc = move(kf.T_wc)
+        n = self.map.size
+        self.map.xyz[:n] = scale * self.map.xyz[:n] @ R.T + t
+        for i, (ts, st, kf_id, T_rc) in enumerate(self._frames):
+            if kf_id >= 0 and self._frame_map[i] == self._map_index:
+                T_rc = T_rc.copy()
+                T_rc[:3, 3] *= scale
+                self._frames[i] = (ts, st, kf_id, T_rc)
+        for i, (ts, fp) in list(self._late_points.items()):
+            if self._frame_map[i] == self._map_index:
+                self._late_points[i] = (ts, dataclasses.replace(fp, depth=fp.depth * scale))
+        posed = {id(f): f for f in self._recent
+                 if f.index < len(self._frame_map) and self._frame_map[f.index] == self._map_index}
+        for f in (self._last, frame):
+            if f is not None:
+                posed[id(f)] = f
+        for f in posed.values():
+            f.T_wc = move(f.T_wc)
+        if self._velocity is not None:
+            self._velocity = self._velocity.copy()
+            self._velocity[:3, 3] *= scale
+        self._last_good_T = move(self._last_good_T)
 
     def _start_tracks(self, frame: Frame, kf: KeyFrame, kept: FlowTracks | None = None) -> None:
         if self.cfg.flow_prior and self.cfg.track_triangulation:

@@ -4,6 +4,7 @@ relocalisation; bad input gives a one-line error, never a crash or a NaN pose.""
 import numpy as np
 import pytest
 
+from gr_jax.eval.trajectory import ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 
 
@@ -82,8 +83,9 @@ def test_a_new_map_starts_after_reinit_after_lost_frames(handheld_clip, handheld
     """Eight black frames with reinit_after_lost = 5: LOST for four frames, the fifth starts
     a new map (NOT_INITIALIZED); the frames after the dark spell initialise it as map 1, and
     the first map's frames keep their poses and map id 0 (reinit_max_keyframes = 0: the
-    30-frame map is not dropped as too small)."""
-    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0)
+    30-frame map is not dropped as too small; align_maps = 0: the new map is not placed in
+    the first one's frame)."""
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0, align_maps=0)
     slam = Slam(handheld_clip.intrinsics, cfg)
     states = []
     for i in range(60):
@@ -97,3 +99,25 @@ def test_a_new_map_starts_after_reinit_after_lost_frames(handheld_clip, handheld
     assert TrackingState.OK in states[38:] and set(ids[38:][ids[38:] >= 0]) == {1}
     _, T, _ = slam.trajectory()
     assert np.all(np.isfinite(T))
+
+
+def test_a_new_map_is_aligned_to_the_earlier_one(handheld_clip, handheld_gray):
+    """The dark spell above with map alignment on (the default): once a keyframe of the new
+    map relocalises in the first map, the new map is moved into its frame and scale, so its
+    frames report map id 0 and one Sim3 aligns the whole trajectory to ground truth. Without
+    alignment that single Sim3 cannot fit both maps (0.25 m here), with it 0.01 m; the bound
+    sits between the two, well above the aligned figure."""
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0)
+    slam = Slam(handheld_clip.intrinsics, cfg)
+    for i in range(60):
+        img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
+        slam.track(img, handheld_clip.timestamps[i])
+    assert len(slam.alignments) == 1 and slam.alignments[0]["to_map"] == 0
+    assert slam.alignments[0]["frame"] >= 38
+    ids = slam.map_ids()
+    _, T, st = slam.trajectory()
+    ok = st == TrackingState.OK
+    assert set(ids[ok]) == {0} and ok[38:].any()
+    assert np.all(np.isfinite(T))
+    gt = np.asarray(handheld_clip.gt_poses)
+    assert ate(T[ok], gt[ok])["rmse"] < 0.05
