@@ -34,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
     """Open the sequence, load the model, run the pipeline into args.out; returns metrics."""
     from gr_jax.data import open_sequence
+    from gr_jax.data.open import is_tum
     from gr_jax.models.depth_model import DepthModel
     from gr_jax.pipeline import PoseSource, run_pipeline
     from gr_jax.refine.inputs import has_gt_depth
@@ -45,7 +46,7 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
     slam = getattr(args, "slam", False)
     # TUM: every rgb.txt image, numbered as `gr-jax slam` numbers them; depth.txt scores (and,
     # in oracle mode, samples points on) the frames it matches, the others are lost to oracle
-    kw = {"drop_unmatched": False} if (Path(sequence) / "rgb.txt").is_file() else {}
+    kw = {"drop_unmatched": False} if is_tum(sequence) else {}
     seq = open_sequence(sequence, start=getattr(args, "start", 0),
                         frames=getattr(args, "frames", None), **kw)
     # oracle mode needs both (one frame is read only to find out)

@@ -14,6 +14,12 @@ LAYOUTS = ("a TUM (rgb.txt), EuRoC (mav0/) or ScanNet (color/ with intrinsic/ or
            "folder, or a folder of images (or of images/ or rgb/ with images)")
 
 
+def is_tum(path) -> bool:
+    """Whether path is a TUM RGB-D folder (holds rgb.txt), as `open_sequence` detects it: the
+    readers' TUM-only options (use_depth, drop_unmatched) apply to such a folder alone."""
+    return not str(path).startswith("synthetic:") and (Path(path) / "rgb.txt").is_file()
+
+
 def open_sequence(path, *, start: int = 0, frames: int | None = None, **kwargs) -> Sequence:
     """Open a dataset folder, detecting its format: TUM (rgb.txt), EuRoC (mav0/), ScanNet
     (color/ + intrinsic/ or pose/), else a plain folder of images (its own, or those of
@@ -37,7 +43,7 @@ def _open(path, start: int, frames: int | None, kwargs: dict) -> Sequence:
         what = "not a folder" if p.exists() else "no such folder"
         raise FileNotFoundError(f"sequence {p} is not a directory ({what}); pass {LAYOUTS}, "
                                 "or synthetic:SPLIT/NAME")
-    if (p / "rgb.txt").is_file():
+    if is_tum(p):
         return read_tum(p, **kwargs)
     if (p / "mav0").is_dir() or (p.name == "mav0" and any(p.glob("cam*/data.csv"))):
         return read_euroc(p, **kwargs)

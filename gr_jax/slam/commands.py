@@ -82,10 +82,11 @@ def _warn_about(traj: dict, gt, tracked, n: int, init_reason: str = "") -> None:
 def run(args: argparse.Namespace) -> int:
     from gr_jax.cli_config import config_from_args
     from gr_jax.data import open_sequence
+    from gr_jax.data.open import is_tum
 
     cfg = config_from_args(args)
     kw = {}
-    if (Path(args.sequence) / "rgb.txt").is_file():
+    if is_tum(args.sequence):
         kw["use_depth"] = False  # monocular: every rgb.txt image, whatever depth.txt holds
     seq = open_sequence(args.sequence, start=args.start, frames=args.frames, **kw)
     summary = run_slam(seq, cfg, args.out, args.sequence)
