@@ -213,20 +213,42 @@ def batch_indices(num_frames: int, batch_size: int, step: int, seed: int) -> np.
 def load_frames(source, split: str, names: list[str], height: int, width: int,
                 num_frames: int | None, stride: int = 1, desc: str = "") -> tuple:
     """Render/load every stride-th frame of the named sequences at (height, width):
-    (rgb uint8 [N, H, W, 3], depth float32 [N, H, W])."""
+    (rgb uint8 [N, H, W, 3], depth float32 [N, H, W]).
+
+    Each sequence is stacked on its own and copied into the output one at a time, freeing it
+    as it goes: the peak is the data once, not twice (a stack of one list of all frames held
+    both; 1648 rooms at 256x192 are ~10 GB, and the run that held twice that was killed for
+    memory beside four SLAM processes)."""
     rgb, depth = [], []
     kw = {} if num_frames is None else {"num_frames": num_frames}
     for name in tqdm(names, desc=desc or f"loading {split}", disable=len(names) < 2):
         seq = source.load_sequence(split, name, width=width, height=height, **kw)
+        r, d = [], []
         for i in range(0, len(seq), stride):
             f = seq[i]
             if f.depth is None:
                 raise ValueError(f"{split}/{name}: frame {i} has no ground-truth depth")
-            rgb.append(np.clip(np.rint(np.asarray(f.rgb) * 255.0), 0, 255).astype(np.uint8))
-            depth.append(np.asarray(f.depth, np.float32))
+            r.append(np.clip(np.rint(np.asarray(f.rgb) * 255.0), 0, 255).astype(np.uint8))
+            d.append(np.asarray(f.depth, np.float32))
+        if r:
+            rgb.append(np.stack(r))
+            depth.append(np.stack(d))
     if not rgb:
         raise ValueError(f"split {split!r}: no frames in {names}")
-    return np.stack(rgb), np.stack(depth)
+    return _concatenate_freeing(rgb), _concatenate_freeing(depth)
+
+
+def _concatenate_freeing(chunks: list[np.ndarray]) -> np.ndarray:
+    """np.concatenate(chunks) that empties the list as it copies (the output's pages are
+    written, so taken, as the chunks are released)."""
+    out = np.empty((sum(len(c) for c in chunks),) + chunks[0].shape[1:], chunks[0].dtype)
+    at = 0
+    chunks.reverse()
+    while chunks:
+        c = chunks.pop()
+        out[at:at + len(c)] = c
+        at += len(c)
+    return out
 
 
 def validate(apply, params, rgb: np.ndarray, depth: np.ndarray,

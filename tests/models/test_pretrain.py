@@ -264,3 +264,21 @@ def test_validation_weighs_each_val_sequence_the_same():
     np.testing.assert_allclose(m["sequences"]["long"][0], 0.0, atol=1e-6)
     np.testing.assert_allclose(m["abs_rel"], 0.25, rtol=1e-6)  # pooled frames would give 0.05
     np.testing.assert_allclose(m["abs_rel_median"], 0.0, atol=1e-6)
+
+
+def test_load_frames_holds_every_stride_th_frame_of_each_sequence_in_order():
+    """Sequences are stacked one by one and copied out (peak memory the data once): the
+    result is every stride-th frame of each named sequence, in order, rgb as rounded uint8."""
+    from model_helpers import FakeSource
+
+    from gr_jax.models.pretrain import load_frames
+
+    src = FakeSource()
+    rgb, depth = load_frames(src, "train", ["a", "b"], 40, 48, 5, stride=2)
+    want = [src.load_sequence("train", n, 48, 40, 5) for n in ("a", "b")]
+    frames = [s[i] for s in want for i in (0, 2, 4)]
+    assert rgb.shape == (6, 40, 48, 3) and rgb.dtype == np.uint8
+    assert depth.shape == (6, 40, 48) and depth.dtype == np.float32
+    np.testing.assert_array_equal(depth, np.stack([f.depth for f in frames]))
+    np.testing.assert_array_equal(
+        rgb, np.clip(np.rint(np.stack([f.rgb for f in frames]) * 255.0), 0, 255).astype(np.uint8))
