@@ -54,15 +54,13 @@ class SlamConfig:
     # initialisation
     init_min_features: int = 100
     init_min_matches: int = 100
-    # ORB-SLAM takes 50. 150 (2026-12-23, the 17-sequence panel of slam_diagnose.py on one
-    # machine, experiments/results/slam_panel_s9.md): val/degenerate_static initialised at
-    # frame 92 from 100 points and its first 40 posed frames went 24-31 deg off in direction
-    # (ATE 0.070 m); at 150 it waits to frame ~120 and gets 0.019 m. 15 of 17 runs unchanged;
-    # train/room_003 (rotation) made 2 maps instead of 4 (whole-run ATE 0.469 -> 0.417 m,
-    # largest map 0.44 -> 0.89 of the frames at 0.024 -> 0.107 m); geometric mean of the
-    # largest maps' ATE 0.0690 -> 0.0696. With --dither 1 the static run starts from enough
-    # points either way (0.056 m both)
-    init_min_triangulated: int = 150
+    # ORB-SLAM's 50. Tried 150 (2026-12-23, experiments/results/slam_panel_s9.md): on the
+    # 17-sequence panel val/degenerate_static 0.070 -> 0.019 m (it no longer started at frame
+    # 92 from 100 points), 15 of 17 runs unchanged; but in bench_slam plain matching then never
+    # initialised on test/degenerate_rotation (0 of 400 frames), and relaxed to 50 with the
+    # parallax after init_relax_frames the val gain was gone (0.070: that start comes after
+    # the relaxation). Back to 50
+    init_min_triangulated: int = 50
     # ORB-SLAM takes 1 deg; at 320x240 a 1-deg pair of frames a few cm apart fixes the
     # translation direction badly and the map inherits it (tuned on train rooms and val).
     # 5, not 3 (2026-12-22, the 17-sequence panel of slam_diagnose.py with all six val
