@@ -106,6 +106,9 @@ class Slam:
         self._old_maps: list[tuple[Map, int]] = []
         self._aligned = True  # the current map is in an earlier map's frame (or is the first)
         self.alignments: list[dict] = []  # one entry per new map aligned to an earlier one
+        # frame index -> (timestamp, points) returned by track() in a map not yet aligned: its
+        # depths are rescaled into late_frame_points() if the map is aligned later
+        self._unaligned_points: dict[int, tuple[float, FramePoints]] = {}
         self._frame_map: list[int] = []  # per frame: the map its pose is in, -1 if unposed
         # the latest backfill_frames frames, for posing unposed ones later (see _backfill)
         self._recent: collections.deque[Frame] = collections.deque(
@@ -157,7 +160,8 @@ class Slam:
         return t, T, states
 
     def late_frame_points(self) -> list[tuple[float, FramePoints]]:
-        """(timestamp, frame points) of the frames posed after they came (backfill), oldest
+        """(timestamp, frame points) of the frames posed after they came (backfill), or whose
+        map was aligned to an earlier one after they came (their depths rescaled), oldest
         first: what their TrackResult would have held, for refinement's observation input."""
         return [self._late_points[i] for i in sorted(self._late_points)]
 
@@ -504,6 +508,7 @@ class Slam:
         self._map_count += 1
         self._map_index = self._map_count
         self._aligned = not self._old_maps
+        self._unaligned_points = {}
         self.initializer.restart()
         self._ref_kf = None
         self._last = None
@@ -538,6 +543,8 @@ class Slam:
                                    frame.point_ids)
         kept = None
         if self._worker is not None:  # its new points reach tracking through the local map
+            if not self._aligned and len(self.map.keyframes) >= 2 and self._worker.idle():
+                self._try_align(frame)  # before the thread takes the keyframe (see _try_align)
             self._worker.submit(self.map, kf, origin)
         else:
             out = self.mapper.process(self.map, kf, origin)
@@ -549,7 +556,7 @@ class Slam:
         self._start_tracks(frame, kf, kept)
         self._ref_kf = kf
         self._last_kf_index = frame.index
-        if not self._aligned and len(self.map.keyframes) >= 2:
+        if self._worker is None and not self._aligned and len(self.map.keyframes) >= 2:
             self._try_align(frame)
 
     # -- map alignment -----------------------------------------------------------------------
@@ -561,10 +568,9 @@ class Slam:
         depths in this camera), the two poses of the camera the rotation and translation.
         The whole current map, the frames posed in it and the tracking state are moved by
         that Sim3 and its frames report the earlier map's index. Returns True if aligned.
-        With a mapping thread (slam.threads) it is tried only while the thread is idle, which
-        a keyframe just handed to it is not: maps are then in effect not aligned (waiting
-        here would deadlock on the map's lock, and a BA it runs would write back unmoved
-        poses)."""
+        With a mapping thread (slam.threads) it is tried only while the thread is idle,
+        before the keyframe is handed to it (waiting here would deadlock on the map's lock,
+        and a BA it runs would write back unmoved poses)."""
         if self._worker is not None and not self._worker.idle():
             return False
         cfg = self.cfg
@@ -621,6 +627,11 @@ class Slam:
         for i, (ts, fp) in list(self._late_points.items()):
             if self._frame_map[i] == self._map_index:
                 self._late_points[i] = (ts, dataclasses.replace(fp, depth=fp.depth * scale))
+        # points track() returned in this map before: handed over again, rescaled, as late
+        for i, (ts, fp) in self._unaligned_points.items():
+            if i not in self._late_points and self._frame_map[i] == self._map_index:
+                self._late_points[i] = (ts, dataclasses.replace(fp, depth=fp.depth * scale))
+        self._unaligned_points = {}
         posed = {id(f): f for f in self._recent
                  if f.index < len(self._frame_map) and self._frame_map[f.index] == self._map_index}
         for f in (self._last, frame):
@@ -660,7 +671,10 @@ class Slam:
     def _result(self, frame: Frame, n: int) -> TrackResult:
         if self.state != TrackingState.OK:
             return TrackResult(self.state, self._last_good_T.copy(), 0, _empty_points())
-        return TrackResult(self.state, frame.T_wc.copy(), n, self._frame_points(frame))
+        points = self._frame_points(frame)
+        if not self._aligned:
+            self._unaligned_points[frame.index] = (frame.timestamp, points)
+        return TrackResult(self.state, frame.T_wc.copy(), n, points)
 
     def _frame_points(self, frame: Frame) -> FramePoints:
         """The frame's own tied points seen by enough keyframes and reprojecting within bound."""

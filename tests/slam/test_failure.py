@@ -121,3 +121,26 @@ def test_a_new_map_is_aligned_to_the_earlier_one(handheld_clip, handheld_gray):
     assert np.all(np.isfinite(T))
     gt = np.asarray(handheld_clip.gt_poses)
     assert ate(T[ok], gt[ok])["rmse"] < 0.05
+
+
+def test_alignment_rescales_the_points_returned_before_it(handheld_clip, handheld_gray):
+    """Frames tracked in the new map before it was aligned returned depths in its own scale:
+    late_frame_points() hands them over again, times the alignment's scale, so observations
+    agree with the moved poses (the returned uv and point ids are unchanged).
+    refine_min_keyframes 2: a young map's points are handed out at all."""
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0, refine_min_keyframes=2)
+    slam = Slam(handheld_clip.intrinsics, cfg)
+    returned = {}
+    for i in range(60):
+        img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
+        r = slam.track(img, handheld_clip.timestamps[i])
+        returned[i] = r.frame_points
+    (al,) = slam.alignments
+    late = {round(t, 6): fp for t, fp in slam.late_frame_points()}
+    ids = slam.map_ids()
+    moved = [i for i in range(38, al["frame"]) if ids[i] == 0 and len(returned[i].depth)]
+    assert moved
+    for i in moved:
+        fp = late[round(float(handheld_clip.timestamps[i]), 6)]
+        np.testing.assert_array_equal(fp.point_ids, returned[i].point_ids)
+        np.testing.assert_allclose(fp.depth, returned[i].depth * al["scale"], rtol=1e-6)
