@@ -543,7 +543,7 @@ class Slam:
                                    frame.point_ids)
         kept = None
         if self._worker is not None:  # its new points reach tracking through the local map
-            if not self._aligned and len(self.map.keyframes) >= 2 and self._worker.idle():
+            if self._worker.idle():
                 self._try_align(frame)  # before the thread takes the keyframe (see _try_align)
             self._worker.submit(self.map, kf, origin)
         else:
@@ -556,7 +556,7 @@ class Slam:
         self._start_tracks(frame, kf, kept)
         self._ref_kf = kf
         self._last_kf_index = frame.index
-        if self._worker is None and not self._aligned and len(self.map.keyframes) >= 2:
+        if self._worker is None:
             self._try_align(frame)
 
     # -- map alignment -----------------------------------------------------------------------
@@ -567,11 +567,12 @@ class Slam:
         `relocalize`); the features tied in both maps give the scale (median ratio of their
         depths in this camera), the two poses of the camera the rotation and translation.
         The whole current map, the frames posed in it and the tracking state are moved by
-        that Sim3 and its frames report the earlier map's index. Returns True if aligned.
-        With a mapping thread (slam.threads) it is tried only while the thread is idle,
-        before the keyframe is handed to it (waiting here would deadlock on the map's lock,
-        and a BA it runs would write back unmoved poses)."""
-        if self._worker is not None and not self._worker.idle():
+        that Sim3 and its frames report the earlier map's index. Returns True if aligned; a
+        no-op for a map already aligned (or the first) and one of fewer than 2 keyframes.
+        With a mapping thread (slam.threads) the caller tries it only while the thread is
+        idle, before the keyframe is handed to it (waiting here would deadlock on the map's
+        lock, and a BA it runs would write back unmoved poses)."""
+        if self._aligned or len(self.map.keyframes) < 2:
             return False
         cfg = self.cfg
         for old, index in reversed(self._old_maps):
