@@ -160,6 +160,7 @@ def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> d
     save_png(out / "trajectory.png", trajectory_top_view(est_xyz, gt_xyz, lost=~tracked))
     metrics = {"sequence": name or seq.name, "mode": "mono", "frames": len(seq),
                "trajectory": traj, "keyframes": len(kfs), "map_points": len(slam.map_points),
+               "alignments": slam.alignments,
                "runtime": {"wall_s": wall, "fps": len(seq) / wall}, "config": to_dict(cfg)}
     write_metrics(out, metrics)
     summary = {"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}

@@ -105,7 +105,10 @@ class Slam:
         # earlier maps kept for alignment (slam.align_maps): (map, its map index)
         self._old_maps: list[tuple[Map, int]] = []
         self._aligned = True  # the current map is in an earlier map's frame (or is the first)
-        self.alignments: list[dict] = []  # one entry per new map aligned to an earlier one
+        # one entry per new map aligned to an earlier one; "dropped": True once that map was
+        # dropped as too small to keep (its frames are then LOST)
+        self.alignments: list[dict] = []
+        self._alignment: dict | None = None  # the current map's entry, if it was aligned
         # frame index -> (timestamp, points) returned by track() in a map not yet aligned: its
         # depths are rescaled into late_frame_points() if the map is aligned later
         self._unaligned_points: dict[int, tuple[float, FramePoints]] = {}
@@ -501,6 +504,9 @@ class Slam:
                     self._frame_map[i] = -1
                     self._late_points.pop(i, None)
         self._pending_backfill = None  # its frames stay unposed; a new map may pose them
+        if small and self._alignment is not None:
+            self._alignment["dropped"] = True
+        self._alignment = None
         if not small and self.cfg.align_maps > 0:
             self._old_maps = (self._old_maps + [(self.map, self._map_index)])[
                 -self.cfg.align_maps:]
@@ -598,8 +604,9 @@ class Slam:
             R = probe.T_wc[:3, :3] @ frame.T_wc[:3, :3].T
             t = probe.T_wc[:3, 3] - scale * R @ frame.T_wc[:3, 3]
             self._apply_sim3(scale, R, t, frame)
-            self.alignments.append(dict(frame=frame.index, to_map=index, scale=scale,
-                                        common=int(front.sum()), scale_spread=spread))
+            self._alignment = dict(frame=frame.index, to_map=index, scale=scale,
+                                   common=int(front.sum()), scale_spread=spread)
+            self.alignments.append(self._alignment)
             for i, m in enumerate(self._frame_map):
                 if m == self._map_index:
                     self._frame_map[i] = index

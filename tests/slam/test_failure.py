@@ -1,6 +1,8 @@
 """Failure handling: black / saturated frames give LOST and tracking resumes by
 relocalisation; bad input gives a one-line error, never a crash or a NaN pose."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -121,6 +123,17 @@ def test_a_new_map_is_aligned_to_the_earlier_one(handheld_clip, handheld_gray):
     assert np.all(np.isfinite(T))
     gt = np.asarray(handheld_clip.gt_poses)
     assert ate(T[ok], gt[ok])["rmse"] < 0.05
+    # the aligned map, dropped as too small on a loss, takes its frames and its alignment
+    # with it: they turn LOST and the entry says so; the first map's frames stay as they were
+    (al,) = slam.alignments
+    assert "dropped" not in al
+    slam.cfg = dataclasses.replace(cfg, reinit_max_keyframes=10**6)
+    slam._reset_map()
+    assert al["dropped"] is True
+    _, T2, st2 = slam.trajectory()
+    assert not (st2[38:] == TrackingState.OK).any()
+    np.testing.assert_array_equal(st2[:30], st[:30])
+    np.testing.assert_array_equal(T2[:30], T[:30])
 
 
 def test_alignment_rescales_the_points_returned_before_it(handheld_clip, handheld_gray):

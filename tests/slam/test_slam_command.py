@@ -25,6 +25,7 @@ def test_slam_command_writes_trajectory_map_and_metrics(tmp_path, handheld_clip)
     assert (tmp_path / "map_points.ply").read_text().startswith("ply")
     assert (tmp_path / "trajectory.png").stat().st_size > 0
     assert m["trajectory"]["align"] == "sim3" and m["trajectory"]["scale"] > 0
+    assert m["alignments"] == []  # one map: nothing aligned
     obs = np.loadtxt(tmp_path / "observations.txt")
     assert obs.ndim == 2 and obs.shape[1] == 4 and np.all(obs[:, 3] > 0)
     maps = np.loadtxt(tmp_path / "maps.txt").reshape(-1, 2)
