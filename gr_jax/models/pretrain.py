@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import mmap
 import subprocess
 import sys
 import time
@@ -215,27 +216,40 @@ def load_frames(source, split: str, names: list[str], height: int, width: int,
     """Render/load every stride-th frame of the named sequences at (height, width):
     (rgb uint8 [N, H, W, 3], depth float32 [N, H, W]).
 
-    Each sequence is stacked on its own and copied into the output one at a time, freeing it
-    as it goes: the peak is the data once, not twice (a stack of one list of all frames held
-    both; 1648 rooms at 256x192 are ~10 GB, and the run that held twice that was killed for
-    memory beside four SLAM processes)."""
+    Each sequence's frames are written into arrays of its own in anonymous memory maps, and
+    these are copied into the outputs one at a time, each unmapped as soon as it is copied:
+    the peak is the data once plus one sequence. Per-sequence arrays from the C heap were
+    freed too, but stayed resident: the run that loaded 1648 rooms at 256x192 (10 GB of
+    frames) sat at 19.7 GB, 8.4 GB of it heap the allocator did not hand back (one live
+    allocation above freed ones pins them), and was killed for memory."""
     rgb, depth = [], []
     kw = {} if num_frames is None else {"num_frames": num_frames}
     for name in tqdm(names, desc=desc or f"loading {split}", disable=len(names) < 2):
         seq = source.load_sequence(split, name, width=width, height=height, **kw)
-        r, d = [], []
-        for i in range(0, len(seq), stride):
+        idx = range(0, len(seq), stride)
+        for k, i in enumerate(idx):
             f = seq[i]
             if f.depth is None:
                 raise ValueError(f"{split}/{name}: frame {i} has no ground-truth depth")
-            r.append(np.clip(np.rint(np.asarray(f.rgb) * 255.0), 0, 255).astype(np.uint8))
-            d.append(np.asarray(f.depth, np.float32))
-        if r:
-            rgb.append(np.stack(r))
-            depth.append(np.stack(d))
+            if k == 0:  # the source's frame shape (height x width)
+                d = np.shape(f.depth)
+                rgb.append(_mapped_empty((len(idx), *d, 3), np.uint8))
+                depth.append(_mapped_empty((len(idx), *d), np.float32))
+            rgb[-1][k] = np.clip(np.rint(np.asarray(f.rgb) * 255.0), 0, 255)
+            depth[-1][k] = f.depth
+        del seq
     if not rgb:
         raise ValueError(f"split {split!r}: no frames in {names}")
     return _concatenate_freeing(rgb), _concatenate_freeing(depth)
+
+
+def _mapped_empty(shape: tuple, dtype) -> np.ndarray:
+    """np.empty(shape, dtype) in an anonymous memory map of its own: given back to the system
+    when the array goes (malloc keeps arrays of a few MB in its heap)."""
+    n = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    if n == 0:
+        return np.empty(shape, dtype)
+    return np.frombuffer(mmap.mmap(-1, n), dtype).reshape(shape)
 
 
 def _concatenate_freeing(chunks: list[np.ndarray]) -> np.ndarray:
@@ -248,6 +262,7 @@ def _concatenate_freeing(chunks: list[np.ndarray]) -> np.ndarray:
         c = chunks.pop()
         out[at:at + len(c)] = c
         at += len(c)
+        del c
     return out
 
 

@@ -267,8 +267,9 @@ def test_validation_weighs_each_val_sequence_the_same():
 
 
 def test_load_frames_holds_every_stride_th_frame_of_each_sequence_in_order():
-    """Sequences are stacked one by one and copied out (peak memory the data once): the
-    result is every stride-th frame of each named sequence, in order, rgb as rounded uint8."""
+    """Sequences are loaded one by one into memory maps of their own and copied out (peak
+    memory the data once): the result is every stride-th frame of each named sequence, in
+    order, rgb as rounded uint8."""
     from model_helpers import FakeSource
 
     from gr_jax.models.pretrain import load_frames
