@@ -218,10 +218,11 @@ def load_frames(source, split: str, names: list[str], height: int, width: int,
 
     Each sequence's frames are written into arrays of its own in anonymous memory maps, and
     these are copied into the outputs one at a time, each unmapped as soon as it is copied:
-    the peak is the data once plus one sequence. Per-sequence arrays from the C heap were
-    freed too, but stayed resident: the run that loaded 1648 rooms at 256x192 (10 GB of
-    frames) sat at 19.7 GB, 8.4 GB of it heap the allocator did not hand back (one live
-    allocation above freed ones pins them), and was killed for memory."""
+    the peak is the data once plus about a sequence (its chunk and the source's own copy).
+    Per-sequence arrays from the C heap were freed too, but stayed resident: the run that
+    loaded 1648 rooms at 256x192 (10 GB of frames) sat at 19.7 GB, 8.4 GB of it heap the
+    allocator did not hand back (one live allocation above freed ones pins them), and was
+    killed for memory."""
     rgb, depth = [], []
     kw = {} if num_frames is None else {"num_frames": num_frames}
     for name in tqdm(names, desc=desc or f"loading {split}", disable=len(names) < 2):
@@ -231,13 +232,17 @@ def load_frames(source, split: str, names: list[str], height: int, width: int,
             f = seq[i]
             if f.depth is None:
                 raise ValueError(f"{split}/{name}: frame {i} has no ground-truth depth")
+            d = np.shape(f.depth)
             if k == 0:  # the source's frame shape (height x width)
-                d = np.shape(f.depth)
                 rgb.append(_mapped_empty((len(idx), *d, 3), np.uint8))
                 depth.append(_mapped_empty((len(idx), *d), np.float32))
+            if d != depth[-1].shape[1:] or np.shape(f.rgb) != rgb[-1].shape[1:]:
+                raise ValueError(f"{split}/{name}: frame {i} is {np.shape(f.rgb)} / {d}, the "
+                                 f"sequence's first {rgb[-1].shape[1:]} / {depth[-1].shape[1:]}")
             rgb[-1][k] = np.clip(np.rint(np.asarray(f.rgb) * 255.0), 0, 255)
             depth[-1][k] = f.depth
-        del seq
+            f = None  # a frame can be a view of its sequence's arrays: let the sequence go
+        seq = None
     if not rgb:
         raise ValueError(f"split {split!r}: no frames in {names}")
     return _concatenate_freeing(rgb), _concatenate_freeing(depth)
@@ -249,12 +254,20 @@ def _mapped_empty(shape: tuple, dtype) -> np.ndarray:
     n = int(np.prod(shape)) * np.dtype(dtype).itemsize
     if n == 0:
         return np.empty(shape, dtype)
-    return np.frombuffer(mmap.mmap(-1, n), dtype).reshape(shape)
+    # private (the default is shared memory: no huge pages, slower faults, one mapping each)
+    m = mmap.mmap(-1, n, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    if hasattr(mmap, "MADV_HUGEPAGE"):
+        m.madvise(mmap.MADV_HUGEPAGE)
+    return np.frombuffer(m, dtype).reshape(shape)
 
 
 def _concatenate_freeing(chunks: list[np.ndarray]) -> np.ndarray:
     """np.concatenate(chunks) that empties the list as it copies (the output's pages are
-    written, so taken, as the chunks are released)."""
+    written, so taken, as the chunks are released); a single chunk is returned as it is."""
+    if any(c.shape[1:] != chunks[0].shape[1:] for c in chunks):
+        raise ValueError(f"frames of different sizes: {sorted({c.shape[1:] for c in chunks})}")
+    if len(chunks) == 1:
+        return chunks.pop()
     out = np.empty((sum(len(c) for c in chunks),) + chunks[0].shape[1:], chunks[0].dtype)
     at = 0
     chunks.reverse()

@@ -605,7 +605,7 @@ class Slam:
             t = probe.T_wc[:3, 3] - scale * R @ frame.T_wc[:3, 3]
             self._apply_sim3(scale, R, t, frame)
             self._alignment = dict(frame=frame.index, to_map=index, scale=scale,
-                                   common=int(front.sum()), scale_spread=spread)
+                                   common=int(front.sum()), scale_spread=spread, dropped=False)
             self.alignments.append(self._alignment)
             for i, m in enumerate(self._frame_map):
                 if m == self._map_index:

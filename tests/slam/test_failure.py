@@ -126,7 +126,7 @@ def test_a_new_map_is_aligned_to_the_earlier_one(handheld_clip, handheld_gray):
     # the aligned map, dropped as too small on a loss, takes its frames and its alignment
     # with it: they turn LOST and the entry says so; the first map's frames stay as they were
     (al,) = slam.alignments
-    assert "dropped" not in al
+    assert al["dropped"] is False
     slam.cfg = dataclasses.replace(cfg, reinit_max_keyframes=10**6)
     slam._reset_map()
     assert al["dropped"] is True
@@ -134,6 +134,8 @@ def test_a_new_map_is_aligned_to_the_earlier_one(handheld_clip, handheld_gray):
     assert not (st2[38:] == TrackingState.OK).any()
     np.testing.assert_array_equal(st2[:30], st[:30])
     np.testing.assert_array_equal(T2[:30], T[:30])
+    slam._reset_map()  # the next map, empty and never aligned, marks nothing
+    assert slam.alignments == [al]
 
 
 def test_alignment_rescales_the_points_returned_before_it(handheld_clip, handheld_gray):
