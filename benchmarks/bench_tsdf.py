@@ -206,13 +206,15 @@ def busy() -> str | None:
     return "; ".join(why) or None
 
 
-def versus(name: str, value, force: bool) -> dict:
-    """Baseline fields, withheld (null + note) when the machine was too busy for a ratio."""
+def versus(name: str, value, force: bool, rounds: list | None = None) -> dict:
+    """Baseline fields (with its per-round values when given), withheld (null + note) when the
+    machine was too busy for a ratio."""
     why = busy()
     if why is None or force:
         note = {} if why is None else dict(baseline_note=f"--force: {why}; not a ratio of the "
                                                          "systems")
-        return dict(baseline=name, baseline_value=value, **note)
+        more = {} if rounds is None else dict(baseline_rounds=rounds)
+        return dict(baseline=name, baseline_value=value, **more, **note)
     return dict(baseline=name, baseline_value=None,
                 baseline_note=f"withheld: {why}; --force prints it")
 
@@ -422,8 +424,10 @@ def main_case(args) -> None:
         o3d_tm = to_trimesh(o3d_mesh.vertex.positions.numpy(), o3d_mesh.triangle.indices.numpy())
         f_o3d = mesh_metrics(o3d_tm, gt, views=views)["fscore"]
         name = f"open3d {o3d.__version__} VoxelBlockGrid"
-        bases = dict(integrate_fps=versus(name, n / statistics.median(o3d_s), args.force),
-                     extract_s=versus(name, statistics.median(ext_o3d), args.force),
+        bases = dict(integrate_fps=versus(name, n / statistics.median(o3d_s), args.force,
+                                          [round(n / s, 1) for s in o3d_s]),
+                     extract_s=versus(name, statistics.median(ext_o3d), args.force,
+                                      [round(x, 4) for x in ext_o3d]),
                      fscore=dict(baseline=name, baseline_value=f_o3d))
     emit(case, "integrate_fps", n / statistics.median(ours_s), "frames/s",
          rounds=[round(n / s, 1) for s in ours_s], **bases["integrate_fps"])
