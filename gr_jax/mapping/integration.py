@@ -224,7 +224,12 @@ def as_frame(depth, rgb, T_wc, K):
     def f32(a):
         return a.astype(jnp.float32) if isinstance(a, jax.Array) else np.asarray(a, np.float32)
 
-    if np.issubdtype(rgb.dtype if hasattr(rgb, "dtype") else np.asarray(rgb).dtype, np.integer):
+    try:
+        integer = np.issubdtype(rgb.dtype, np.integer)
+    except (AttributeError, TypeError):  # no dtype, or one NumPy does not know (torch's)
+        rgb = np.asarray(rgb)
+        integer = np.issubdtype(rgb.dtype, np.integer)
+    if integer:
         rgb = f32(rgb) / 255.0
     return f32(depth), f32(rgb), f32(T_wc), f32(K)
 

@@ -208,6 +208,14 @@ def test_uint8_rgb_is_scaled():
     b = integrate(vol, depth, np.full(rgb.shape, 64, np.uint8), T, K)
     np.testing.assert_allclose(np.asarray(b.colour), np.asarray(a.colour) * (64 / 255) / 0.25,
                                atol=1e-6)
+    # frames that are not NumPy arrays: nested lists, and tensors whose dtype NumPy does not
+    # know (a torch uint8 tensor raised TypeError in the dtype test)
+    c = integrate(vol, depth.tolist(), np.full(rgb.shape, 64, np.uint8).tolist(), T, K)
+    np.testing.assert_array_equal(np.asarray(c.colour), np.asarray(b.colour))
+    torch = pytest.importorskip("torch")
+    d = integrate(vol, torch.from_numpy(depth), torch.full(rgb.shape, 64, dtype=torch.uint8),
+                  T, K)
+    np.testing.assert_array_equal(np.asarray(d.colour), np.asarray(b.colour))
 
 
 BAD_FRAMES = {
