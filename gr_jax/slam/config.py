@@ -16,7 +16,11 @@ class SlamConfig:
     flow_fb_max_error: float = 1.0  # px, forward-backward check
     flow_radius: float = 1.0  # px around p + F(p) searched for an existing keypoint
     flow_pose_fraction: float = 0.1  # N_f / N_t: associations that feed the initial pose
-    carry_min_zncc: float = 0.8  # patch correlation a carried feature needs
+    # patch correlation a carried feature (and a loose flow track) needs. 0.9 removed val/fast's
+    # scale collapse (1.246 -> 0.180 m) but raised the panel's geometric mean 0.069 -> 0.075
+    # (val/handheld 0.030 -> 0.185, val/lowtex 0.058 -> 0.231, a room tracked 0.61); 0.85: 0.109
+    # (experiments/results/slam_panel_s10.md)
+    carry_min_zncc: float = 0.8
     n_features: int = 1000  # N_t
     scale_factor: float = 1.2
     n_levels: int = 8
