@@ -208,11 +208,17 @@ def test_uint8_rgb_is_scaled():
     b = integrate(vol, depth, np.full(rgb.shape, 64, np.uint8), T, K)
     np.testing.assert_allclose(np.asarray(b.colour), np.asarray(a.colour) * (64 / 255) / 0.25,
                                atol=1e-6)
-    # frames that are not NumPy arrays: nested lists, and tensors whose dtype NumPy does not
-    # know (a torch uint8 tensor raised TypeError in the dtype test)
+    # frames that are not NumPy arrays: nested lists
     c = integrate(vol, depth.tolist(), np.full(rgb.shape, 64, np.uint8).tolist(), T, K)
     np.testing.assert_array_equal(np.asarray(c.colour), np.asarray(b.colour))
+
+
+def test_torch_frames_are_read():
+    """A dtype NumPy does not know (a torch uint8 tensor) raised TypeError in the uint8 test."""
     torch = pytest.importorskip("torch")
+    depth, rgb, T, K = plane_frame(z=2.0)
+    vol = plane_grid()
+    b = integrate(vol, depth, np.full(rgb.shape, 64, np.uint8), T, K)
     d = integrate(vol, torch.from_numpy(depth), torch.full(rgb.shape, 64, dtype=torch.uint8),
                   T, K)
     np.testing.assert_array_equal(np.asarray(d.colour), np.asarray(b.colour))
