@@ -252,7 +252,7 @@ def _mapped_empty(shape: tuple, dtype) -> np.ndarray:
     """np.empty(shape, dtype) in an anonymous memory map of its own: given back to the system
     when the array goes (malloc keeps arrays of a few MB in its heap)."""
     n = int(np.prod(shape)) * np.dtype(dtype).itemsize
-    if n == 0:
+    if n == 0 or not hasattr(mmap, "MAP_PRIVATE"):  # (no POSIX mmap flags: Windows)
         return np.empty(shape, dtype)
     # private (the default is shared memory: no huge pages, slower faults, one mapping each)
     m = mmap.mmap(-1, n, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
