@@ -632,12 +632,10 @@ class Slam:
                 T_rc = T_rc.copy()
                 T_rc[:3, 3] *= scale
                 self._frames[i] = (ts, st, kf_id, T_rc)
-        for i, (ts, fp) in list(self._late_points.items()):
+        # late points of this map, and the points track() returned in it before (handed over
+        # again as late), rescaled; a frame's late points take precedence over its returned ones
+        for i, (ts, fp) in {**self._unaligned_points, **self._late_points}.items():
             if self._frame_map[i] == self._map_index:
-                self._late_points[i] = (ts, dataclasses.replace(fp, depth=fp.depth * scale))
-        # points track() returned in this map before: handed over again, rescaled, as late
-        for i, (ts, fp) in self._unaligned_points.items():
-            if i not in self._late_points and self._frame_map[i] == self._map_index:
                 self._late_points[i] = (ts, dataclasses.replace(fp, depth=fp.depth * scale))
         self._unaligned_points = {}
         posed = {id(f): f for f in self._recent
