@@ -68,6 +68,8 @@ class PretrainConfig:
     # "mixed": both, the randomised rooms plus every room of the train split
     # (mixed_split_frames frames each)
     train_sequences: int = 0  # 0: every sequence of list_sequences("train")
+    # randomised rooms start at this index (a later stage can train on rooms no earlier one saw)
+    train_first: int = 0
     train_frames: int = 80  # frames rendered per train sequence
     mixed_split_frames: int = 80
     # a model (name or path) whose weights start the run instead of cfg.seed's: the same
@@ -107,6 +109,8 @@ class PretrainConfig:
             raise ValueError(f"train_data: expected one of {TRAIN_DATA}, got {cfg.train_data!r}")
         if not 0.0 <= cfg.ema_decay < 1.0:
             raise ValueError(f"ema_decay: expected in [0, 1) (0: off), got {cfg.ema_decay}")
+        if cfg.train_first < 0:
+            raise ValueError(f"train_first: need >= 0, got {cfg.train_first}")
         if cfg.train_data in ("randomized", "mixed") and cfg.train_sequences < 1:
             raise ValueError(f"train_data {cfg.train_data!r} needs train_sequences >= 1 "
                              "(rooms)")
@@ -163,8 +167,8 @@ def training_functions(cfg: PretrainConfig):
 
 
 # what a resumed run cannot change: its network, its data and their order
-RESUME_FIXED = ("net", "train_data", "train_sequences", "train_frames", "mixed_split_frames",
-                "batch_size", "seed", "init_from")
+RESUME_FIXED = ("net", "train_data", "train_sequences", "train_first", "train_frames",
+                "mixed_split_frames", "batch_size", "seed", "init_from")
 
 
 def with_overrides(cfg: PretrainConfig, overrides: dict, resume: bool = False) -> PretrainConfig:
@@ -324,10 +328,11 @@ def _git_commit() -> str | None:
 def _default_source(cfg: PretrainConfig):
     if cfg.train_data == "randomized":
         from gr_jax.data.synthetic.randomize import RandomizedSource
-        return RandomizedSource(cfg.train_sequences, cfg.train_frames)
+        return RandomizedSource(cfg.train_sequences, cfg.train_frames, cfg.train_first)
     if cfg.train_data == "mixed":
         from gr_jax.data.synthetic.randomize import MixedSource
-        return MixedSource(cfg.train_sequences, cfg.train_frames, cfg.mixed_split_frames)
+        return MixedSource(cfg.train_sequences, cfg.train_frames, cfg.mixed_split_frames,
+                           cfg.train_first)
     from gr_jax.data import synthetic
     return synthetic
 

@@ -110,6 +110,23 @@ def test_mixed_source_lists_randomised_and_split_rooms():
     assert src.list_sequences("val") == list_sequences("val")
     with pytest.raises(ValueError, match="split_frames"):
         MixedSource(3, 4, split_frames=0)
+    # a later stage's rooms: indices 10-12, none of the first three
+    later = MixedSource(3, 4, split_frames=5, first=10)
+    assert later.list_sequences("train")[:3] == ["dr_0010", "dr_0011", "dr_0012"]
+    assert not set(later.list_sequences("train")[:3]) & set(room_names(3))
+    with pytest.raises(ValueError, match="first"):
+        MixedSource(3, 4, first=-1)
+
+
+def test_train_first_selects_the_source_rooms_and_is_fixed_on_resume():
+    from gr_jax.models.pretrain import PretrainConfig, _default_source, with_overrides
+    cfg = PretrainConfig.from_dict({"train_data": "mixed", "train_sequences": 2,
+                                    "train_first": 5})
+    assert _default_source(cfg).list_sequences("train")[:2] == ["dr_0005", "dr_0006"]
+    with pytest.raises(ValueError, match="train_first"):
+        with_overrides(cfg, {"train_first": 0}, resume=True)
+    with pytest.raises(ValueError, match="train_first"):
+        PretrainConfig.from_dict({"train_first": -1})
 
 
 def test_ema_update_warms_up_then_holds_the_decay():

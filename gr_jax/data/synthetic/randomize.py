@@ -77,8 +77,9 @@ class RoomParams:
     vignetting: float
 
 
-def room_names(count: int) -> list[str]:
-    return [f"dr_{i:04d}" for i in range(count)]
+def room_names(count: int, first: int = 0) -> list[str]:
+    """The names of rooms first .. first + count - 1."""
+    return [f"dr_{i:04d}" for i in range(first, first + count)]
 
 
 def _index(name: str) -> int:
@@ -233,16 +234,19 @@ def load_room(name: str, width: int, height: int, views: int,
 
 
 class RandomizedSource:
-    """A pretraining data source: `train` = `rooms` randomised rooms of `views` views each;
-    `val` / `test` = the synthetic splits unchanged."""
+    """A pretraining data source: `train` = `rooms` randomised rooms of `views` views each,
+    from room index `first` on; `val` / `test` = the synthetic splits unchanged."""
 
-    def __init__(self, rooms: int, views: int):
+    def __init__(self, rooms: int, views: int, first: int = 0):
         if rooms < 1 or views < 1:
             raise ValueError(f"rooms/views: need >= 1, got {rooms}/{views}")
-        self.rooms, self.views = rooms, views
+        if first < 0:
+            raise ValueError(f"first room: need >= 0, got {first}")
+        self.rooms, self.views, self.first = rooms, views, first
 
     def list_sequences(self, split: str) -> list[str]:
-        return room_names(self.rooms) if split == "train" else list_split_sequences(split)
+        return (room_names(self.rooms, self.first) if split == "train"
+                else list_split_sequences(split))
 
     def load_sequence(self, split: str, name: str, *, width: int = 320, height: int = 240,
                       num_frames: int | None = None, **kw):
@@ -258,8 +262,8 @@ class MixedSource(RandomizedSource):
     synthetic train split (`split_frames` frames each, its own trajectories); `val` / `test` =
     the synthetic splits unchanged."""
 
-    def __init__(self, rooms: int, views: int, split_frames: int = 80):
-        super().__init__(rooms, views)
+    def __init__(self, rooms: int, views: int, split_frames: int = 80, first: int = 0):
+        super().__init__(rooms, views, first)
         if split_frames < 1:
             raise ValueError(f"split_frames: need >= 1, got {split_frames}")
         self.split_frames = split_frames
@@ -270,7 +274,7 @@ class MixedSource(RandomizedSource):
 
     def load_sequence(self, split: str, name: str, *, width: int = 320, height: int = 240,
                       num_frames: int | None = None, **kw):
-        if split == "train" and name not in room_names(self.rooms):
+        if split == "train" and name not in room_names(self.rooms, self.first):
             return load_split_sequence("train", name, width=width, height=height,
                                        num_frames=self.split_frames, **kw)
         return super().load_sequence(split, name, width=width, height=height,
