@@ -33,7 +33,11 @@ class SlamConfig:
     local_radius: float = 4.0  # px window of the local-map search (x scale^octave)
     # tracking
     chi2_threshold: float = 5.991  # 95 % for 2 dof
-    min_tracked: int = 30  # inliers after local-map tracking, else lost
+    min_tracked: int = 30  # inliers a pose needs (backfill, the frames waited through at init)
+    # inliers after local-map tracking (and relocalisation) below which a tracked frame is
+    # lost; ORB-SLAM's 30 (= min_tracked) lets a map running out of view go on from a
+    # thinning set of points whose pose then seeds the next keyframe's points
+    lost_min_tracked: int = 150
     # weak prior of each frame's camera centre at the constant-velocity prediction, worth this
     # many 1-px observations (scale-free; see Slam._motion_prior); 0: none (ORB-SLAM has none).
     # Used in every pose optimisation of normal tracking (also the local-map step after a
@@ -185,6 +189,9 @@ class SlamConfig:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
+        if self.lost_min_tracked < self.min_tracked:
+            raise ValueError(f"SlamConfig.lost_min_tracked: expected >= min_tracked "
+                             f"({self.min_tracked}), got {self.lost_min_tracked}")
         if not 0 <= self.triangulation_min_depth_ratio < 1:
             raise ValueError(f"SlamConfig.triangulation_min_depth_ratio: expected in [0, 1) "
                              f"(0: off), got {self.triangulation_min_depth_ratio}")

@@ -203,11 +203,11 @@ class Slam:
             n = self._initialize(frame, flow)
         elif self.state == TrackingState.OK:
             n = self._track(frame, flow)
-            if n < self.cfg.min_tracked:
+            if n < self.cfg.lost_min_tracked:
                 self._lose()
         else:
             n = self._relocalize(frame)
-            if n >= self.cfg.min_tracked:
+            if n >= self.cfg.lost_min_tracked:
                 self.state = TrackingState.OK
             else:
                 self._lost_frames += 1

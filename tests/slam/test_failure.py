@@ -159,3 +159,25 @@ def test_alignment_rescales_the_points_returned_before_it(handheld_clip, handhel
         fp = late[round(float(handheld_clip.timestamps[i]), 6)]
         np.testing.assert_array_equal(fp.point_ids, returned[i].point_ids)
         np.testing.assert_allclose(fp.depth, returned[i].depth * al["scale"], rtol=1e-6)
+
+
+def test_a_frame_tracking_fewer_than_lost_min_tracked_is_lost(handheld_clip, handheld_gray):
+    """Two runs are the same frame for frame until one of them loses track (no threads): with
+    lost_min_tracked one above the inliers of a frame the default run tracked, that frame is
+    lost in the second run; its pose optimisation still had enough for min_tracked
+    (reinit_max_keyframes = 0: the young map is kept, so the state is LOST, not a new map)."""
+    def run(cfg, n):
+        slam = Slam(handheld_clip.intrinsics, cfg)
+        return [slam.track(handheld_gray[i], handheld_clip.timestamps[i]) for i in range(n)]
+
+    base = run(SlamConfig(reinit_max_keyframes=0), 25)
+    ok = [i for i, r in enumerate(base) if r.state == TrackingState.OK]
+    assert len(ok) >= 2, [r.state for r in base]
+    k = ok[1]  # the first frame tracked after the one that initialised the map
+    n_k = base[k].n_tracked
+    assert n_k >= SlamConfig().lost_min_tracked
+    strict = run(SlamConfig(reinit_max_keyframes=0, lost_min_tracked=n_k + 1), k + 1)
+    assert [r.state for r in strict[:k]] == [r.state for r in base[:k]]
+    assert strict[k].state == TrackingState.LOST and n_k + 1 > SlamConfig().min_tracked
+    with pytest.raises(ValueError, match="lost_min_tracked"):
+        SlamConfig(lost_min_tracked=10)
