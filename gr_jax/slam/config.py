@@ -34,10 +34,21 @@ class SlamConfig:
     # tracking
     chi2_threshold: float = 5.991  # 95 % for 2 dof
     min_tracked: int = 30  # inliers a pose needs (backfill, the frames waited through at init)
-    # inliers after local-map tracking (and relocalisation) below which a tracked frame is
-    # lost; ORB-SLAM's 30 (= min_tracked) lets a map running out of view go on from a
-    # thinning set of points whose pose then seeds the next keyframe's points
+    # with the flow prior, inliers after local-map tracking (and relocalisation) below which
+    # a tracked frame is lost; plain matching loses below min_tracked (ORB-SLAM's 30). Flow
+    # keeps carried features tied where detections fail, so a map running out of view goes
+    # on from a thinning set of points whose drifting pose then seeds the next keyframe's:
+    # val/fast's 150 deg/s turn fell to 106 points and the map took a 35 % smaller scale
+    # (ATE 1.246 m; 0.263 at 150; panel geometric mean over whole runs 0.082 -> 0.075 m,
+    # val/degenerate_rotation 0.039 -> 0.067; experiments/results/slam_panel_s11.md). Plain
+    # matching at 150 tracked 0.48 of val/handheld's frames (1.00 at 30)
     lost_min_tracked: int = 150
+    # > 0: ... and then only below this fraction of the reference keyframe's points (a sudden
+    # fall, not the few points a low-texture or rotating view always tracks); 0: below
+    # lost_min_tracked alone. Off: at 0.3 (keyframes also withheld from frames it would lose)
+    # the panel's whole-run geometric mean was 0.079 m against 0.075 (val/fast 0.105,
+    # val/degenerate_rotation 0.054, but train room_014 0.068 -> 0.460, tracked 0.94)
+    lost_min_ratio: float = 0.0
     # weak prior of each frame's camera centre at the constant-velocity prediction, worth this
     # many 1-px observations (scale-free; see Slam._motion_prior); 0: none (ORB-SLAM has none).
     # Used in every pose optimisation of normal tracking (also the local-map step after a
@@ -189,6 +200,9 @@ class SlamConfig:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
+        if not self.lost_min_ratio >= 0:
+            raise ValueError(f"SlamConfig.lost_min_ratio: expected >= 0 (0: off), got "
+                             f"{self.lost_min_ratio}")
         if self.lost_min_tracked < self.min_tracked:
             raise ValueError(f"SlamConfig.lost_min_tracked: expected >= min_tracked "
                              f"({self.min_tracked}), got {self.lost_min_tracked}")

@@ -80,6 +80,7 @@ class Slam:
         self.width, self.height = int(intrinsics.width), int(intrinsics.height)
         self.K = np.asarray(intrinsics.K, np.float64)
         self.flow = flow or make_flow(self.cfg.flow, self.cfg.flow_preset)
+        self._tracked_ref: KeyFrame | None = None  # the reference keyframe _track judged by
         self.orb = OrbExtractor(self.cfg)
         self.opt = PoseOptimizer(self.K, self.cfg, 2 * self.cfg.n_features)
         self.ba = BundleAdjuster(self.K, self.cfg)
@@ -203,11 +204,11 @@ class Slam:
             n = self._initialize(frame, flow)
         elif self.state == TrackingState.OK:
             n = self._track(frame, flow)
-            if n < self.cfg.lost_min_tracked:
+            if self._too_few(n, self._tracked_ref):
                 self._lose()
         else:
             n = self._relocalize(frame)
-            if n >= self.cfg.lost_min_tracked:
+            if not self._too_few(n, self._ref_kf):
                 self.state = TrackingState.OK
             else:
                 self._lost_frames += 1
@@ -408,6 +409,7 @@ class Slam:
             frame.point_ids[:] = -1
             return 0
         n = self._track_local_map(frame, prior)
+        self._tracked_ref = self._ref_kf
         if n >= cfg.min_tracked and self._need_keyframe(frame, n):
             self._insert_keyframe(frame)
             if self._pending_backfill is not None and \
@@ -418,6 +420,20 @@ class Slam:
                 frame.T_wc = self._ref_kf.T_wc.copy()
                 frame.point_ids = self._ref_kf.point_ids.copy()
         return n
+
+    def _too_few(self, n: int, ref: KeyFrame | None) -> bool:
+        """A frame tracked with n inliers is lost: below min_tracked, or (flow prior) below
+        both lost_min_tracked and lost_min_ratio of the points ref (its reference keyframe)
+        tracks (SlamConfig.lost_min_tracked)."""
+        cfg = self.cfg
+        if n < cfg.min_tracked:
+            return True
+        if not cfg.flow_prior or n >= cfg.lost_min_tracked:
+            return False
+        if cfg.lost_min_ratio <= 0 or ref is None:
+            return True
+        _, pid = self.map.keyframe_points(ref)
+        return n < cfg.lost_min_ratio * len(pid)
 
     def _motion_prior(self, prev: Frame, T_pred: np.ndarray
                       ) -> tuple[np.ndarray, float | np.ndarray] | None:

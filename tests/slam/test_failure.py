@@ -165,7 +165,8 @@ def test_a_frame_tracking_fewer_than_lost_min_tracked_is_lost(handheld_clip, han
     """Two runs are the same frame for frame until one of them loses track (no threads): with
     lost_min_tracked one above the inliers of a frame the default run tracked, that frame is
     lost in the second run; its pose optimisation still had enough for min_tracked
-    (reinit_max_keyframes = 0: the young map is kept, so the state is LOST, not a new map)."""
+    (reinit_max_keyframes = 0: the young map is kept, so the state is LOST, not a new map).
+    lost_min_ratio gates it by the reference keyframe's points; plain matching ignores both."""
     def run(cfg, n):
         slam = Slam(handheld_clip.intrinsics, cfg)
         return [slam.track(handheld_gray[i], handheld_clip.timestamps[i]) for i in range(n)]
@@ -176,8 +177,23 @@ def test_a_frame_tracking_fewer_than_lost_min_tracked_is_lost(handheld_clip, han
     k = ok[1]  # the first frame tracked after the one that initialised the map
     n_k = base[k].n_tracked
     assert n_k >= SlamConfig().lost_min_tracked
-    strict = run(SlamConfig(reinit_max_keyframes=0, lost_min_tracked=n_k + 1), k + 1)
+    strict = run(SlamConfig(reinit_max_keyframes=0, lost_min_tracked=n_k + 1,
+                            lost_min_ratio=0.0), k + 1)
     assert [r.state for r in strict[:k]] == [r.state for r in base[:k]]
     assert strict[k].state == TrackingState.LOST and n_k + 1 > SlamConfig().min_tracked
+    # with the ratio gate, only a fall against the reference keyframe's points loses track:
+    # n_k is far above a millionth of them, and below 1.5x of them (the young map's points
+    # are all the initial keyframe's, and frame k cannot tie more than the map holds)
+    kept = run(SlamConfig(reinit_max_keyframes=0, lost_min_tracked=n_k + 1,
+                          lost_min_ratio=1e-6), k + 1)
+    assert kept[k].state == TrackingState.OK
+    fell = run(SlamConfig(reinit_max_keyframes=0, lost_min_tracked=n_k + 1,
+                          lost_min_ratio=1.5), k + 1)
+    assert fell[k].state == TrackingState.LOST
     with pytest.raises(ValueError, match="lost_min_tracked"):
         SlamConfig(lost_min_tracked=10)
+    # plain matching loses track below min_tracked only
+    plain = run(SlamConfig(flow_prior=False, reinit_max_keyframes=0,
+                           lost_min_tracked=10 ** 6), 60)
+    tracked = [r for r in plain if r.state == TrackingState.OK]
+    assert len(tracked) >= 2 and min(r.n_tracked for r in tracked[1:]) >= 30
