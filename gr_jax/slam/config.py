@@ -41,7 +41,9 @@ class SlamConfig:
     # val/fast's 150 deg/s turn fell to 106 points and the map took a 35 % smaller scale
     # (ATE 1.246 m; 0.263 at 150; panel geometric mean over whole runs 0.082 -> 0.075 m,
     # val/degenerate_rotation 0.039 -> 0.067; experiments/results/slam_panel_s11.md). Plain
-    # matching at 150 tracked 0.48 of val/handheld's frames (1.00 at 30)
+    # matching at 150 tracked 0.48 of val/handheld's frames (1.00 at 30). On test it cost the
+    # 95 % tracked target on lowtex (0.85) and static (0.89): views that always track few
+    # points (experiments/results/bench_slam_s11.md). Below min_tracked is lost in any case
     lost_min_tracked: int = 150
     # > 0: ... and then only below this fraction of the reference keyframe's points (a sudden
     # fall, not the few points a low-texture or rotating view always tracks); 0: below
@@ -203,9 +205,6 @@ class SlamConfig:
         if not self.lost_min_ratio >= 0:
             raise ValueError(f"SlamConfig.lost_min_ratio: expected >= 0 (0: off), got "
                              f"{self.lost_min_ratio}")
-        if self.lost_min_tracked < self.min_tracked:
-            raise ValueError(f"SlamConfig.lost_min_tracked: expected >= min_tracked "
-                             f"({self.min_tracked}), got {self.lost_min_tracked}")
         if not 0 <= self.triangulation_min_depth_ratio < 1:
             raise ValueError(f"SlamConfig.triangulation_min_depth_ratio: expected in [0, 1) "
                              f"(0: off), got {self.triangulation_min_depth_ratio}")

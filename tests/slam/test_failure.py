@@ -190,8 +190,8 @@ def test_a_frame_tracking_fewer_than_lost_min_tracked_is_lost(handheld_clip, han
     fell = run(SlamConfig(reinit_max_keyframes=0, lost_min_tracked=n_k + 1,
                           lost_min_ratio=1.5), k + 1)
     assert fell[k].state == TrackingState.LOST
-    with pytest.raises(ValueError, match="lost_min_tracked"):
-        SlamConfig(lost_min_tracked=10)
+    with pytest.raises(ValueError, match="lost_min_ratio"):
+        SlamConfig(lost_min_ratio=-0.1)
     # plain matching loses track below min_tracked only
     plain = run(SlamConfig(flow_prior=False, reinit_max_keyframes=0,
                            lost_min_tracked=10 ** 6), 60)
