@@ -12,9 +12,9 @@
 # Status (2026-12-24): not shipped. Stopped at step 2400 of 5000 when the session's CPU went to
 # the SLAM bench, resumed with the second command; still training when the session ended
 # (checkpoints every 100 steps). Val (every 500 steps) at steps 1000 / 1500 / 2000 / 2500 /
-# 3000: raw / median-scaled AbsRel 0.171 / 0.109, 0.174 / 0.107, 0.175 / 0.105, 0.170 /
-# 0.105, 0.172 / 0.103 (stage 8 shipped at 0.166 / 0.103; a restart at 1e-4 first moves away,
-# as stage 8 did).
+# 3000 / 3500: raw / median-scaled AbsRel 0.171 / 0.109, 0.174 / 0.107, 0.175 / 0.105, 0.170 /
+# 0.105, 0.172 / 0.103, 0.173 / 0.105 (stage 8 shipped at 0.166 / 0.103; a restart at 1e-4
+# first moves away, as stage 8 did).
 net:
   arch: resnet_convex
   height: 192
