@@ -18,9 +18,12 @@ where a run made several: then `--compare` shows the map count and the largest m
 the frames, since splitting a run into maps can lower that figure) and the lowest tracked
 fraction.
 
-`--panel` is the tuning panel, 17 sequences: the six of val (one per kind of test sequence,
-since 2026-12-22; only val/mav before) and 11 train stand-ins for the test motions (hand-held,
-low texture, rotation, blurred fast pans in furnished rooms, furnished static). One
+`--panel` is the tuning panel, 19 sequences: the six of val (one per kind of test sequence,
+since 2026-12-22; only val/mav before) and 13 train stand-ins for the test motions (hand-held,
+low texture, rotation, blurred fast pans in furnished rooms, furnished static; since
+2026-12-24 also two low-texture rooms, 016 and 034, that track 100-160 points for long
+stretches: a rule that loses such views lost 11-33 % of their frames while the 17 others
+tracked >= 0.97). One
 sequence's ATE moves by tens of percent under any change (monocular runs are chaotic), so
 decide on the panel's geometric mean and its per-sequence spread, not on one sequence.
 `--jobs N` runs N sequences at a time (one process each; the same results as serial, but
@@ -63,7 +66,8 @@ PANEL = [f"val/{n}" for n in list_sequences("val")] + [
     "train/room_003:400",
     "train/room_002:300@exp0.012@furnished", "train/room_038:300@exp0.012@furnished",
     "train/room_044:300@exp0.012@furnished", "train/room_014:300@exp0.012@furnished",
-    "train/room_017:400@furnished", "train/room_005:400@furnished"]
+    "train/room_017:400@furnished", "train/room_005:400@furnished",
+    "train/room_016:450", "train/room_034:450"]
 
 
 def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:

@@ -34,23 +34,25 @@ class SlamConfig:
     # tracking
     chi2_threshold: float = 5.991  # 95 % for 2 dof
     min_tracked: int = 30  # inliers a pose needs (backfill, the frames waited through at init)
-    # with the flow prior, inliers after local-map tracking (and relocalisation) below which
-    # a tracked frame is lost; plain matching loses below min_tracked (ORB-SLAM's 30). Flow
-    # keeps carried features tied where detections fail, so a map running out of view goes
-    # on from a thinning set of points whose drifting pose then seeds the next keyframe's:
-    # val/fast's 150 deg/s turn fell to 106 points and the map took a 35 % smaller scale
-    # (ATE 1.246 m; 0.263 at 150; panel geometric mean over whole runs 0.082 -> 0.075 m,
-    # val/degenerate_rotation 0.039 -> 0.067; experiments/results/slam_panel_s11.md). Plain
-    # matching at 150 tracked 0.48 of val/handheld's frames (1.00 at 30). On test it cost the
-    # 95 % tracked target on lowtex (0.85) and static (0.89): views that always track few
-    # points (experiments/results/bench_slam_s11.md). Below min_tracked is lost in any case
+    # with the flow prior, a tracked frame (inliers after local-map tracking, or after
+    # relocalisation) is lost below lost_min_tracked inliers AND below lost_min_ratio of its
+    # reference keyframe's points: a sudden fall, not the few points a low-texture view always
+    # tracks. Plain matching loses below min_tracked (ORB-SLAM's 30) alone; below min_tracked
+    # is lost in any case. Flow keeps carried features tied where detections fail, so a map
+    # running out of view goes on from a thinning set of points whose drifting pose seeds the
+    # next keyframe's: val/fast's 150 deg/s turn fell to 108 of the reference's 1135 points and
+    # the map took a 35 % smaller scale (ATE 1.246 m at 30 alone; 0.263 with the gate).
+    # lost_min_tracked 150 alone (session 11) also lost low-texture views tracking 100-160
+    # points for good: tracked 0.85 / 0.89 on test lowtex / static, 0.67-0.89 on train
+    # low-texture rooms 016 / 034, rooms 022 / 040 / 046 never kept a map; with the ratio 0.3
+    # these rooms track as at 30 (1.00 / 0.95 / 0.82 / 0.79 / 0.98) and the panel's whole-run
+    # geometric-mean ATE is 0.070 m (0.075 at 150 alone, 0.082 at 30;
+    # experiments/results/slam_panel_s12.md). Plain matching at 150 tracked 0.48 of
+    # val/handheld's frames. lost_min_ratio 0: below lost_min_tracked alone. Keyframes made by
+    # a frame then lost (withheld, at 0.3): panel 0.079 (val/fast 0.105, but room_014 0.068 ->
+    # 0.460), so a frame that is lost may still have made a keyframe
     lost_min_tracked: int = 150
-    # > 0: ... and then only below this fraction of the reference keyframe's points (a sudden
-    # fall, not the few points a low-texture or rotating view always tracks); 0: below
-    # lost_min_tracked alone. Off: at 0.3 (keyframes also withheld from frames it would lose)
-    # the panel's whole-run geometric mean was 0.079 m against 0.075 (val/fast 0.105,
-    # val/degenerate_rotation 0.054, but train room_014 0.068 -> 0.460, tracked 0.94)
-    lost_min_ratio: float = 0.0
+    lost_min_ratio: float = 0.3
     # weak prior of each frame's camera centre at the constant-velocity prediction, worth this
     # many 1-px observations (scale-free; see Slam._motion_prior); 0: none (ORB-SLAM has none).
     # Used in every pose optimisation of normal tracking (also the local-map step after a
