@@ -9,12 +9,14 @@
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s9 \
 #       --config experiments/pretrain/gr_jax_base_stage9.yaml --init-from STAGE8/gr_jax_base
 #   nice -n 19 python experiments/pretrain/train_base.py --out /work/runs/pretrain_base_s9 --resume
-# Status (2026-12-24): not shipped. Stopped at step 2400 of 5000 when the session's CPU went to
-# the SLAM bench, resumed with the second command; still training when the session ended
-# (checkpoints every 100 steps). Val (every 500 steps) at steps 1000 / 1500 / 2000 / 2500 /
-# 3000 / 3500: raw / median-scaled AbsRel 0.171 / 0.109, 0.174 / 0.107, 0.175 / 0.105, 0.170 /
-# 0.105, 0.172 / 0.103, 0.173 / 0.105 (stage 8 shipped at 0.166 / 0.103; a restart at 1e-4
-# first moves away, as stage 8 did).
+# Status (2026-12-24): finished (5000 steps, 8.3 ks of training wall time under other work),
+# not shipped: it never beat stage 8 on val. Raw / median-scaled AbsRel every 500 steps, 500
+# to 5000: 0.178 / 0.106, 0.171 / 0.109, 0.174 / 0.107, 0.175 / 0.105, 0.170 / 0.105, 0.172 /
+# 0.103, 0.173 / 0.105, 0.175 / 0.105, 0.175 / 0.105, 0.174 / 0.105 (stage 8 shipped at 0.166 /
+# 0.103; stage 9's best step by the select_best rule, raw + median-scaled, is 2500 at 0.275
+# against stage 8's 0.269). 1600 new randomised rooms did not help the val rooms. Likely why
+# (not tested): the 48 train-split rooms, whose styles val shares, are 48 of ~1650 rooms here,
+# and val/mav's raw AbsRel rose as the learning rate fell (0.251 at step 500, 0.288 at 5000).
 net:
   arch: resnet_convex
   height: 192
