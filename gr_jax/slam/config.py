@@ -47,7 +47,8 @@ class SlamConfig:
     # low-texture rooms 016 / 034, rooms 022 / 040 / 046 never kept a map; with the ratio 0.3
     # these rooms track as at 30 (1.00 / 0.95 / 0.82 / 0.79 / 0.98) and the panel's whole-run
     # geometric-mean ATE is 0.070 m (0.075 at 150 alone, 0.082 at 30;
-    # experiments/results/slam_panel_s12.md). Plain matching at 150 tracked 0.48 of
+    # experiments/results/slam_panel_s12.md); test lowtex / static then tracked 1.00 / 0.97
+    # (experiments/results/bench_slam_s12.md). Plain matching at 150 tracked 0.48 of
     # val/handheld's frames. lost_min_ratio 0: below lost_min_tracked alone. Keyframes made by
     # a frame then lost (withheld, at 0.3): panel 0.079 (val/fast 0.105, but room_014 0.068 ->
     # 0.460), so a frame that is lost may still have made a keyframe
