@@ -6,7 +6,9 @@ scale), tracked fraction (frames tracked OK / all frames), tracking frames/s (wa
 `track` less local mapping) and the mean local-mapping cost per keyframe. Kernels are
 compiled on a short `train` clip first, so the rates are steady state. `os.getloadavg()` is
 printed with every line: on a machine busier than one job per core the rates are upper bounds
-of the cost, not the system's speed.
+of the cost, not the system's speed. `--sequences` also takes the tuning variants of
+`gr_jax.data.synthetic.variants` (e.g. `train/room_005:400@mav20`, a train room flown with the
+real MAV motion of EuRoC MH_04 from 20 s).
 
 ORB-SLAM3 (`pyorbslam3`, monocular) runs in the same process when importable and given a
 vocabulary (`--vocab`, ORB-SLAM's DBoW2 text format); it is reported as the baseline.
@@ -32,6 +34,7 @@ import numpy as np
 from _common import emit, parser
 
 from gr_jax.data.synthetic import list_sequences, load_sequence
+from gr_jax.data.synthetic.variants import load_named, parse_name
 from gr_jax.eval.trajectory import ate, rpe
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
@@ -279,7 +282,11 @@ def _default_vocab() -> str | None:
 def main() -> None:
     p = parser(__doc__)
     p.add_argument("--max-frames", type=int, default=None)
-    p.add_argument("--sequences", nargs="*", default=None, help="split/name, default all")
+    p.add_argument("--sequences", nargs="*", default=None,
+                   help="split/name, default every val and test sequence; also the tuning "
+                   "variants split/name[:frames][@expS][@style][@mavS] (e.g. "
+                   "train/room_005:400@mav20: a train room flown with real MAV motion; see "
+                   "gr_jax.data.synthetic.variants)")
     p.add_argument("--vocab", default=None, help="DBoW2 text vocabulary for ORB-SLAM3 "
                    "(default: built from train renders into the cache)")
     p.add_argument("--orb-settings", default=None, help="ORB-SLAM3 settings YAML")
@@ -306,14 +313,18 @@ def main() -> None:
         a.vocab = _default_vocab()
     names = a.sequences or [f"{split}/{n}" for split in ("val", "test")
                             for n in list_sequences(split)]
+    try:  # a one-line error for a bad name before anything renders
+        for name in names:
+            parse_name(name)
+    except ValueError as e:
+        p.error(f"--sequences: {e}")
     max_frames = a.max_frames or (120 if a.quick else None)
     warm = load_sequence("train", "room_000", num_frames=60, progress=False)
     warm_gray = [to_gray(warm[i].rgb) for i in range(len(warm))]
     for flow in (True, False):
         run_gr_jax(warm, warm_gray, SlamConfig(flow_prior=flow))
     for name in names:
-        split, seq_name = name.split("/")
-        seq = load_sequence(split, seq_name, num_frames=max_frames, progress=False)
+        name, seq = load_named(name, frames=max_frames)
         gray = [to_gray(seq[i].rgb) for i in range(len(seq))]
         base, runs = None, {}
         if a.vocab:

@@ -7,12 +7,14 @@ a drift-free run keeps the three equal), keyframes, map points and observations 
     python experiments/slam_diagnose.py --panel --jobs 2 --set slam.motion_prior=20 > a.jsonl
     python experiments/slam_diagnose.py --compare base.jsonl a.jsonl
 
-A sequence is `split/name[:frames][@expS][@style]`; train rooms are 80 frames by spec, and a
-longer prefix follows the same trajectory generator (`load_sequence(num_frames=...)`).
+A sequence is `split/name[:frames][@expS][@style][@mavS]`; train rooms are 80 frames by spec,
+and a longer prefix follows the same trajectory generator (`load_sequence(num_frames=...)`).
 `@exp0.012` (or `--exposure S` for every train room) re-renders a train room with S seconds of
-motion blur (5 samples, as test/fast) and `@furnished` (or `--style NAME`) in another scene
-style (every train static room is `open`: furnished gives a furnished static stand-in); both
-are cached under the gr_jax cache's `synthetic/diagnose/`. Prints one JSON object per
+motion blur (5 samples, as test/fast), `@furnished` (or `--style NAME`) in another scene
+style (every train static room is `open`: furnished gives a furnished static stand-in) and
+`@mav20` flies it with the real MAV motion of EuRoC MH_04 from 20 s (val/mav flies 75 s on,
+test/mav 50 s on: train has no MAV room of its own); all are cached under the gr_jax cache's
+`synthetic/diagnose/`. Prints one JSON object per
 sequence, then (for more than one) a summary: the geometric mean of the ATE (the largest map's
 where a run made several: then `--compare` shows the map count and the largest map's share of
 the frames, since splitting a run into maps can lower that figure) and the lowest tracked
@@ -41,7 +43,6 @@ frames that all of them tracked in their largest maps: a run that never posed th
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 
@@ -49,11 +50,9 @@ import numpy as np
 
 from gr_jax.config import Config
 from gr_jax.config_tree import override
-from gr_jax.data.sequence import cache_dir
-from gr_jax.data.synthetic import list_sequences, load_sequence
-from gr_jax.data.synthetic.dataset import load_spec
+from gr_jax.data.synthetic import list_sequences
 from gr_jax.data.synthetic.scenes import STYLES
-from gr_jax.data.synthetic.splits import get_spec
+from gr_jax.data.synthetic.variants import load_named, parse_name
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.frontend import to_gray
@@ -85,45 +84,6 @@ def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
     return out
 
 
-def train_variant(seq_name: str, frames: int | None, exposure: float, style: str | None):
-    """A train room re-rendered with `exposure` s of motion blur (5 samples) and/or in another
-    scene style (same room seed, textures and trajectory), cached."""
-    spec = get_spec("train", seq_name)
-    tag = ""
-    if exposure > 0:
-        spec = dataclasses.replace(spec, exposure=exposure, blur_samples=5)
-        tag += f"_exp{exposure:g}"
-    if style:
-        spec = dataclasses.replace(spec, style=style)
-        tag += f"_{style}"
-    n = spec.num_frames if frames is None else frames
-    folder = cache_dir() / "synthetic" / "diagnose" / f"{seq_name}_320x240_{n}{tag}"
-    return load_spec(spec, folder, num_frames=n, progress=False)
-
-
-def parse_name(name: str, exposure: float = 0.0, style: str | None = None
-               ) -> tuple[str, str, int | None, float, str | None]:
-    """`split/name[:frames][@expS][@style]` -> (split, name, frames, exposure, style); the
-    name's own @ tags win over the given defaults."""
-    base, *tags = name.split("@")
-    for tag in tags:
-        if tag.startswith("exp") and tag[3:]:
-            exposure = float(tag[3:])
-        elif tag in STYLES:
-            style = tag
-        else:
-            raise ValueError(f"sequence {name!r}: unknown tag @{tag} (expected @expS or a style "
-                             f"of {STYLES})")
-    spec, _, frames = base.partition(":")
-    if spec.count("/") != 1 or not (frames.isdigit() or not frames):
-        raise ValueError(f"sequence {name!r}: expected split/name[:frames][@expS][@style]")
-    split, seq_name = spec.split("/")
-    get_spec(split, seq_name)  # a one-line error for an unknown split or name
-    if tags and split != "train":
-        raise ValueError(f"sequence {name!r}: @ tags re-render train rooms only")
-    return split, seq_name, int(frames) if frames else None, exposure, style
-
-
 def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """uint8 gray image with -1 / 0 / +1 grey level added per pixel (clipped)."""
     step = rng.integers(-1, 2, gray.shape, dtype=np.int16)
@@ -132,13 +92,7 @@ def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None,
              dither: int = 0, save: str | None = None) -> dict:
-    split, seq_name, n, exposure, style = parse_name(name, exposure, style)
-    name = f"{split}/{seq_name}" + (f":{n}" if n else "")
-    if (exposure > 0 or style) and split == "train":
-        seq = train_variant(seq_name, n, exposure, style)
-        name += (f"@exp{exposure:g}" if exposure > 0 else "") + (f"@{style}" if style else "")
-    else:
-        seq = load_sequence(split, seq_name, num_frames=n, progress=False)
+    name, seq = load_named(name, exposure, style)
     slam = Slam(seq.intrinsics, cfg)
     rng = np.random.default_rng(dither)
     t0 = time.perf_counter()

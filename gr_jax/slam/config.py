@@ -107,6 +107,18 @@ class SlamConfig:
     # panel 20 moved the geometric-mean ATE 0.105 -> 0.099 m while train room_010 tracked 0.90
     # and room_014 0.88 (3 maps) of their frames, below the 95 % target
     init_fallback_confirm_deg: float = 0.0
+    # > 0: a homography's reconstruction waits for the next frame's to agree (direction of
+    # travel within this many degrees, rotation step within init_confirm_rotation_deg of a
+    # rotation-only fit between the two frames' matches; Initializer.confirmed). On the panel
+    # every homography initialisation traced was wrong (train room_008 flown with MH_04 from
+    # 35 s: frames 0 -> 5, 4.5 cm of travel, 8.9 deg of rotation for 1.2, direction 86 deg
+    # off, whole-run ATE 0.532 m; rooms 003 / 010 likewise) and every essential one right.
+    # Off: at 5 room_008@mav35 fell to 0.023 m but tracked 0.735 (every homography for 100
+    # frames was wrong: it waits), and the 19-sequence panel moved 0.0765 -> 0.0777 m
+    # (val/degenerate_rotation 0.059 -> 0.087, room_010 0.137 -> 0.167, room_016 0.220 ->
+    # 0.192; experiments/results/slam_panel_s13.md)
+    init_h_confirm_deg: float = 0.0
+    init_confirm_rotation_deg: float = 1.0
     # True: an ambiguous homography (a near-planar view) is followed by E, which can return the
     # homography's wrong twin (seen: direction of travel 111 deg off). False (ORB-SLAM's rule):
     # such a frame is passed over for a later one; backfill (below) then poses the frames
@@ -214,6 +226,12 @@ class SlamConfig:
         if not self.motion_prior_gate >= 0:
             raise ValueError(f"SlamConfig.motion_prior_gate: expected >= 0 (0: no gate), got "
                              f"{self.motion_prior_gate}")
+        if not (self.init_h_confirm_deg >= 0 and self.init_fallback_confirm_deg >= 0
+                and self.init_confirm_rotation_deg > 0):
+            raise ValueError(f"SlamConfig: init_h_confirm_deg and init_fallback_confirm_deg "
+                             f">= 0 (0: off) and init_confirm_rotation_deg > 0 expected, got "
+                             f"{self.init_h_confirm_deg}, {self.init_fallback_confirm_deg}, "
+                             f"{self.init_confirm_rotation_deg}")
         if self.backfill_frames < 0:
             raise ValueError(f"SlamConfig.backfill_frames: expected >= 0 (0: off), got "
                              f"{self.backfill_frames}")

@@ -167,6 +167,22 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig,
     return best
 
 
+def rotation_only(x1: np.ndarray, x2: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """R [3, 3] that best turns the rays of pixels x1 into those of x2 [N, 2] (a camera that
+    only rotates; Kabsch on unit rays): R @ ray1 ~ ray2."""
+    Ki = np.linalg.inv(K)
+    rays = []
+    for x in (x1, x2):
+        b = np.concatenate([x, np.ones((len(x), 1))], 1) @ Ki.T
+        rays.append(b / np.linalg.norm(b, axis=1, keepdims=True))
+    U, _, Vt = np.linalg.svd(rays[1].T @ rays[0])
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
+def _angle_deg(R: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+
 class Initializer:
     """Follows a reference frame's features until two-view reconstruction succeeds."""
 
@@ -182,13 +198,14 @@ class Initializer:
         # so the frames waited through can be posed once the map exists
         self.history: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self.tried = 0  # frames since this initialisation attempt began (across references)
-        self._fallback_t: np.ndarray | None = None  # translation of the last unconfirmed E
+        # (kind, direction of travel) of the last reconstruction awaiting confirmation
+        self._confirm: tuple | None = None
         self.last_reason = "no frame tried"  # why the latest frame did not initialise
 
     def restart(self) -> None:
         """Forget the reference and the frames tried: a new attempt (a new map) begins."""
         self.ref, self.history, self.tried = None, [], 0
-        self._fallback_t = None
+        self._confirm = None
 
     def min_parallax(self) -> float:
         """Degrees of parallax a reconstruction needs now: init_min_parallax_deg, relaxed to
@@ -208,7 +225,7 @@ class Initializer:
         else:
             self.ref = None
         self.history = []
-        self._fallback_t = None
+        self._confirm = None
 
     def moved_px(self) -> float:
         """Median image motion (px) of the live reference features since the reference."""
@@ -235,16 +252,35 @@ class Initializer:
         return m
 
     def confirmed(self, res: TwoViewResult) -> bool:
-        """Whether to take a reconstruction. An E taken because the homography's poses were
-        ambiguous (a near-planar view, where E's twin fits as well: seen with the direction
-        of travel 111 deg off) needs the previous frame's fallback E of this reference to give
-        the same direction within init_fallback_confirm_deg; others are taken at once."""
-        limit = self.cfg.init_fallback_confirm_deg
-        if not res.fallback or limit <= 0:
+        """Whether to take a reconstruction. A homography's (init_h_confirm_deg) and an E taken
+        because the homography's poses were ambiguous (init_fallback_confirm_deg) need the
+        previous reconstruction of the same kind from this reference to agree: the same
+        direction of travel within that many degrees, and a rotation between the two that is
+        the one the frames' own matches show (a rotation-only fit between them, within
+        init_confirm_rotation_deg); others are taken at once. A small baseline's homography
+        can decompose into a wrong motion that drifts from frame to frame (seen: 86-127 deg
+        off, 6-9 deg of rotation where the camera turned 1 deg, 2.4 deg more the next frame
+        where it turned 0.2); a near-planar view's fallback E can be its planar twin (seen:
+        111 deg off)."""
+        limit = self.cfg.init_fallback_confirm_deg if res.fallback else \
+            self.cfg.init_h_confirm_deg if res.model == "H" else 0.0
+        if limit <= 0:
             return True
         t = res.T_21[:3, 3] / max(np.linalg.norm(res.T_21[:3, 3]), 1e-12)
-        prev, self._fallback_t = self._fallback_t, t
-        return prev is not None and np.degrees(np.arccos(np.clip(t @ prev, -1, 1))) <= limit
+        kind = (res.model, res.fallback)
+        uv = None if self.last_uv is None else (self.last_uv.copy(), self.alive.copy())
+        prev, self._confirm = self._confirm, (kind, t, res.T_21[:3, :3].copy(), uv)
+        if prev is None or prev[0] != kind or \
+                np.degrees(np.arccos(np.clip(t @ prev[1], -1, 1))) > limit:
+            return False
+        if uv is None or prev[3] is None:  # no matches to check the rotation with
+            return True
+        both = prev[3][1] & uv[1]
+        if both.sum() < 8:
+            return False
+        seen = rotation_only(prev[3][0][both], uv[0][both], self.K)
+        step = res.T_21[:3, :3] @ prev[2].T
+        return _angle_deg(step @ seen.T) <= self.cfg.init_confirm_rotation_deg
 
     def step(self, cur: Features, index: int, timestamp: float, flow
              ) -> tuple[TwoViewResult, np.ndarray] | None:
@@ -289,7 +325,8 @@ class Initializer:
             self.last_reason = "; ".join(why) or "no reconstruction"
             return None
         if not self.confirmed(res):
-            self.last_reason = "an essential matrix waits for the next frame to confirm it"
+            self.last_reason = (f"{'an essential matrix' if res.fallback else 'a homography'} "
+                                "waits for the next frame to confirm its motion")
             return None
         self.last_reason = ""
         good = np.full(len(self.ref), False)

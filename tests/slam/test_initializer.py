@@ -166,6 +166,53 @@ def test_a_fallback_essential_is_taken_once_two_frames_agree():
     assert off.confirmed(result([0, 0, 1]))
 
 
+def test_rotation_only_fit_recovers_a_turn():
+    from gr_jax.slam.initializer import rotation_only
+
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([-2, -1.5, 2], [2, 1.5, 6], (200, 3))
+    T = _motion(angle=0.04, t=(0, 0, 0))
+    x1, x2 = _views(pts, T)
+    np.testing.assert_allclose(rotation_only(x1, x2, K), T[:3, :3], atol=1e-9)
+
+
+def test_a_homography_is_taken_once_two_frames_agree_on_its_motion():
+    """With init_h_confirm_deg, H waits for the next frame's H: the same direction of travel,
+    and a rotation step between the two that the frames' own matches show (a small
+    baseline's wrong decomposition turns by degrees a frame where the camera turns by 0.2)."""
+    import dataclasses
+
+    from gr_jax.slam.initializer import Initializer, TwoViewResult
+
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([-2, -1.5, 2], [2, 1.5, 6], (200, 3))
+
+    def frame(init, angle):  # the reference's features seen after a pure turn by `angle`
+        T = _motion(angle=angle, t=(0, 0, 0))
+        init.last_uv = _views(pts, T)[1]
+        init.alive = np.ones(len(pts), bool)
+
+    def result(angle, t=(1.0, 0.0, 0.1), model="H"):
+        T = _motion(angle=angle, t=t)
+        return TwoViewResult(T, np.zeros((0, 3)), np.zeros(0, bool), model, False)
+
+    cfg = dataclasses.replace(SlamConfig(), init_h_confirm_deg=5.0, init_confirm_rotation_deg=1.0)
+    init = Initializer(K, cfg)
+    init.restart()
+    frame(init, 0.010)
+    assert init.confirmed(result(0.010, model="E"))  # E (not a fallback): at once
+    assert not init.confirmed(result(0.010))  # the first H: nothing to agree with
+    frame(init, 0.0135)  # the camera turned 0.2 deg more
+    assert init.confirmed(result(0.0135))  # and so did the reconstruction
+    frame(init, 0.017)
+    assert not init.confirmed(result(0.060))  # a 2.4 deg turn the matches do not show
+    frame(init, 0.0205)
+    assert not init.confirmed(result(0.0205, t=(0.0, 1.0, 0.1)))  # a swing in direction
+    off = Initializer(K, dataclasses.replace(cfg, init_h_confirm_deg=0.0))
+    off.restart()
+    assert off.confirmed(result(0.01))
+
+
 def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
     """A planar view whose homography poses are ambiguous (stood in for by _best_motion giving
     no H pose) is reconstructed from E only with init_e_fallback; else it is passed over."""

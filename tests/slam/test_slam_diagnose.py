@@ -14,16 +14,18 @@ _spec.loader.exec_module(sd)
 
 
 def test_parse_name_tags_override_defaults():
-    assert sd.parse_name("val/mav") == ("val", "mav", None, 0.0, None)
+    assert sd.parse_name("val/mav") == ("val", "mav", None, 0.0, None, None)
     assert sd.parse_name("train/room_038:300@exp0.012@furnished") == \
-        ("train", "room_038", 300, 0.012, "furnished")
+        ("train", "room_038", 300, 0.012, "furnished", None)
     assert sd.parse_name("train/room_005:400", 0.01, "open") == \
-        ("train", "room_005", 400, 0.01, "open")
+        ("train", "room_005", 400, 0.01, "open", None)
+    assert sd.parse_name("train/room_002:400@mav20")[5] == 20.0
     assert sd.parse_name("train/room_005@lowtex", 0.0, "open")[4] == "lowtex"
     with pytest.raises(ValueError, match="unknown tag"):
         sd.parse_name("train/room_005@bogus")
-    with pytest.raises(ValueError, match="unknown tag"):
-        sd.parse_name("train/room_005@exp")
+    for bad in ("exp", "mav"):
+        with pytest.raises(ValueError, match="unknown tag"):
+            sd.parse_name(f"train/room_005@{bad}")
     with pytest.raises(ValueError, match="train rooms only"):
         sd.parse_name("val/mav@exp0.012")
     for bad in ("mav", "train/room_000:x"):
@@ -32,8 +34,9 @@ def test_parse_name_tags_override_defaults():
     with pytest.raises(ValueError, match="no sequence"):
         sd.parse_name("train/room_999")
     for name in sd.PANEL:  # every panel entry parses, and only train rooms carry variants
-        split, _, _, exposure, style = sd.parse_name(name)
-        assert split in ("train", "val") and (split == "train" or not (exposure or style))
+        split, _, _, exposure, style, mav = sd.parse_name(name)
+        assert split in ("train", "val") and \
+            (split == "train" or not (exposure or style or mav is not None))
 
 
 def test_summary_and_compare(tmp_path):
