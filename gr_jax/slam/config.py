@@ -77,6 +77,12 @@ class SlamConfig:
     local_keyframes: int = 10  # covisible keyframes whose points form the local map
     # initialisation
     init_min_features: int = 100
+    # the initialiser follows a reference feature where no detection is (flow_associate's
+    # carried features). Those on train room_008@mav35's bare wall missed the true geometry by
+    # 5.5 px (median) after 5 frames and fed a wrong homography; but without them the MAV
+    # stand-ins lost their starts (tracked 0.61 / 0.66 / 0.79 on rooms 011 / 000 / 014, from
+    # 1.00 / 1.00 / 0.975; panel stopped there: slam_panel_s13/init_carry_false_partial.jsonl)
+    init_carry: bool = True
     init_min_matches: int = 100
     # ORB-SLAM's 50. Tried 150 (2026-12-23, experiments/results/slam_panel_s9.md): on the
     # 17-sequence panel val/degenerate_static 0.070 -> 0.019 m (it no longer started at frame

@@ -241,7 +241,8 @@ class Initializer:
         a = np.flatnonzero(self.alive)
         if flow is not None:
             assoc = flow_associate(self.last_uv[a], self.ref.desc[a], self.ref.octave[a],
-                                   flow[0], flow[1], cur, self.cfg, images=flow[2])
+                                   flow[0], flow[1], cur, self.cfg, carry=self.cfg.init_carry,
+                                   images=flow[2])
             m[a] = np.where(assoc.valid, assoc.cur, -1)
         else:
             # ORB-SLAM's search for initialisation: a wide window, a strict threshold
