@@ -40,6 +40,7 @@ def test_tags_combine_and_defaults_apply_to_untagged_names(captured):
 def test_bad_names_are_one_line_errors():
     for bad, match in (("train/room_005@mav", "unknown tag"), ("val/mav@mav20", "train rooms"),
                        ("train/room_005:x", "expected split/name"),
-                       ("test/nope", "no sequence")):
+                       ("test/nope", "no sequence"),
+                       ("train/room_005:400@mav95", "MH_04 .* has no window")):
         with pytest.raises(ValueError, match=match):
             variants.parse_name(bad)

@@ -118,15 +118,22 @@ def load_mh04() -> np.ndarray:
     return rows
 
 
-def mav_trajectory(rng: np.random.Generator, scene: Scene, duration: float, start: float,
-                   margin: float = 0.4) -> Trajectory:
-    """Real MAV motion, MH_04 seconds [start, start + duration] mapped to [0, duration], rotated,
-    scaled and shifted into the room's free space. Time is not scaled: rotation rates are real."""
+def check_mav_window(start: float, duration: float) -> np.ndarray:
+    """Rows [N] bool of MH_04 covering [start, start + duration] s; ValueError if it has none."""
     rows = load_mh04()
     m = (rows[:, 0] >= start - 0.1) & (rows[:, 0] <= start + duration + 0.1)
     if start < 0.1 or rows[m, 0].max(initial=0.0) < start + duration:
         raise ValueError(f"num_frames / start: MH_04 ({rows[-1, 0]:.0f} s) has no window "
                          f"[{start:.1f}, {start + duration:.1f}] s")
+    return m
+
+
+def mav_trajectory(rng: np.random.Generator, scene: Scene, duration: float, start: float,
+                   margin: float = 0.4) -> Trajectory:
+    """Real MAV motion, MH_04 seconds [start, start + duration] mapped to [0, duration], rotated,
+    scaled and shifted into the room's free space. Time is not scaled: rotation rates are real."""
+    rows = load_mh04()
+    m = check_mav_window(start, duration)
     t = rows[m, 0] - start
     R_b = Rotation.from_quat(rows[m, 4:8])
     lo, hi = _free_box(scene, 1.0, (0.7, float(scene.room[2]) - 0.6))

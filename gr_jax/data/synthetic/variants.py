@@ -14,9 +14,10 @@ from __future__ import annotations
 import dataclasses
 
 from gr_jax.data.sequence import cache_dir
-from gr_jax.data.synthetic.dataset import SyntheticSequence, load_sequence, load_spec
+from gr_jax.data.synthetic.dataset import FRAME_T0, SyntheticSequence, load_sequence, load_spec
+from gr_jax.data.synthetic.motions import check_mav_window
 from gr_jax.data.synthetic.scenes import STYLES
-from gr_jax.data.synthetic.splits import get_spec
+from gr_jax.data.synthetic.splits import FPS, get_spec
 
 
 def parse_name(name: str, exposure: float = 0.0, style: str | None = None
@@ -44,6 +45,12 @@ def parse_name(name: str, exposure: float = 0.0, style: str | None = None
     get_spec(split, seq_name)  # a one-line error for an unknown split or name
     if tags and split != "train":
         raise ValueError(f"sequence {name!r}: @ tags re-render train rooms only")
+    if mav_start is not None:  # the window must lie inside MH_04, checked before rendering
+        n = max(int(frames) if frames else 0, get_spec(split, seq_name).num_frames)
+        try:
+            check_mav_window(mav_start - FRAME_T0, FRAME_T0 + n / FPS + 0.5)
+        except ValueError as e:
+            raise ValueError(f"sequence {name!r}: {e}") from None
     return split, seq_name, int(frames) if frames else None, exposure, style, mav_start
 
 
