@@ -20,12 +20,14 @@ where a run made several: then `--compare` shows the map count and the largest m
 the frames, since splitting a run into maps can lower that figure) and the lowest tracked
 fraction.
 
-`--panel` is the tuning panel, 19 sequences: the six of val (one per kind of test sequence,
-since 2026-12-22; only val/mav before) and 13 train stand-ins for the test motions (hand-held,
+`--panel` is the tuning panel, 22 sequences: the six of val (one per kind of test sequence,
+since 2026-12-22; only val/mav before) and 16 train stand-ins for the test motions (hand-held,
 low texture, rotation, blurred fast pans in furnished rooms, furnished static; since
 2026-12-24 also two low-texture rooms, 016 and 034, that track 100-160 points for long
 stretches: a rule that loses such views lost 11-33 % of their frames while the 17 others
-tracked >= 0.97). One
+tracked >= 0.97; and, from session 13, three rooms flown with real MAV motion (EuRoC MH_04)
+in windows val and test do not fly, one of which, room_008@mav35, starts on a bare wall where
+the initialisation goes wrong: experiments/results/slam_panel_s13.md). One
 sequence's ATE moves by tens of percent under any change (monocular runs are chaotic), so
 decide on the panel's geometric mean and its per-sequence spread, not on one sequence.
 `--jobs N` runs N sequences at a time (one process each; the same results as serial, but
@@ -66,7 +68,8 @@ PANEL = [f"val/{n}" for n in list_sequences("val")] + [
     "train/room_002:300@exp0.012@furnished", "train/room_038:300@exp0.012@furnished",
     "train/room_044:300@exp0.012@furnished", "train/room_014:300@exp0.012@furnished",
     "train/room_017:400@furnished", "train/room_005:400@furnished",
-    "train/room_016:450", "train/room_034:450"]
+    "train/room_016:450", "train/room_034:450",
+    "train/room_000:400@mav20", "train/room_014:400@mav28", "train/room_008:400@mav35"]
 
 
 def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
