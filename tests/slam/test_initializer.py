@@ -241,3 +241,28 @@ def test_without_the_e_fallback_an_ambiguous_homography_waits(monkeypatch):
     assert tried == [False]  # H only
     assert why == ["homography: ambiguous (a near-planar view; the essential matrix is not "
                    "tried, as in ORB-SLAM)"]
+
+
+def test_init_carry_decides_whether_undetected_features_are_followed():
+    """init_carry false: a reference feature whose flow target has no detection is lost
+    instead of carried (measured worse on the MAV stand-ins, so on by default)."""
+    import cv2
+
+    from gr_jax.slam.frontend import Features
+    from gr_jax.slam.initializer import Initializer
+
+    rng = np.random.default_rng(2)
+    g0 = cv2.GaussianBlur(rng.integers(0, 256, (240, 320)).astype(np.uint8), (0, 0), 1.5)
+    g1 = np.roll(g0, 2, axis=1)  # the image moved 2 px right
+    F = np.zeros((240, 320, 2), np.float32)
+    F[..., 0] = 2.0
+    uv = rng.uniform([40, 40], [280, 200], (150, 2)).astype(np.float32)
+    desc = rng.integers(0, 256, (150, 32), dtype=np.uint8)
+    for carry, followed in ((True, 150), (False, 0)):
+        init = Initializer(K, SlamConfig(init_carry=carry, init_min_matches=10))
+        init.reset(Features(uv, np.zeros(150, np.int32), desc), 0, 0.0)
+        far = Features(np.array([[5.0, 5.0]], np.float32), np.zeros(1, np.int32), desc[:1])
+        m = init.follow(far, (F, np.ones((240, 320), bool), (g0, g1)))
+        assert (m >= 0).sum() == followed, carry
+        if carry:
+            np.testing.assert_allclose(init.last_uv[m >= 0], uv + [2.0, 0.0], atol=1e-4)
