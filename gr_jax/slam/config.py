@@ -118,7 +118,7 @@ class SlamConfig:
     # rotation-only fit between the two frames' matches; Initializer.confirmed). On the panel
     # every homography initialisation traced was wrong (train room_008 flown with MH_04 from
     # 35 s: frames 0 -> 5, 4.5 cm of travel, 8.9 deg of rotation for 1.2, direction 86 deg
-    # off, whole-run ATE 0.532 m; rooms 003 / 010 likewise) and every essential one right.
+    # off, whole-run ATE 0.532 m; rooms 003 / 010 likewise), every essential one right.
     # Off: at 5 room_008@mav35 fell to 0.023 m but tracked 0.735 (every homography for 100
     # frames was wrong: it waits), and the 19-sequence panel moved 0.0765 -> 0.0777 m
     # (val/degenerate_rotation 0.059 -> 0.087, room_010 0.137 -> 0.167, room_016 0.220 ->
