@@ -15,6 +15,7 @@ import dataclasses
 import cv2
 import numpy as np
 
+from gr_jax.geometry.poses_np import rotation_angle
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import Features, flow_associate
 from gr_jax.slam.matching import search_window
@@ -179,10 +180,6 @@ def rotation_only(x1: np.ndarray, x2: np.ndarray, K: np.ndarray) -> np.ndarray:
     return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
 
 
-def _angle_deg(R: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
-
-
 class Initializer:
     """Follows a reference frame's features until two-view reconstruction succeeds."""
 
@@ -198,7 +195,8 @@ class Initializer:
         # so the frames waited through can be posed once the map exists
         self.history: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self.tried = 0  # frames since this initialisation attempt began (across references)
-        # (kind, direction of travel) of the last reconstruction awaiting confirmation
+        # the last reconstruction awaiting confirmation: (kind, direction of travel, rotation,
+        # (positions, followed) of the reference features then, or None)
         self._confirm: tuple | None = None
         self.last_reason = "no frame tried"  # why the latest frame did not initialise
 
@@ -281,7 +279,7 @@ class Initializer:
             return False
         seen = rotation_only(prev[3][0][both], uv[0][both], self.K)
         step = res.T_21[:3, :3] @ prev[2].T
-        return _angle_deg(step @ seen.T) <= self.cfg.init_confirm_rotation_deg
+        return np.degrees(rotation_angle(step @ seen.T)) <= self.cfg.init_confirm_rotation_deg
 
     def step(self, cur: Features, index: int, timestamp: float, flow
              ) -> tuple[TwoViewResult, np.ndarray] | None:

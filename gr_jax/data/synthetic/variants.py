@@ -42,11 +42,11 @@ def parse_name(name: str, exposure: float = 0.0, style: str | None = None
         raise ValueError(f"sequence {name!r}: expected split/name[:frames][@expS][@style]"
                          "[@mavS]")
     split, seq_name = spec.split("/")
-    get_spec(split, seq_name)  # a one-line error for an unknown split or name
+    seq_spec = get_spec(split, seq_name)  # a one-line error for an unknown split or name
     if tags and split != "train":
         raise ValueError(f"sequence {name!r}: @ tags re-render train rooms only")
     if mav_start is not None:  # the window must lie inside MH_04, checked before rendering
-        n = max(int(frames) if frames else 0, get_spec(split, seq_name).num_frames)
+        n = max(int(frames) if frames else 0, seq_spec.num_frames)
         try:
             check_mav_window(mav_start - FRAME_T0, FRAME_T0 + n / FPS + 0.5)
         except ValueError as e:
