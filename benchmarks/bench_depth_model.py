@@ -2,7 +2,11 @@
 all parameters for a 5-frame snippet (the refinement's per-step network cost), for the
 gr_jax_small U-Net (96x128) and the gr_jax_base ResNet + convex-upsampling net (192x256).
 Target of gr_jax_base: fwd_bwd_snippet_s <= 0.3 s on 2 cores. The load average is printed
-with each line: a number measured while load > 1 per core is an upper bound."""
+with each line: a number measured while load > 1 per core is an upper bound.
+
+The networks' jits use `gr_jax.models.compile.conv_jit` (XLA's CPU convolutions instead of
+YNNPACK's); each time is printed with `xla_defaults_value`, the same function jitted with the
+backend's defaults, timed in the same process right after."""
 
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import numpy as np
 from _common import emit, parser, timed
 
 from gr_jax.models.base_network import BaseNetConfig
+from gr_jax.models.compile import conv_compiler_options, conv_jit
 from gr_jax.models.depth_model import FlaxDepthNetwork
 from gr_jax.models.network import DepthNetConfig
 
@@ -30,16 +35,20 @@ def bench(name: str, net: FlaxDepthNetwork, repeats: int) -> None:
     def loss(p, images):
         return jnp.mean(jnp.abs(jnp.log(net.apply(p, images)) - jnp.log(target)))
 
-    fwd = jax.jit(net.apply)
-    fwd_bwd = jax.jit(jax.value_and_grad(loss))
     case = f"{name} {H}x{W}"
     n_params = sum(int(np.prod(a.shape)) for a in jax.tree.leaves(params))
-    _, fwd_s = timed(fwd, params, snippet[:1], repeats=repeats)
+    options = conv_compiler_options()
+    _, fwd_s = timed(conv_jit(net.apply), params, snippet[:1], repeats=repeats)
+    _, fwd_default_s = timed(jax.jit(net.apply), params, snippet[:1], repeats=repeats)
     emit("depth_model", case, "fwd_s", round(fwd_s, 5), "s", params=n_params,
+         xla_defaults_value=round(fwd_default_s, 5), compiler_options=options,
          loadavg=os.getloadavg())
-    compile_s, step_s = timed(fwd_bwd, params, snippet, repeats=repeats)
+    grad = jax.value_and_grad(loss)
+    compile_s, step_s = timed(conv_jit(grad), params, snippet, repeats=repeats)
+    _, step_default_s = timed(jax.jit(grad), params, snippet, repeats=repeats)
     emit("depth_model", f"{case}x5", "compile_s", round(compile_s, 3), "s")
     emit("depth_model", f"{case}x5", "fwd_bwd_snippet_s", round(step_s, 5), "s",
+         xla_defaults_value=round(step_default_s, 5), compiler_options=options,
          loadavg=os.getloadavg())
 
 

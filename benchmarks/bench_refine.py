@@ -1,7 +1,9 @@
-"""One keyframe refinement (K* steps on a 5-frame snippet) and one per-frame step, after compile."""
+"""One keyframe refinement (K* steps on a 5-frame snippet) and one per-frame step, after compile.
+Each line carries the model's name and the load average it ran under."""
 
 from __future__ import annotations
 
+import os
 import time
 
 import jax
@@ -16,11 +18,18 @@ from gr_jax.refine.step import init_state, make_batch, make_optimizer, make_trai
 
 
 def main() -> None:
-    args = parser(__doc__).parse_args()
-    try:
-        model = DepthModel.load()
-    except FileNotFoundError:
-        model = DepthModel.create()
+    p = parser(__doc__)
+    p.add_argument("--model", default=None, help="shipped model name or checkpoint path "
+                   "(default: the default model, random weights when none is shipped)")
+    args = p.parse_args()
+    if args.model:
+        model = DepthModel.load(args.model)
+    else:
+        try:
+            model = DepthModel.load()
+        except FileNotFoundError:
+            model = DepthModel.create()
+    name = model.manifest.get("name", args.model or "random")
     cfg = RefineConfig()
     h, w = model.input_size
     rng = np.random.default_rng(0)
@@ -47,13 +56,13 @@ def main() -> None:
             state, m = step(state, batch)
         jax.block_until_ready(m["loss"])
     emit("refine", f"{h}x{w}", "keyframe_refine_s", round((time.perf_counter() - t0) / repeats, 4),
-         "s", steps=cfg.keyframe_steps)
+         "s", steps=cfg.keyframe_steps, model=name, loadavg=os.getloadavg())
     t0 = time.perf_counter()
     for _ in range(repeats):
         state, m = step(state, batch)
         jax.block_until_ready(m["loss"])
     emit("refine", f"{h}x{w}", "perframe_step_s", round((time.perf_counter() - t0) / repeats, 4),
-         "s", steps=cfg.frame_steps)
+         "s", steps=cfg.frame_steps, model=name, loadavg=os.getloadavg())
 
 
 if __name__ == "__main__":

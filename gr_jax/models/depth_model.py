@@ -32,6 +32,7 @@ from gr_jax.geometry.image import resize
 from gr_jax.models import checkpoint
 from gr_jax.models.base_network import ARCH as BASE_ARCH
 from gr_jax.models.base_network import BaseDepthNet, BaseNetConfig
+from gr_jax.models.compile import conv_jit
 from gr_jax.models.groups import param_group_labels
 from gr_jax.models.network import DepthNet, DepthNetConfig
 
@@ -138,7 +139,7 @@ class DepthModel:
         self.network = network
         self.params = params
         self.manifest = manifest or {}
-        self._predict = jax.jit(self._predict_impl)
+        self._predict = conv_jit(self._predict_impl)
 
     @classmethod
     def create(cls, config: NetConfig | None = None, seed: int = 0) -> DepthModel:

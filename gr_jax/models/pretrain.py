@@ -28,6 +28,7 @@ from gr_jax.models import checkpoint
 from gr_jax.models.augment import AugmentConfig, augment
 from gr_jax.models.base_network import BaseNetConfig
 from gr_jax.models.checkpoint import TrainState
+from gr_jax.models.compile import conv_jit
 from gr_jax.models.depth_model import (
     DEFAULT_MODEL,
     DepthModel,
@@ -144,7 +145,7 @@ def make_train_step(cfg: PretrainConfig, network: FlaxDepthNetwork,
     def loss_fn(params, images, depth):
         return pretrain_loss(network.apply(params, images), depth, **loss_kw)
 
-    @jax.jit
+    @conv_jit
     def step(state: TrainState, rgb: jax.Array, depth: jax.Array):
         rng, key = jax.random.split(state.rng)
         images, depth = augment(key, rgb.astype(jnp.float32) / 255.0, depth, cfg.augment)
@@ -163,7 +164,7 @@ def training_functions(cfg: PretrainConfig):
     a resumed or repeated run in the same process reuses the compiled step."""
     network = FlaxDepthNetwork(cfg.net)
     optimizer = make_optimizer(cfg)
-    return network, optimizer, make_train_step(cfg, network, optimizer), jax.jit(network.apply)
+    return network, optimizer, make_train_step(cfg, network, optimizer), conv_jit(network.apply)
 
 
 # what a resumed run cannot change: its network, its data and their order

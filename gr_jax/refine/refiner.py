@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import collections
 
-import jax
 import numpy as np
 
 from gr_jax.config import RefineConfig
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.losses.registry import LossConfig
+from gr_jax.models.compile import conv_jit
 from gr_jax.refine.inputs import RefineFrame
 from gr_jax.refine.queues import Snippet, SnippetQueues
 from gr_jax.refine.step import init_state, make_batch, make_optimizer, make_train_step
@@ -34,7 +34,7 @@ class OnlineRefiner:
         self.optimizer = make_optimizer(cfg.lr, params, tuple(cfg.freeze), labels)
         self.state = init_state(params, self.optimizer)
         self.train_step = make_train_step(network.apply, self.optimizer, loss_cfg)
-        self._infer = jax.jit(network.apply)
+        self._infer = conv_jit(network.apply)
         self.queues = SnippetQueues(cfg.keyframe_queue_len, cfg.frame_queue_len,
                                     cfg.keyframe_translation, cfg.frame_translation)
         self.n_sources = max(len(cfg.keyframe_offsets), cfg.frame_keyframes + 1)

@@ -13,6 +13,7 @@ import optax
 
 from gr_jax.geometry.poses import invert
 from gr_jax.losses.registry import LossConfig, LossInputs, total_loss
+from gr_jax.models.compile import conv_jit
 from gr_jax.models.groups import freeze
 
 
@@ -95,4 +96,4 @@ def make_train_step(apply_fn: Callable, optimizer: optax.GradientTransformation,
         metrics = {"loss": loss, **terms, "grad_norm": optax.tree.norm(grads)}
         return RefineState(params, opt_state, state.step + 1), metrics
 
-    return jax.jit(train_step)
+    return conv_jit(train_step)
