@@ -35,11 +35,16 @@ class RefineConfig:
     frame_queue_len: int = 2
     keyframe_offsets: tuple[int, ...] = (-9, -6, -3, 1)  # A_i over the keyframe queue
     frame_keyframes: int = 3  # recent keyframes in a per-frame snippet
-    keyframe_steps: int = 3  # K*
-    frame_steps: int = 1  # K
+    # K* and K, tuned for gr_jax_base on val (experiments/results/refine_oracle_val_s14.md): 6 / 2
+    # refine further than 3 / 1 at the wall time 3 / 1 took before conv_jit halved a step
+    keyframe_steps: int = 6  # K*
+    frame_steps: int = 2  # K
     per_frame: bool = True
     lr: float = 3e-4  # tuned on val (results/refine_oracle_val_lr*.md); paper: 1e-5 (DPT)
-    freeze: tuple[str, ...] = ("decoder",)
+    # the paper freezes DPT's decoder for speed and stability; gr_jax_base refined further on
+    # val with both groups trained (3 / 1 steps: 0.064 / 0.068 / 0.068 / 0.042 against frozen
+    # 0.067 / 0.069 / 0.077 / 0.032); refine.freeze: [decoder] is the paper's setting
+    freeze: tuple[str, ...] = ()
     max_map_points: int = 512
     min_sources: int = 1  # fewer valid sources than this: no step
 
@@ -92,7 +97,7 @@ class Config:
     tsdf: TSDFConfig = TSDFConfig()
     eval: EvalConfig = EvalConfig()
     slam: SlamConfig = SlamConfig()
-    model: str = "gr_jax_small"
+    model: str = "gr_jax_base"  # = models.DEFAULT_MODEL; gr_jax_small is the tests' (faster)
 
 
 # Checks the types cannot say, run on every load (gr_jax.config_tree.FIELD_CHECKS).

@@ -17,8 +17,23 @@ def test_defaults_are_the_paper_values():
     assert dict(c.losses.weights) == PAPER_WEIGHTS
     assert (c.refine.keyframe_queue_len, c.refine.frame_queue_len) == (11, 2)
     assert (c.refine.keyframe_translation, c.refine.frame_translation) == (0.05, 0.01)
-    assert (c.refine.keyframe_steps, c.refine.frame_steps) == (3, 1)
     assert c.refine.keyframe_offsets == (-9, -6, -3, 1)
+
+
+def test_the_pipeline_default_model_is_the_library_default():
+    from gr_jax.models.depth_model import DEFAULT_MODEL
+
+    assert Config().model == DEFAULT_MODEL
+
+
+def test_paper_schedule_config_is_the_papers_and_the_defaults_are_tuned_apart():
+    """The step counts and frozen group are tuned on val for gr_jax_base (6 / 2, none frozen);
+    experiments/configs/paper_schedule.yaml restores the paper's 3 / 1 with the decoder frozen."""
+    c = Config()
+    assert (c.refine.keyframe_steps, c.refine.frame_steps, c.refine.freeze) == (6, 2, ())
+    p = load_config(ROOT / "experiments" / "configs" / "paper_schedule.yaml")
+    assert (p.refine.keyframe_steps, p.refine.frame_steps) == (3, 1)
+    assert p.refine.freeze == ("decoder",) and dict(p.losses.weights) == PAPER_WEIGHTS
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)

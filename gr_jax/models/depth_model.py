@@ -39,7 +39,8 @@ from gr_jax.models.network import DepthNet, DepthNetConfig
 NetConfig = DepthNetConfig | BaseNetConfig
 
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "models"
-DEFAULT_MODEL = "gr_jax_small"
+DEFAULT_MODEL = "gr_jax_base"  # what users get: the stronger network (192x256)
+SMALL_MODEL = "gr_jax_small"  # kept for the tests: 96x128, a fraction of base's cost
 MANIFEST_FORMAT = "gr_jax.DepthNet/linen/msgpack"
 
 

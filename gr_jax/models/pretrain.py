@@ -30,7 +30,7 @@ from gr_jax.models.base_network import BaseNetConfig
 from gr_jax.models.checkpoint import TrainState
 from gr_jax.models.compile import conv_jit
 from gr_jax.models.depth_model import (
-    DEFAULT_MODEL,
+    SMALL_MODEL,
     DepthModel,
     FlaxDepthNetwork,
     net_config_from_dict,
@@ -416,7 +416,7 @@ def _write_json(path: Path, obj, indent: int = 2) -> None:
 def pretrain(out_dir: str | Path, cfg: PretrainConfig | None = None, *, resume: bool = False,
              steps: int | None = None, stop_at: int | None = None,
              overrides: dict | None = None, source=None,
-             name: str = DEFAULT_MODEL, evaluate_test: bool = True,
+             name: str = SMALL_MODEL, evaluate_test: bool = True,
              progress: bool = True) -> DepthModel | None:
     """Train into out_dir; returns the trained model, also saved as OUT/<name>.{msgpack,json}.
 

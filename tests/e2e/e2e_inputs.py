@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+from ci_model import CI_MODEL_ARGS
 
 from gr_jax.cli import main
 
@@ -107,7 +108,8 @@ class CliRunner:
         key = tuple(argv)
         if key not in self.cache:
             out = self.root / f"out_{len(self.cache):02d}"
-            code = main([*argv, "--out", str(out)])
+            # the CI model first: a --set of the test itself (model=nope) still wins
+            code = main([argv[0], *CI_MODEL_ARGS, *argv[1:], "--out", str(out)])
             captured = capfd_or_sys.readouterr()
             self.cache[key] = Run(argv, code, out, captured.out, captured.err)
         return self.cache[key]

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from ci_model import CI_OVERRIDES
 from e2e_contract import (
     check_depth_pngs,
     check_metrics,
@@ -67,7 +68,8 @@ def test_run_oracle_tum_writes_the_whole_contract(run_cli, tum_dir, clip):
     assert r.code == 0, r.stderr
     m = metrics(r.out)
     check_metrics(m, mode="oracle", frames=N, depth=True)
-    assert m["sequence"] == tum_dir.name and m["config"] == to_dict(load_config())
+    assert m["sequence"] == tum_dir.name
+    assert m["config"] == to_dict(load_config(overrides=CI_OVERRIDES))
     # The oracle's poses are ground truth: no trajectory error against itself, nothing lost.
     traj = m["trajectory"]
     assert traj["source"] == "ground truth" and traj["align"] == "se3"

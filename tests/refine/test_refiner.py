@@ -91,5 +91,6 @@ def test_failure_clears_queues_and_refinement_resumes(net, intr48, plane_tools):
     assert r.stats["failures"] == 1
     # 4 keyframes before the failure, then the queue restarts from empty
     assert [k.index for k in r.queues.keyframes] == [5, 6, 7, 8, 9]
-    assert r.stats["keyframe_steps"] == 3 * (3 + 4)
+    # keyframes 1-3 (the first has no source) and 5-9 (4 with sources) step K* times each
+    assert r.stats["keyframe_steps"] == RefineConfig().keyframe_steps * (3 + 4)
     assert not r.paused

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from ci_model import CI_MODEL_ARGS
 
 from gr_jax.slam import commands
 
@@ -88,8 +89,8 @@ def test_run_with_slam_has_no_ground_truth_in_its_path(tmp_path):
     from gr_jax.cli import main
 
     out = tmp_path / "r"
-    assert main(["run", "synthetic:train/room_000", "--frames", "60", "--slam", "--out",
-                 str(out), "--set", "slam.n_features=600"]) == 0
+    assert main(["run", *CI_MODEL_ARGS, "synthetic:train/room_000", "--frames", "60", "--slam",
+                 "--out", str(out), "--set", "slam.n_features=600"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     s = json.loads((out / "slam" / "metrics.json").read_text())
     assert m["mode"] == "slam" and m["trajectory"]["source"] == "slam"
