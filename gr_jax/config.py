@@ -71,6 +71,17 @@ class TSDFConfig:
     # "final", every frame re-predicted by the model at the end of the sequence, so frames seen
     # before refinement had fixed the scale do not leave surfaces later ones cannot carve away.
     depth: str = "online"
+    # "online" fuses only the frames whose depth was saved after at least this many refinement
+    # steps had run: the frames before the first step carry the pretrained network's depth,
+    # whose scale (in oracle mode) and shape later frames do not carve away (val/mav's demo clip:
+    # 46 % of the mesh's surface over 0.3 m off from its first 5 frames). When refinement never
+    # steps (a static or rotation-only clip) every frame is fused. 0: fuse every frame.
+    min_refine_steps: int = 1
+    # ... and whose depth agrees with the frame's own map points (SLAM's, or the oracle's): the
+    # median ratio at the points within [1 / r, r] (frames with fewer than 5 points pass). The
+    # first keyframe steps can overshoot: the demo clip's frame 1 sat at 1.46x, 0.71 m off on
+    # average in the mesh, 43 % of whose surface it left over 0.3 m off. null: no check.
+    max_point_ratio: float | None = 1.25
     capacity_blocks: int = 8192  # block pool (8^3 voxels each; 80 MiB at 8192)
     evict: str | None = "host"  # when the pool fills: far blocks to host memory, "drop", or null
     frame_blocks: int = 4096  # most blocks one frame may touch (MAV views of a hall: 8192)
@@ -147,6 +158,8 @@ for _cls, _names, _check in (
                         "frame_steps", "frame_keyframes", "max_map_points", "min_sources"),
          _at_least(0)),
         (OracleConfig, ("depth_noise",), _at_least(0)),
+        (TSDFConfig, ("min_refine_steps",), _at_least(0)),
+        (TSDFConfig, ("max_point_ratio",), lambda v: v is None or _at_least(1, True)(v)),
         (TSDFConfig, ("voxel_size", "truncation_voxels", "depth_max", "tau", "frame_stride",
                       "capacity_blocks", "frame_blocks"),
          _at_least(0, True)),

@@ -79,12 +79,27 @@ class PoseSource:
                                  warn_unposed=self.label != "slam")
 
 
+def _fusable(result: dict, k: int, t) -> bool:
+    """Frame k's online depth passes tsdf.min_refine_steps and tsdf.max_point_ratio (a result
+    without "steps" / "point_ratio" passes that check)."""
+    steps, ratio = result.get("steps"), result.get("point_ratio")
+    if steps is not None and steps[k] < t.min_refine_steps:
+        return False
+    if ratio is None or t.max_point_ratio is None or not np.isfinite(ratio[k]):
+        return True
+    return 1.0 / t.max_point_ratio <= ratio[k] <= t.max_point_ratio
+
+
 def fused_depth(seq: Sequence, model, result: dict, cfg: Config, batch: int = 8):
     """(result indices k, depth [H, W] per k) of the frames to fuse: every frame_stride-th with
-    a pose; the online refined depth, or (tsdf.depth = final) the final model's prediction."""
+    a pose; the online refined depth of those saved after tsdf.min_refine_steps refinement
+    steps and within tsdf.max_point_ratio of their map points (all of them when none is), or
+    (tsdf.depth = final) the final model's prediction."""
     ks = [k for k in range(0, len(result["index"]), cfg.tsdf.frame_stride)
           if np.isfinite(result["poses"][k]).all()]
     if cfg.tsdf.depth == "online":
+        keep = [k for k in ks if _fusable(result, k, cfg.tsdf)]
+        ks = keep or ks
         return ks, [result["refined"][k] for k in ks]
     depths = []
     for a in range(0, len(ks), batch):
@@ -202,6 +217,7 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
         ks, depths = fused_depth(seq, model, result, cfg)
         fusion = fuse(seq, result, poses, cfg, ks, depths, progress)
         runtime["fuse_s"] = time.perf_counter() - t1
+        runtime["fused_frames"] = len(ks)
         t1 = time.perf_counter()
         _stage("extract mesh", progress)
         surface = fusion.extract_mesh()

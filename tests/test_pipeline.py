@@ -35,6 +35,57 @@ def test_fused_depth_skips_lost_frames_and_follows_the_stride(mode):
     assert [float(d.mean()) for d in depths] == expect
 
 
+@pytest.mark.parametrize("steps, min_steps, mode, expect", [
+    ([0, 1, 1, 4, 4, 6], 1, "online", [1, 3, 4, 5]),  # frame 0: the pretrained network's depth
+    ([0, 1, 1, 4, 4, 6], 5, "online", [5]),
+    ([0, 1, 1, 4, 4, 6], 0, "online", [0, 1, 3, 4, 5]),
+    ([0, 0, 0, 0, 0, 0], 1, "online", [0, 1, 3, 4, 5]),  # never stepped: fuse what there is
+    ([0, 1, 1, 4, 4, 6], 1, "final", [0, 1, 3, 4, 5]),  # the final model re-predicts them all
+])
+def test_online_fusion_skips_frames_saved_before_refinement_stepped(steps, min_steps, mode,
+                                                                    expect):
+    seq, result = _seq_and_result()
+    result["steps"] = np.array(steps)
+    cfg = load_config(None, [f"tsdf.depth={mode}", f"tsdf.min_refine_steps={min_steps}"])
+    ks, depths = fused_depth(seq, _ConstantModel(), result, cfg, batch=1)
+    assert ks == expect
+    if mode == "online":
+        assert [float(d.mean()) for d in depths] == [float(k) for k in expect]
+
+
+@pytest.mark.parametrize("max_ratio, expect", [
+    (1.25, [0, 3, 5]),  # frame 1 at 1.46x its map points, frame 4 at 0.7x; frame 5: no points
+    (1.5, [0, 1, 3, 4, 5]),  # 0.7 >= 1 / 1.5
+    (None, [0, 1, 3, 4, 5]),
+])
+def test_online_fusion_skips_frames_off_their_map_points(max_ratio, expect):
+    seq, result = _seq_and_result()
+    result["point_ratio"] = np.array([1.0, 1.46, 1.0, 0.9, 0.7, np.nan])
+    cfg = load_config(None, [f"tsdf.max_point_ratio={'null' if max_ratio is None else max_ratio}"])
+    ks, _ = fused_depth(seq, _ConstantModel(), result, cfg, batch=1)
+    assert ks == expect
+
+
+def test_point_ratio_is_the_median_at_the_points_and_nan_without_enough():
+    from gr_jax.refine.inputs import RefineFrame, pad_points
+    from gr_jax.refine.run import MIN_RATIO_POINTS, point_ratio
+
+    depth = np.full((8, 10), 2.0, np.float32)
+    depth[0, 0] = 100.0  # one outlier pixel: the median ignores it
+    uv = np.array([[0, 0], [3, 2], [5, 5], [9, 7], [4.4, 3.6], [2, 6]], np.float32)
+    frame = RefineFrame(0, 0.0, np.zeros((8, 10, 3), np.float32), np.eye(4, dtype=np.float32),
+                        *pad_points(uv, np.full(len(uv), 1.6), 16))
+    assert point_ratio(depth, frame) == pytest.approx(1.25)
+    few = RefineFrame(0, 0.0, frame.image, frame.T_wc,
+                      *pad_points(uv[:MIN_RATIO_POINTS - 1], np.ones(MIN_RATIO_POINTS - 1), 16))
+    assert np.isnan(point_ratio(depth, few))
+
+
+def test_negative_min_refine_steps_is_a_config_error():
+    with pytest.raises(ValueError, match="tsdf.min_refine_steps"):
+        load_config(None, ["tsdf.min_refine_steps=-1"])
+
+
 def test_unknown_fusion_depth_is_a_config_error():
     with pytest.raises(ValueError, match="tsdf.depth"):
         load_config(None, ["tsdf.depth=best"])

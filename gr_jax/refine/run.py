@@ -26,10 +26,28 @@ def upsample_depth(depth: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
     return np.asarray(out[0, ..., 0])
 
 
+MIN_RATIO_POINTS = 5  # fewer map points in a frame: no point ratio (NaN)
+
+
+def point_ratio(depth: np.ndarray, frame: RefineFrame) -> float:
+    """Median over the frame's map points of depth [h, w] (network resolution) at the point's
+    pixel over the point's depth: how far the frame's depth is off the map's scale (NaN with
+    fewer than MIN_RATIO_POINTS points)."""
+    m = frame.mp_mask & (frame.mp_depth > 0)
+    if m.sum() < MIN_RATIO_POINTS:
+        return float("nan")
+    h, w = depth.shape
+    u = np.clip(np.round(frame.mp_uv[m, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.round(frame.mp_uv[m, 1]).astype(int), 0, h - 1)
+    return float(np.median(depth[v, u] / frame.mp_depth[m]))
+
+
 def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFrame] | None = None,
                     progress: bool = True, scale_align: bool = False) -> dict:
     """Alg. 1 over seq; returns per-frame refined/pretrained depth (full res), the poses used
-    (NaN where tracking failed), stats, timing.
+    (NaN where tracking failed), the refinement steps run before each frame's depth was saved
+    ("steps"), its depth's median ratio to its own map points ("point_ratio", NaN without
+    points), stats, timing.
 
     frames: the refinement inputs (default: oracle poses and points from ground truth).
     scale_align: the frames' poses and map points have an arbitrary (monocular) scale; align
@@ -45,18 +63,23 @@ def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFr
     if scale_align:
         aligner = ScaleAlignment(lambda im: refiner.infer(im, model.params))
         frames = aligner.frames(frames)
-    refined, pretrained, index, poses = [], [], [], []
+    refined, pretrained, index, poses, steps, ratios = [], [], [], [], [], []
     t0 = time.perf_counter()
     for f in tqdm(frames, total=len(seq), desc=f"refine {seq.name}", disable=not progress):
-        refined.append(upsample_depth(refiner.process(f), (H, W)))
+        depth = refiner.process(f)
+        ratios.append(point_ratio(np.asarray(depth), f))
+        refined.append(upsample_depth(depth, (H, W)))
         pretrained.append(upsample_depth(refiner.infer(f.image[None], model.params)[0], (H, W)))
         index.append(f.index)
+        steps.append(refiner.stats["keyframe_steps"] + refiner.stats["frame_steps"])
         poses.append(f.T_wc if f.tracking_ok else np.full((4, 4), np.nan, np.float32))
     if not index:
         raise ValueError(f"{seq.name}: no frames to refine")
     wall = time.perf_counter() - t0
     return {"index": np.array(index), "poses": np.stack(poses), "refined": np.stack(refined),
-            "pretrained": np.stack(pretrained), "stats": dict(refiner.stats),
+            "pretrained": np.stack(pretrained), "steps": np.array(steps),
+            "point_ratio": np.array(ratios),
+            "stats": dict(refiner.stats),
             "history": refiner.history, "wall_s": wall, "params": refiner.params,
             "scale": None if aligner is None else aligner.scale}
 
