@@ -5,7 +5,7 @@ Target of gr_jax_base: fwd_bwd_snippet_s <= 0.3 s on 2 cores. The load average i
 with each line: a number measured while load > 1 per core is an upper bound.
 
 The networks' jits use `gr_jax.models.compile.conv_jit` (XLA's CPU convolutions instead of
-YNNPACK's); each time is printed with `xla_defaults_value`, the same function jitted with the
+YNNPACK's); each time is printed with baseline "xla_cpu_defaults": the same function jitted with the
 backend's defaults, timed in the same process right after."""
 
 from __future__ import annotations
@@ -41,14 +41,16 @@ def bench(name: str, net: FlaxDepthNetwork, repeats: int) -> None:
     _, fwd_s = timed(conv_jit(net.apply), params, snippet[:1], repeats=repeats)
     _, fwd_default_s = timed(jax.jit(net.apply), params, snippet[:1], repeats=repeats)
     emit("depth_model", case, "fwd_s", round(fwd_s, 5), "s", params=n_params,
-         xla_defaults_value=round(fwd_default_s, 5), compiler_options=options,
+         baseline="xla_cpu_defaults", baseline_value=round(fwd_default_s, 5),
+         compiler_options=options,
          loadavg=os.getloadavg())
     grad = jax.value_and_grad(loss)
     compile_s, step_s = timed(conv_jit(grad), params, snippet, repeats=repeats)
     _, step_default_s = timed(jax.jit(grad), params, snippet, repeats=repeats)
     emit("depth_model", f"{case}x5", "compile_s", round(compile_s, 3), "s")
     emit("depth_model", f"{case}x5", "fwd_bwd_snippet_s", round(step_s, 5), "s",
-         xla_defaults_value=round(step_default_s, 5), compiler_options=options,
+         baseline="xla_cpu_defaults", baseline_value=round(step_default_s, 5),
+         compiler_options=options,
          loadavg=os.getloadavg())
 
 

@@ -36,14 +36,15 @@ class RefineConfig:
     keyframe_offsets: tuple[int, ...] = (-9, -6, -3, 1)  # A_i over the keyframe queue
     frame_keyframes: int = 3  # recent keyframes in a per-frame snippet
     # K* and K, tuned for gr_jax_base on val (experiments/results/refine_oracle_val_s14.md): 6 / 2
-    # refine further than 3 / 1 at the wall time 3 / 1 took before conv_jit halved a step
+    # refine further than 3 / 1 (mean refined AbsRel 0.039 against 0.061); a keyframe's 6 steps
+    # take about what its 3 took before conv_jit (1.69 against 1.73 s), a frame's 2 about 1.3x
     keyframe_steps: int = 6  # K*
     frame_steps: int = 2  # K
     per_frame: bool = True
     lr: float = 3e-4  # tuned on val (results/refine_oracle_val_lr*.md); paper: 1e-5 (DPT)
     # the paper freezes DPT's decoder for speed and stability; gr_jax_base refined further on
-    # val with both groups trained (3 / 1 steps: 0.064 / 0.068 / 0.068 / 0.042 against frozen
-    # 0.067 / 0.069 / 0.077 / 0.032); refine.freeze: [decoder] is the paper's setting
+    # val with both groups trained at 6 / 2 steps (mean 0.039 against 0.047 frozen; a tie at
+    # 3 / 1); refine.freeze: [decoder] is the paper's (experiments/configs/paper_schedule.yaml)
     freeze: tuple[str, ...] = ()
     max_map_points: int = 512
     min_sources: int = 1  # fewer valid sources than this: no step
@@ -73,14 +74,14 @@ class TSDFConfig:
     depth: str = "online"
     # "online" fuses only the frames whose depth was saved after at least this many refinement
     # steps had run: the frames before the first step carry the pretrained network's depth,
-    # whose scale (in oracle mode) and shape later frames do not carve away (val/mav's demo clip:
-    # 46 % of the mesh's surface over 0.3 m off from its first 5 frames). When refinement never
+    # whose scale (in oracle mode) and shape later frames do not carve away. When refinement never
     # steps (a static or rotation-only clip) every frame is fused. 0: fuse every frame.
     min_refine_steps: int = 1
     # ... and whose depth agrees with the frame's own map points (SLAM's, or the oracle's): the
     # median ratio at the points within [1 / r, r] (frames with fewer than 5 points pass). The
-    # first keyframe steps can overshoot: the demo clip's frame 1 sat at 1.46x, 0.71 m off on
-    # average in the mesh, 43 % of whose surface it left over 0.3 m off. null: no check.
+    # first keyframe steps can overshoot: with gr_jax_base, the demo clip's frame 0 sat at 0.70x
+    # its ground truth and frame 1 at 1.46x, and with them 43 % of the mesh's surface lay over
+    # 0.3 m off (experiments/results/fusion_check_s14.md). null: no check.
     max_point_ratio: float | None = 1.25
     capacity_blocks: int = 8192  # block pool (8^3 voxels each; 80 MiB at 8192)
     evict: str | None = "host"  # when the pool fills: far blocks to host memory, "drop", or null

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +100,10 @@ def fused_depth(seq: Sequence, model, result: dict, cfg: Config, batch: int = 8)
           if np.isfinite(result["poses"][k]).all()]
     if cfg.tsdf.depth == "online":
         keep = [k for k in ks if _fusable(result, k, cfg.tsdf)]
+        if len(keep) < len(ks) / 2:
+            warnings.warn(f"fusion: {len(keep)} of {len(ks)} frames passed tsdf.min_refine_steps "
+                          f"/ tsdf.max_point_ratio; fusing {'them' if keep else 'every frame'}",
+                          stacklevel=2)
         ks = keep or ks
         return ks, [result["refined"][k] for k in ks]
     depths = []

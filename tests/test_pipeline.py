@@ -1,5 +1,7 @@
 """Pipeline pieces that need no rendering: which depth is fused, PoseSource checks."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -35,19 +37,22 @@ def test_fused_depth_skips_lost_frames_and_follows_the_stride(mode):
     assert [float(d.mean()) for d in depths] == expect
 
 
-@pytest.mark.parametrize("steps, min_steps, mode, expect", [
-    ([0, 1, 1, 4, 4, 6], 1, "online", [1, 3, 4, 5]),  # frame 0: the pretrained network's depth
-    ([0, 1, 1, 4, 4, 6], 5, "online", [5]),
-    ([0, 1, 1, 4, 4, 6], 0, "online", [0, 1, 3, 4, 5]),
-    ([0, 0, 0, 0, 0, 0], 1, "online", [0, 1, 3, 4, 5]),  # never stepped: fuse what there is
-    ([0, 1, 1, 4, 4, 6], 1, "final", [0, 1, 3, 4, 5]),  # the final model re-predicts them all
+@pytest.mark.parametrize("steps, min_steps, mode, expect, warns", [
+    ([0, 1, 1, 4, 4, 6], 1, "online", [1, 3, 4, 5], False),  # 0: the pretrained network's depth
+    ([0, 1, 1, 4, 4, 6], 5, "online", [5], True),  # fewer than half pass: said
+    ([0, 1, 1, 4, 4, 6], 0, "online", [0, 1, 3, 4, 5], False),
+    ([0, 0, 0, 0, 0, 0], 1, "online", [0, 1, 3, 4, 5], True),  # never stepped: fuse them all
+    ([0, 1, 1, 4, 4, 6], 1, "final", [0, 1, 3, 4, 5], False),  # the final model re-predicts all
 ])
 def test_online_fusion_skips_frames_saved_before_refinement_stepped(steps, min_steps, mode,
-                                                                    expect):
+                                                                    expect, warns):
     seq, result = _seq_and_result()
     result["steps"] = np.array(steps)
     cfg = load_config(None, [f"tsdf.depth={mode}", f"tsdf.min_refine_steps={min_steps}"])
-    ks, depths = fused_depth(seq, _ConstantModel(), result, cfg, batch=1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ks, depths = fused_depth(seq, _ConstantModel(), result, cfg, batch=1)
+    assert any("frames passed" in str(w.message) for w in caught) == warns
     assert ks == expect
     if mode == "online":
         assert [float(d.mean()) for d in depths] == [float(k) for k in expect]
@@ -70,11 +75,12 @@ def test_point_ratio_is_the_median_at_the_points_and_nan_without_enough():
     from gr_jax.refine.inputs import RefineFrame, pad_points
     from gr_jax.refine.run import MIN_RATIO_POINTS, point_ratio
 
-    depth = np.full((8, 10), 2.0, np.float32)
+    depth = np.tile(1.0 + np.arange(10, dtype=np.float32), (8, 1))  # depth = 1 + column u
     depth[0, 0] = 100.0  # one outlier pixel: the median ignores it
-    uv = np.array([[0, 0], [3, 2], [5, 5], [9, 7], [4.4, 3.6], [2, 6]], np.float32)
+    uv = np.array([[0, 0], [3, 2], [5, 5], [9, 7], [4.4, 3.6], [2, 6]], np.float32)  # (u, v)
     frame = RefineFrame(0, 0.0, np.zeros((8, 10, 3), np.float32), np.eye(4, dtype=np.float32),
-                        *pad_points(uv, np.full(len(uv), 1.6), 16))
+                        *pad_points(uv, 0.8 * (1.0 + np.round(uv[:, 0])), 16))
+    # every point but the outlier at 1.25x; with u and v swapped they would not agree
     assert point_ratio(depth, frame) == pytest.approx(1.25)
     few = RefineFrame(0, 0.0, frame.image, frame.T_wc,
                       *pad_points(uv[:MIN_RATIO_POINTS - 1], np.ones(MIN_RATIO_POINTS - 1), 16))

@@ -54,8 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "the run (e.g. --set ema_decay=0.999), not its network, data or order")
     p.add_argument("--stop-at", type=positive_int, help="checkpoint and stop after this step")
     p.add_argument("--name", default=None, help="model name of the exported files "
-                   "(OUT/NAME.msgpack + OUT/NAME.json; default gr_jax_small, the name of the "
-                   "default recipe's network)")
+                   "(OUT/NAME.msgpack + OUT/NAME.json; default gr_jax_base for a --config with the "
+                   "base network, else gr_jax_small)")
     p.add_argument("--no-test", action="store_true",
                    help="skip the final evaluation on the test split")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -65,12 +65,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from gr_jax.cli_config import config_from_args
     from gr_jax.eval.report import format_table
+    from gr_jax.models.base_network import BaseNetConfig
     from gr_jax.models.depth_model import SMALL_MODEL
     from gr_jax.models.pretrain import pretrain
 
     cfg = config_from_args(args) if not args.resume and (args.config or args.set) else None
     overrides = set_overrides(args.set) if args.resume else None
-    name = args.name or SMALL_MODEL
+    base = cfg is not None and isinstance(cfg.net, BaseNetConfig)
+    name = args.name or ("gr_jax_base" if base else SMALL_MODEL)
     model = pretrain(args.out, cfg, resume=args.resume, steps=args.steps, stop_at=args.stop_at,
                      overrides=overrides, name=name, evaluate_test=not args.no_test,
                      progress=not args.no_progress)

@@ -4,9 +4,10 @@ XLA's CPU backend hands convolutions to YNNPACK by default (jaxlib 0.10). For th
 networks that path is slow on the backward pass: a weight gradient of the base decoder's 3x3
 fuse conv (56 -> 24 channels at 1/4 resolution) took 49 ms of a 430 ms snippet step, where the
 same FLOPs through XLA's own convolution take a fifth of that. Turning YNNPACK fusions off for
-these jits only (`xla_cpu_experimental_ynn_fusion_type` empty) halves the network's forward +
-backward and the refinement step (`benchmarks/bench_depth_model.py`,
-`benchmarks/bench_refine.py`). It is not a process-wide flag: the TSDF kernels ran slower
+these jits only (`xla_cpu_experimental_ynn_fusion_type` empty) took the base network's 5-frame
+forward + backward from 0.37-0.39 s to 0.20-0.26 s (`benchmarks/bench_depth_model.py`), and a
+refinement step to about 0.5x (keyframe) and 0.63x (per-frame) of its time
+(`benchmarks/bench_refine.py`). It is not a process-wide flag: the TSDF kernels ran slower
 without YNNPACK, and the SLAM and BA kernels keep the backend's defaults.
 
 `GR_JAX_CONV_DEFAULTS=1` in the environment keeps the backend's defaults for these jits too. On

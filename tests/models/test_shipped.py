@@ -1,4 +1,5 @@
-"""The shipped checkpoint: it loads, its manifest is complete, and it still predicts depth."""
+"""The shipped gr_jax_small checkpoint (the tests' model; gr_jax_base, the default, has
+test_shipped_base.py): it loads, its manifest is complete, and it still predicts depth."""
 
 import json
 
@@ -7,7 +8,7 @@ import pytest
 
 from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.eval.depth_metrics import depth_metrics
-from gr_jax.models.depth_model import DEFAULT_MODEL, DepthModel, resolve
+from gr_jax.models.depth_model import SMALL_MODEL, DepthModel, resolve
 
 # A regression guard, not a tuned number: the shipped model scores about 0.25 on this clip.
 VAL_CLIP_ABS_REL_BOUND = 0.4
@@ -15,11 +16,11 @@ VAL_CLIP_ABS_REL_BOUND = 0.4
 
 @pytest.fixture(scope="module")
 def shipped():
-    return DepthModel.load(DEFAULT_MODEL)
+    return DepthModel.load(SMALL_MODEL)
 
 
 def test_shipped_files_and_manifest(shipped):
-    weights, manifest_path = resolve(DEFAULT_MODEL)
+    weights, manifest_path = resolve(SMALL_MODEL)
     assert weights.stat().st_size <= 20 * 2**20
     manifest = json.loads(manifest_path.read_text())
     training = manifest["training"]
