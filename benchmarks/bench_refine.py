@@ -1,4 +1,5 @@
-"""One keyframe refinement (K* steps on a 5-frame snippet) and one per-frame step, after compile.
+"""One keyframe refinement (K* steps on a 5-frame snippet) and one per-frame refinement (K
+steps), after compile.
 Each line carries the model's name and the load average it ran under."""
 
 from __future__ import annotations
@@ -59,9 +60,10 @@ def main() -> None:
          "s", steps=cfg.keyframe_steps, model=name, loadavg=os.getloadavg())
     t0 = time.perf_counter()
     for _ in range(repeats):
-        state, m = step(state, batch)
+        for _ in range(cfg.frame_steps):
+            state, m = step(state, batch)
         jax.block_until_ready(m["loss"])
-    emit("refine", f"{h}x{w}", "perframe_step_s", round((time.perf_counter() - t0) / repeats, 4),
+    emit("refine", f"{h}x{w}", "perframe_refine_s", round((time.perf_counter() - t0) / repeats, 4),
          "s", steps=cfg.frame_steps, model=name, loadavg=os.getloadavg())
 
 
