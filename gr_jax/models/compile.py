@@ -7,8 +7,9 @@ same FLOPs through XLA's own convolution take a fifth of that. Turning YNNPACK f
 these jits only (`xla_cpu_experimental_ynn_fusion_type` empty) took the base network's 5-frame
 forward + backward from 0.37-0.39 s to 0.20-0.26 s (`benchmarks/bench_depth_model.py`), and a
 refinement step to about 0.5x (keyframe) and 0.63x (per-frame) of its time
-(`benchmarks/bench_refine.py`). It is not a process-wide flag: the TSDF kernels ran slower
-without YNNPACK, and the SLAM and BA kernels keep the backend's defaults.
+(`benchmarks/bench_refine.py`). It is not a process-wide flag: the TSDF bench ran slower without
+YNNPACK in one (loaded) measurement, and the SLAM and BA kernels keep the backend's defaults
+they were measured with.
 
 `GR_JAX_CONV_DEFAULTS=1` in the environment keeps the backend's defaults for these jits too. On
 a backend other than the CPU, or an XLA that does not know the option, the options are empty.
