@@ -12,26 +12,17 @@ poses, moved onto the ground truth by the trajectory's Sim3, otherwise.
 from __future__ import annotations
 
 import argparse
-import glob
-import os
+from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from gr_jax.config import Config
+from gr_jax.data.files import read_depth
 from gr_jax.data.synthetic import load_sequence
+from gr_jax.data.tum import read_trajectory
 from gr_jax.eval.trajectory import align_trajectory
-from gr_jax.mapping.fusion import TSDFFusion
-
-
-def read_tum(path: str) -> tuple[np.ndarray, np.ndarray]:
-    a = np.loadtxt(path, comments="#", ndmin=2)
-    T = np.tile(np.eye(4), (len(a), 1, 1))
-    T[:, :3, 3] = a[:, 1:4]
-    T[:, :3, :3] = Rotation.from_quat(a[:, 4:8]).as_matrix()
-    return a[:, 0], T
+from gr_jax.pipeline import fuse
 
 
 def main() -> None:
@@ -44,7 +35,8 @@ def main() -> None:
     args = p.parse_args()
     split, name = args.sequence.split("/")
     seq = load_sequence(split, name, num_frames=args.frames, progress=False)
-    stamps, T = read_tum(os.path.join(args.run, "trajectory.txt"))
+    run = Path(args.run)
+    stamps, T = read_trajectory(run / "trajectory.txt")
     ts = np.asarray(seq.timestamps)
     idx = np.array([int(np.argmin(abs(ts - t))) for t in stamps])
     gt = np.asarray(seq.gt_poses)[idx]
@@ -53,10 +45,9 @@ def main() -> None:
     A[:3, :3], A[:3, 3] = s * R, t
     Tw = A @ T
     Tw[:, :3, :3] /= s  # rotations stay rotations; positions are in the ground truth's frame
-    pngs = {round(float(os.path.basename(f)[:-4]), 6): f
-            for f in glob.glob(os.path.join(args.run, "depth", "*.png"))}
-    depths = [cv2.imread(pngs[round(float(x), 6)], cv2.IMREAD_UNCHANGED).astype(np.float32)
-              / 5000.0 * s for x in stamps]
+    # depth/<timestamp>.png as gr_jax.outputs.write_depth_pngs names them, in the run's scale
+    depths = [read_depth(run / "depth" / f"{float(x):.6f}.png", "run", 5000.0) * s
+              for x in stamps]
     print(f"trajectory: {len(stamps)} poses, Sim3 scale onto ground truth {s:.3f}")
     print("depth / ground truth, median per frame (first 8, then every 10th):")
     for k in [*range(min(8, len(idx))), *range(10, len(idx), 10)]:
@@ -65,15 +56,11 @@ def main() -> None:
         print(f"  frame {idx[k]}: {np.median(depths[k][v] / g[v]):.3f}")
     gp = seq.gt_mesh.sample(300000, seed=0)
     tree = cKDTree(gp)
-    tc = Config().tsdf
-    K = np.asarray(seq.intrinsics.K, np.float32)
     for a in args.starts:
-        f = TSDFFusion(tc.voxel_size, tc.voxel_size * tc.truncation_voxels,
-                       depth_max=tc.depth_max, capacity_blocks=tc.capacity_blocks,
-                       evict=tc.evict, frame_blocks=tc.frame_blocks)
-        for k in range(a, len(idx)):
-            f.integrate(depths[k], seq[int(idx[k])].rgb, Tw[k].astype(np.float32), K)
-        mesh = f.extract_mesh()
+        ks = list(range(a, len(idx)))
+        fusion = fuse(seq, {"index": idx}, Tw.astype(np.float32), Config(), ks,
+                      [depths[k] for k in ks], progress=False)
+        mesh = fusion.extract_mesh()
         d, _ = tree.query(mesh.sample(100000, seed=0))
         print(f"fused from frame {idx[a]}: mesh accuracy (mean distance to ground truth) "
               f"{d.mean():.3f} m, median {np.median(d):.3f}, over 0.3 m {(d > 0.3).mean():.3f}")

@@ -56,6 +56,17 @@ def pad_points(uv: np.ndarray, depth: np.ndarray, n: int, rng: np.random.Generat
     return out_uv, out_d, np.arange(n) < m
 
 
+def depth_at_points(depth: np.ndarray, frame: RefineFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(depth [h, w] at each of the frame's map points, nearest pixel; the points' own depth),
+    float64, over the points where both are finite and > 0."""
+    h, w = depth.shape
+    uv = np.round(frame.mp_uv[frame.mp_mask]).astype(np.int64)
+    d = depth[np.clip(uv[:, 1], 0, h - 1), np.clip(uv[:, 0], 0, w - 1)].astype(np.float64)
+    d_map = frame.mp_depth[frame.mp_mask].astype(np.float64)
+    ok = np.isfinite(d) & (d > 0) & np.isfinite(d_map) & (d_map > 0)
+    return d[ok], d_map[ok]
+
+
 def scale_uv(uv: np.ndarray, src: Intrinsics, dst: Intrinsics) -> np.ndarray:
     """Pixel coordinates between resolutions (pixel-centre convention of camera.rescale)."""
     s = np.array([dst.width / src.width, dst.height / src.height])
@@ -313,12 +324,9 @@ class ScaleAlignment:
         depth = self.predict(np.stack([f.image for f in use]))
         cnn, mp = [], []
         for f, d in zip(use, depth, strict=True):
-            uv = np.round(f.mp_uv[f.mp_mask]).astype(np.int64)
-            d_cnn = d[uv[:, 1], uv[:, 0]].astype(np.float64)
-            d_map = f.mp_depth[f.mp_mask].astype(np.float64)
-            ok = np.isfinite(d_cnn) & (d_cnn > 0) & np.isfinite(d_map) & (d_map > 0)
-            cnn.append(d_cnn[ok])
-            mp.append(d_map[ok])
+            d_cnn, d_map = depth_at_points(np.asarray(d), f)
+            cnn.append(d_cnn)
+            mp.append(d_map)
         d_cnn, d_map = np.concatenate(cnn), np.concatenate(mp)
         if not d_map.size:
             raise ValueError("scale alignment: the map points have no valid depth")

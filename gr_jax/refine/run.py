@@ -14,7 +14,7 @@ from gr_jax.data.sequence import Sequence
 from gr_jax.eval.depth_metrics import depth_metrics
 from gr_jax.geometry.camera import rescale
 from gr_jax.geometry.image import resize
-from gr_jax.refine.inputs import RefineFrame, ScaleAlignment, oracle_frames
+from gr_jax.refine.inputs import RefineFrame, ScaleAlignment, depth_at_points, oracle_frames
 from gr_jax.refine.refiner import OnlineRefiner
 
 
@@ -33,13 +33,8 @@ def point_ratio(depth: np.ndarray, frame: RefineFrame) -> float:
     """Median over the frame's map points of depth [h, w] (network resolution) at the point's
     pixel over the point's depth: how far the frame's depth is off the map's scale (NaN with
     fewer than MIN_RATIO_POINTS points)."""
-    m = frame.mp_mask & (frame.mp_depth > 0)
-    if m.sum() < MIN_RATIO_POINTS:
-        return float("nan")
-    h, w = depth.shape
-    u = np.clip(np.round(frame.mp_uv[m, 0]).astype(int), 0, w - 1)
-    v = np.clip(np.round(frame.mp_uv[m, 1]).astype(int), 0, h - 1)
-    return float(np.median(depth[v, u] / frame.mp_depth[m]))
+    d, d_map = depth_at_points(depth, frame)
+    return float(np.median(d / d_map)) if len(d) >= MIN_RATIO_POINTS else float("nan")
 
 
 def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFrame] | None = None,
