@@ -53,29 +53,34 @@ def execute(args: argparse.Namespace, sequence: str, mesh: bool = True) -> dict:
     missing = [] if slam or not source.oracle else [
         what for what, absent in (("poses", seq.gt_poses is None),
                                   ("depth", not has_gt_depth(seq))) if absent]
-    if source.oracle and (slam or missing):
-        source = slam_source(args, sequence, seq, cfg, missing)
     model = DepthModel.load(cfg.model)
     check_freeze(cfg.refine.freeze, model, cfg.model)
+    if source.oracle and (slam or missing):
+        source = slam_source(args, sequence, seq, cfg, missing, model)
     return run_pipeline(seq, model, cfg, Path(args.out), source, mesh=mesh)
 
 
-def slam_source(args: argparse.Namespace, sequence: str, seq, cfg, missing=()):
-    """Run gr_jax's monocular SLAM over seq into OUT/slam/ and return a PoseSource of its
-    trajectory and per-frame observations (no ground truth in the path). missing: what
-    oracle mode would lack ("poses", "depth"), named in the note when --slam was not given."""
+def slam_source(args: argparse.Namespace, sequence: str, seq, cfg, missing=(), model=None):
+    """Run gr_jax's SLAM over seq into OUT/slam/ and return a PoseSource of its trajectory
+    and per-frame observations (no ground truth in the path). missing: what oracle mode would
+    lack ("poses", "depth"), named in the note when --slam was not given; model: the
+    pretrained network whose depth slam.mode prgbd feeds the SLAM."""
     import warnings
 
     from gr_jax.pipeline import PoseSource
     from gr_jax.slam.commands import run_slam
 
+    online = cfg.slam.mode == "prgbd"
     if not getattr(args, "slam", False):
+        when = "in the refinement loop" if online else "first"
         print(f"gr-jax {args.command}: {seq.name} has no ground-truth {' or '.join(missing)} for "
-              "oracle mode and no --trajectory was given: running gr_jax's SLAM first (--slam; "
+              f"oracle mode and no --trajectory was given: running gr_jax's SLAM {when} (--slam; "
               f"outputs in {Path(args.out) / 'slam'})", file=sys.stderr)
+    if online:  # pRGBD: the SLAM is fed the refined depth, frame by frame, during refinement
+        return PoseSource(online_slam=Path(args.out) / "slam", label="slam")
     with warnings.catch_warnings():  # the error below says it, with the fix
         warnings.filterwarnings("ignore", message="no frame of")
-        s = run_slam(seq, cfg, Path(args.out) / "slam", sequence)
+        s = run_slam(seq, cfg, Path(args.out) / "slam", sequence, model=model)
     slam_dir = Path(s["out"])
     fix = "or pass --trajectory FILE (TUM, T_wc) with --observations or --points"
     if not s["tracked_frames"]:

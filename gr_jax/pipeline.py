@@ -36,7 +36,9 @@ class PoseSource:
     trajectory: TUM file of T_wc (None: ground truth, oracle mode); points: world map points
     .npy [M, 3]; observations: per-frame observation file (`read_observations`); metric: the
     trajectory is in metres (else monocular: poses and points are scale-aligned to the
-    network, paper Eq. 1, and ATE is Sim3-aligned).
+    network, paper Eq. 1, and ATE is Sim3-aligned). online_slam: a folder: the pRGBD SLAM
+    runs inside the refinement loop, fed the refined depth (`gr_jax.slam.online`), and writes
+    its files there; its map has the network's scale (no alignment).
     """
 
     trajectory: str | Path | None = None
@@ -44,14 +46,17 @@ class PoseSource:
     observations: str | Path | None = None
     metric: bool = False
     label: str = "file"  # what the trajectory is (metrics' `source`), e.g. "slam"
+    online_slam: str | Path | None = None
 
     def __post_init__(self):
         if self.trajectory is None and (self.points or self.observations):
             raise ValueError("map points (--points / --observations) need --trajectory")
+        if self.online_slam is not None and self.trajectory is not None:
+            raise ValueError("an online SLAM makes its own trajectory: no --trajectory with it")
 
     @property
     def oracle(self) -> bool:
-        return self.trajectory is None
+        return self.trajectory is None and self.online_slam is None
 
     @property
     def name(self) -> str:
@@ -74,6 +79,10 @@ class PoseSource:
         """The refinement inputs (None: refine_sequence's oracle frames)."""
         if self.oracle:
             return None
+        if self.online_slam is not None:
+            from gr_jax.slam.online import OnlineSlamFrames
+
+            return OnlineSlamFrames(seq, cfg, self.online_slam, model.input_size)
         # the SLAM's own lost frames are reported where it runs
         return trajectory_frames(seq, model.input_size, self.trajectory, self.points,
                                  cfg.refine.max_map_points, observations=self.observations,
@@ -197,9 +206,22 @@ def run_pipeline(seq: Sequence, model, cfg: Config, out: str | Path,
     out = start_output(out)
     t0 = time.perf_counter()
     runtime: dict[str, float] = {}
-    result = refine_sequence(seq, model, cfg, source.frames(seq, model, cfg), progress,
-                             scale_align=not source.oracle and not source.metric)
+    frames = source.frames(seq, model, cfg)
+    result = refine_sequence(seq, model, cfg, frames, progress,
+                             scale_align=not (source.oracle or source.metric or
+                                              source.online_slam is not None))
     runtime["refine_s"] = time.perf_counter() - t0
+    if source.online_slam is not None:
+        # the SLAM's poses after its last BA (refinement had each frame's at tracking time);
+        # frames it holds lost in the end (a map dropped as too small) are not fused
+        slam_summary = frames.finish()
+        if not slam_summary["tracked_frames"]:
+            raise ValueError(f"{seq.name}: the pRGBD SLAM tracked none of its {len(seq)} frames "
+                             f"(see {slam_summary['out']}); the network's depth must be valid "
+                             f"(slam.depth_min..depth_max) at >= slam.init_min_triangulated "
+                             f"features of a frame")
+        result["poses"] = frames.poses[result["index"]].astype(np.float32)
+        runtime["slam_fps"] = slam_summary["fps"]
     poses = result["poses"].astype(np.float64)
     stamps = seq.timestamps[result["index"]]
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import jax.numpy as jnp
 import numpy as np
@@ -37,14 +37,17 @@ def point_ratio(depth: np.ndarray, frame: RefineFrame) -> float:
     return float(np.median(d / d_map)) if len(d) >= MIN_RATIO_POINTS else float("nan")
 
 
-def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFrame] | None = None,
+def refine_sequence(seq: Sequence, model, cfg: Config,
+                    frames: Iterable[RefineFrame] | Callable | None = None,
                     progress: bool = True, scale_align: bool = False) -> dict:
     """Alg. 1 over seq; returns per-frame refined/pretrained depth (full res), the poses used
     (NaN where tracking failed), the refinement steps run before each frame's depth was saved
     ("steps"), its depth's median ratio to its own map points ("point_ratio", NaN without
     points), stats, timing.
 
-    frames: the refinement inputs (default: oracle poses and points from ground truth).
+    frames: the refinement inputs (default: oracle poses and points from ground truth), or a
+    callable frames(infer) -> inputs, infer(images [B, h, w, 3]) -> depth [B, h, w] with the
+    parameters of the moment (the online pRGBD SLAM, `gr_jax.slam.online`).
     scale_align: the frames' poses and map points have an arbitrary (monocular) scale; align
     them to the pretrained network first (`ScaleAlignment`); result["scale"] is the factor.
     """
@@ -54,6 +57,8 @@ def refine_sequence(seq: Sequence, model, cfg: Config, frames: Iterable[RefineFr
     if frames is None:
         frames = oracle_frames(seq, (h, w), cfg.oracle, cfg.refine.max_map_points)
     refiner = OnlineRefiner(model.network, model.params, K_net, cfg.refine, cfg.losses)
+    if callable(frames):
+        frames = frames(refiner.infer)
     aligner = None
     if scale_align:
         aligner = ScaleAlignment(lambda im: refiner.infer(im, model.params))

@@ -110,60 +110,96 @@ def merge_observations(lines: list[str], late: list) -> list[str]:
     return sorted(kept + new, key=lambda line: float(line.split(" ", 1)[0]))
 
 
-def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True) -> dict:
-    """Monocular SLAM over seq (images only; ground truth is read by evaluation alone) with
-    cfg.slam, writing the module docstring's files into the folder out; returns the one-line
-    summary (out, the trajectory block, fps). `gr-jax run --slam` calls it too."""
+def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True,
+             model=None) -> dict:
+    """The SLAM over seq with cfg.slam (images only, or in slam.mode prgbd each frame's depth
+    predicted by `model`, default cfg.model's pretrained network; ground truth is read by
+    evaluation alone), writing the module docstring's files into the folder out; returns the
+    one-line summary (out, the trajectory block, fps). `gr-jax run --slam` calls it too."""
     from tqdm import tqdm
 
-    from gr_jax.config import to_dict
-    from gr_jax.eval.figures import save_png, trajectory_top_view
-    from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
-    from gr_jax.geometry.poses_np import orthonormalize
-    from gr_jax.outputs import start_output, write_metrics, write_tum_trajectory
-    from gr_jax.slam import Slam, TrackingState
-
-    out = start_output(out)
-    slam = Slam(seq.intrinsics, cfg.slam)
-    obs_lines = []
-    t0 = time.perf_counter()
+    depth_of = None
+    if cfg.slam.mode == "prgbd":
+        if model is None:
+            from gr_jax.models.depth_model import DepthModel
+            model = DepthModel.load(cfg.model)
+        depth_of = lambda rgb: np.asarray(model.predict(np.asarray(rgb, np.float32)[None]))[0]
+    rec = SlamRecorder(seq, cfg, out)
     for i in tqdm(range(len(seq)), desc="slam", unit="frame", disable=not progress):
-        f = seq[i]
-        r = slam.track(f.rgb, f.timestamp)
-        fp = r.frame_points
-        obs_lines += observation_lines(f.timestamp, fp)
-    slam.finish()  # work waiting for later frames (a deferred backfill)
-    wall = time.perf_counter() - t0
-    obs_lines = merge_observations(obs_lines, slam.late_frame_points())
-    t, T, st = slam.trajectory()
-    tracked = st == TrackingState.OK
-    poses = np.where(tracked[:, None, None], T, np.nan)
-    write_tum_trajectory(out / "trajectory.txt", t, poses)
-    kfs = slam.keyframes
-    write_tum_trajectory(out / "keyframes.txt", np.array([k.timestamp for k in kfs]),
-                         orthonormalize(np.array([k.T_wc for k in kfs]).reshape(-1, 4, 4)))
-    _write_ply(out / "map_points.ply", slam.map_points)
-    (out / "observations.txt").write_text("".join(obs_lines))
-    gt = None if seq.gt_poses is None else np.asarray(seq.gt_poses, np.float64)
-    traj = trajectory_summary(poses, gt, np.arange(len(seq)), "slam", "sim3")
-    traj["not_initialized_frames"] = int((st == TrackingState.NOT_INITIALIZED).sum())
-    maps = slam.map_ids()
-    (out / "maps.txt").write_text("".join(f"{ts:.6f} {m}\n" for ts, m, ok in
-                                          zip(t, maps, tracked, strict=True) if ok))
-    _map_summary(traj, poses, gt, tracked, maps)
-    _warn_about(traj, gt, tracked, len(seq), slam.initializer.last_reason)
-    est_xyz, gt_xyz = poses[:, :3, 3], None if gt is None else gt[:, :3, 3]
-    if traj["ate_rmse"] is not None:
-        ok = tracked & np.isfinite(gt).all((1, 2))
-        s, R, tr = align_trajectory(poses[ok], gt[ok], "sim3")
-        est_xyz = s * est_xyz @ R.T + tr
-    save_png(out / "trajectory.png", trajectory_top_view(est_xyz, gt_xyz, lost=~tracked))
-    metrics = {"sequence": name or seq.name, "mode": "mono", "frames": len(seq),
-               "trajectory": traj, "keyframes": len(kfs), "map_points": len(slam.map_points),
-               "alignments": slam.alignments,
-               "runtime": {"wall_s": wall, "fps": len(seq) / wall}, "config": to_dict(cfg)}
-    write_metrics(out, metrics)
-    summary = {"out": str(out), **traj, "fps": round(len(seq) / wall, 2)}
-    if not tracked.any():
-        summary["init_reason"] = slam.initializer.last_reason
-    return summary
+        rec.track(i, None if depth_of is None else depth_of(seq[i].rgb))
+    return rec.finish(name)
+
+
+class SlamRecorder:
+    """One SLAM run over seq, frame by frame (`track`), then its files into out (`finish`):
+    `run_slam`'s loop, and `gr-jax run`'s online pRGBD loop, which feeds each frame the depth
+    of the network being refined."""
+
+    def __init__(self, seq, cfg, out):
+        from gr_jax.outputs import start_output
+        from gr_jax.slam import Slam
+
+        self.seq, self.cfg = seq, cfg
+        self.out = start_output(out)
+        self.slam = Slam(seq.intrinsics, cfg.slam)
+        self.obs_lines: list[str] = []
+        # in track() alone (reading the frame and the SLAM, not the depth network)
+        self.seconds = 0.0
+
+    def track(self, i: int, depth: np.ndarray | None = None):
+        """Track frame i of seq (depth [H, W] metres in pRGBD); returns its TrackResult."""
+        t0 = time.perf_counter()
+        f = self.seq[i]
+        r = self.slam.track(f.rgb, f.timestamp, depth)
+        self.seconds += time.perf_counter() - t0
+        self.obs_lines += observation_lines(f.timestamp, r.frame_points)
+        return r
+
+    def finish(self, name: str | None = None) -> dict:
+        """Write the files for the frames tracked so far; returns the one-line summary."""
+        from gr_jax.config import to_dict
+        from gr_jax.eval.figures import save_png, trajectory_top_view
+        from gr_jax.eval.trajectory import align_trajectory, trajectory_summary
+        from gr_jax.geometry.poses_np import orthonormalize
+        from gr_jax.outputs import write_metrics, write_tum_trajectory
+        from gr_jax.slam import TrackingState
+
+        seq, cfg, out, slam = self.seq, self.cfg, self.out, self.slam
+        t0 = time.perf_counter()
+        slam.finish()  # work waiting for later frames (a deferred backfill)
+        wall = self.seconds + time.perf_counter() - t0
+        obs_lines = merge_observations(self.obs_lines, slam.late_frame_points())
+        t, T, st = slam.trajectory()
+        n = len(t)
+        tracked = st == TrackingState.OK
+        poses = np.where(tracked[:, None, None], T, np.nan)
+        self.poses = poses
+        write_tum_trajectory(out / "trajectory.txt", t, poses)
+        kfs = slam.keyframes
+        write_tum_trajectory(out / "keyframes.txt", np.array([k.timestamp for k in kfs]),
+                             orthonormalize(np.array([k.T_wc for k in kfs]).reshape(-1, 4, 4)))
+        _write_ply(out / "map_points.ply", slam.map_points)
+        (out / "observations.txt").write_text("".join(obs_lines))
+        gt = None if seq.gt_poses is None else np.asarray(seq.gt_poses, np.float64)[:n]
+        traj = trajectory_summary(poses, gt, np.arange(n), "slam", "sim3")
+        traj["not_initialized_frames"] = int((st == TrackingState.NOT_INITIALIZED).sum())
+        maps = slam.map_ids()
+        (out / "maps.txt").write_text("".join(f"{ts:.6f} {m}\n" for ts, m, ok in
+                                              zip(t, maps, tracked, strict=True) if ok))
+        _map_summary(traj, poses, gt, tracked, maps)
+        _warn_about(traj, gt, tracked, n, slam.initializer.last_reason)
+        est_xyz, gt_xyz = poses[:, :3, 3], None if gt is None else gt[:, :3, 3]
+        if traj["ate_rmse"] is not None:
+            ok = tracked & np.isfinite(gt).all((1, 2))
+            s, R, tr = align_trajectory(poses[ok], gt[ok], "sim3")
+            est_xyz = s * est_xyz @ R.T + tr
+        save_png(out / "trajectory.png", trajectory_top_view(est_xyz, gt_xyz, lost=~tracked))
+        metrics = {"sequence": name or seq.name, "mode": cfg.slam.mode, "frames": n,
+                   "trajectory": traj, "keyframes": len(kfs),
+                   "map_points": len(slam.map_points), "alignments": slam.alignments,
+                   "runtime": {"wall_s": wall, "fps": n / wall}, "config": to_dict(cfg)}
+        write_metrics(out, metrics)
+        summary = {"out": str(out), **traj, "fps": round(n / wall, 2)}
+        if not tracked.any():
+            summary["init_reason"] = slam.initializer.last_reason
+        return summary

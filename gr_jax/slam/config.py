@@ -214,6 +214,17 @@ class SlamConfig:
     # parallax drifts far in BA (seen at 300x the median in a 40-frame map) and would carry a
     # meaningless depth into refinement's map-point loss and scale alignment; 0: no bound
     refine_max_depth_ratio: float = 10.0
+    # pseudo-RGBD (paper Sec. 3.1): "prgbd" gives track() each frame's depth, predicted by the
+    # depth network (`gr-jax slam` and `gr-jax run --slam` run the pretrained model); "mono":
+    # images only. With depth, a map starts from one frame (the network's scale, no two-view
+    # initialisation), every keyframe's untied features with depth become points, and local BA
+    # holds each observation with depth to it through ORB-SLAM's virtual right point
+    # u - bf / d, bf = fx * depth_baseline (smaller: the depth is trusted less; 0: points from
+    # depth only, BA on reprojection alone). Depth outside [depth_min, depth_max] is none
+    mode: str = "mono"
+    depth_baseline: float = 0.05
+    depth_min: float = 0.1
+    depth_max: float = 10.0
     seed: int = 0  # OpenCV's RANSAC generator
 
     def __post_init__(self) -> None:
@@ -221,6 +232,12 @@ class SlamConfig:
             raise ValueError("SlamConfig: need n_features >= 50, n_levels >= 1, scale_factor > 1")
         if not 0 < self.flow_pose_fraction <= 1:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
+        if self.mode not in ("mono", "prgbd"):
+            raise ValueError(f"SlamConfig.mode: expected 'mono' or 'prgbd', got {self.mode!r}")
+        if not (self.depth_baseline >= 0 and 0 < self.depth_min < self.depth_max):
+            raise ValueError(f"SlamConfig: depth_baseline >= 0 and 0 < depth_min < depth_max "
+                             f"expected, got {self.depth_baseline}, {self.depth_min}, "
+                             f"{self.depth_max}")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
         if not self.lost_min_ratio >= 0:

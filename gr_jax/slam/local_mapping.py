@@ -20,7 +20,7 @@ from gr_jax.slam.matching import best_per_row, candidate_pairs, hamming_pairs
 from gr_jax.slam.tracking import in_image, project
 from gr_jax.slam.triangulation import checked_points
 
-CHI2_1DOF, CHI2_2DOF = 3.841, 5.991
+CHI2_1DOF, CHI2_2DOF, CHI2_3DOF = 3.841, 5.991, 7.815
 
 INITIAL_SIZES = {"cameras": 24, "points": 3072, "observations": 16384, "pairs": 65536}
 
@@ -61,7 +61,7 @@ class BundleAdjuster:
         cams = list(free) + fixed
         # the window's observations, read from the keyframes' point ids (the map keeps them
         # equal to mp.obs), ordered by point, then camera
-        ci, pi, uv, octave = [], [], [], []
+        ci, pi, uv, octave, depth = [], [], [], [], []
         for i, k in enumerate(cams):
             kf = mp.keyframes[k]
             f = np.flatnonzero(kf.point_ids >= 0)
@@ -71,6 +71,8 @@ class BundleAdjuster:
             pi.append(j[hit])
             uv.append(kf.features.uv[f[hit]])
             octave.append(kf.features.octave[f[hit]])
+            # pRGBD: the keyframe's depth at its features (0: none)
+            depth.append(np.zeros(int(hit.sum())) if kf.depth is None else kf.depth[f[hit]])
         ci, pi = np.concatenate(ci), np.concatenate(pi)
         if ci.size == 0:
             return {}
@@ -78,6 +80,9 @@ class BundleAdjuster:
         ci, pi = ci[order], pi[order].astype(np.int32)
         uv = np.concatenate(uv)[order]
         w = self.cfg.scale_factor ** (-2.0 * np.concatenate(octave)[order])
+        depth = np.concatenate(depth)[order]
+        use_depth = self.cfg.depth_baseline > 0 and bool((depth > 0).any())
+        bf = float(self.K[0, 0] * self.cfg.depth_baseline)
         obs_p, obs_k = pts[pi], np.asarray(cams)[ci]
         origin = mp.keyframes[free[0]].T_wc[:3, 3].copy()  # keep float32 digits near the window
         T = np.stack([mp.keyframes[k].T_wc for k in cams]).copy()
@@ -88,7 +93,8 @@ class BundleAdjuster:
         prob = make_problem(T.astype(np.float32), (mp.xyz[pts] - origin).astype(np.float32),
                             ci, pi, np.asarray(uv, np.float32), self.K,
                             weight=np.asarray(w, np.float32), fixed_cam=fixed_cam,
-                            min_sizes=self.sizes)
+                            depth=np.asarray(depth, np.float32) if use_depth else None,
+                            bf=bf if use_depth else None, min_sizes=self.sizes)
         self.sizes = {k: max(v, self.sizes.get(k, 0)) for k, v in problem_sizes(prob).items()}
         with self.unlocked():  # a mapping thread lets tracking run during the solve
             out, info = solve(prob, self.ba)
@@ -102,7 +108,10 @@ class BundleAdjuster:
                 T_new[i, :3, 3] += origin
                 mp.keyframes[k].T_wc = T_new[i]
         mp.xyz[pts] = X_new + origin
-        bad = (chi2 > self.cfg.chi2_threshold) | (z <= 0)
+        # an observation with depth has three rows: ORB-SLAM's stereo threshold (95 %, 3 dof)
+        thr = np.where(depth > 0, CHI2_3DOF, self.cfg.chi2_threshold) if use_depth else \
+            self.cfg.chi2_threshold
+        bad = (chi2 > thr) | (z <= 0)
         for p, k in zip(obs_p[bad].tolist(), obs_k[bad].tolist(), strict=True):
             mp.erase_observation(p, k)
         self.last = info.summary()

@@ -17,7 +17,8 @@ from gr_jax.slam.frontend import Features
 
 @dataclasses.dataclass
 class KeyFrame:
-    """A keyframe: pose T_wc [4, 4] float64, its features and point_ids [N] (-1: none)."""
+    """A keyframe: pose T_wc [4, 4] float64, its features and point_ids [N] (-1: none);
+    depth [N] metres at the features (0: none) when the SLAM is given depth (pRGBD)."""
 
     id: int
     frame_index: int
@@ -25,6 +26,7 @@ class KeyFrame:
     T_wc: np.ndarray
     features: Features
     point_ids: np.ndarray
+    depth: np.ndarray | None = None
 
 
 class Map:
@@ -64,10 +66,12 @@ class Map:
         return int(self.valid[: self.size].sum())
 
     def add_keyframe(self, frame_index: int, timestamp: float, T_wc: np.ndarray,
-                     features: Features, point_ids: np.ndarray) -> KeyFrame:
+                     features: Features, point_ids: np.ndarray,
+                     depth: np.ndarray | None = None) -> KeyFrame:
         """Insert a keyframe and register its existing point observations."""
         kf = KeyFrame(self._next_kf, frame_index, timestamp, np.asarray(T_wc, np.float64).copy(),
-                      features, np.asarray(point_ids, np.int64).copy())
+                      features, np.asarray(point_ids, np.int64).copy(),
+                      None if depth is None else np.asarray(depth, np.float64).copy())
         self._next_kf += 1
         self.keyframes[kf.id] = kf
         for i in np.flatnonzero(kf.point_ids >= 0):

@@ -91,6 +91,7 @@ class Slam:
         cv2.setRNGSeed(self.cfg.seed)
         self._index = 0
         self._last_t = -np.inf
+        self._depth: np.ndarray | None = None  # the current frame's depth (pRGBD)
         self._prev_gray: np.ndarray | None = None
         self._last: Frame | None = None
         self._velocity: np.ndarray | None = None
@@ -179,20 +180,24 @@ class Slam:
         return T_rc if kf is None else kf.T_wc @ T_rc
 
     # -- the per-frame entry point -----------------------------------------------------------
-    def track(self, image: np.ndarray, timestamp: float) -> TrackResult:
-        """Track one frame ([H, W] / [H, W, 3], uint8 or float in [0, 1]) at `timestamp` s."""
+    def track(self, image: np.ndarray, timestamp: float,
+              depth: np.ndarray | None = None) -> TrackResult:
+        """Track one frame ([H, W] / [H, W, 3], uint8 or float in [0, 1]) at `timestamp` s;
+        depth [H, W] metres (pRGBD, see SlamConfig.mode; non-finite or out of range: none)."""
         if self._worker is not None:
             self._worker.raise_error()
             self._worker.yield_to_mapping()
         with self._lock:
-            return self._track_frame(image, timestamp)
+            return self._track_frame(image, timestamp, depth)
 
-    def _track_frame(self, image: np.ndarray, timestamp: float) -> TrackResult:
+    def _track_frame(self, image: np.ndarray, timestamp: float,
+                     depth: np.ndarray | None = None) -> TrackResult:
         t = float(timestamp)
         if not np.isfinite(t) or t <= self._last_t:
             raise ValueError(f"timestamp {timestamp!r}: expected finite and after "
                              f"{self._last_t:.6f}")
         gray = to_gray(image, (self.width, self.height))
+        self._depth = None if depth is None else self._check_depth(depth, gray.shape)
         frame = Frame(self._index, t, self.orb(gray), np.zeros(0, np.int64), np.eye(4))
         frame.sync()
         flow = None
@@ -201,7 +206,8 @@ class Slam:
                 + ((self._prev_gray, gray),)
         n = 0
         if self.state == TrackingState.NOT_INITIALIZED:
-            n = self._initialize(frame, flow)
+            n = self._initialize(frame, flow) if self._depth is None else \
+                self._start_from_depth(frame, self._depth)
         elif self.state == TrackingState.OK:
             n = self._track(frame, flow)
             if self._too_few(n, self._tracked_ref):
@@ -226,28 +232,62 @@ class Slam:
     def _initialize_from_depth(self, image, timestamp, depth, T_wc) -> TrackResult:
         t = float(timestamp)
         gray = to_gray(image, (self.width, self.height))
-        d = np.asarray(depth, np.float64)
-        if d.shape != gray.shape:
-            raise ValueError(f"depth: expected {gray.shape}, got {d.shape}")
+        d = self._check_depth(depth, gray.shape)
+        self._depth = d
         feats = self.orb(gray)
-        frame = Frame(self._index, t, feats, np.full(len(feats), -1, np.int64),
-                      np.eye(4) if T_wc is None else np.asarray(T_wc, np.float64))
-        r = np.clip(np.rint(feats.uv).astype(int), 0, [self.width - 1, self.height - 1])
-        z = d[r[:, 1], r[:, 0]]
-        good = np.flatnonzero(np.isfinite(z) & (z > 0))
-        if good.size < self.cfg.init_min_triangulated:
-            raise ValueError(f"depth: only {good.size} features with valid depth")
-        rays = np.concatenate([feats.uv[good], np.ones((good.size, 1))], 1)
-        Xc = rays @ np.linalg.inv(self.K).T * z[good, None]
-        Xw = Xc @ frame.T_wc[:3, :3].T + frame.T_wc[:3, 3]
-        kf = self.map.add_keyframe(frame.index, t, frame.T_wc, feats, frame.point_ids)
-        self.map.add_points(Xw, kf, good)
+        frame = Frame(self._index, t, feats, np.full(len(feats), -1, np.int64), np.eye(4))
+        n = self._start_from_depth(frame, d, T_wc)
+        if n == 0:
+            raise ValueError(f"depth: fewer than slam.init_min_triangulated = "
+                             f"{self.cfg.init_min_triangulated} features with valid depth")
+        self._finish(frame, gray, t)
+        return self._result(frame, n)
+
+    def _check_depth(self, depth, shape) -> np.ndarray:
+        d = np.asarray(depth, np.float64)
+        if d.shape != shape:
+            raise ValueError(f"depth: expected {shape}, got {d.shape}")
+        return d
+
+    def _feature_depth(self, features, depth: np.ndarray) -> np.ndarray:
+        """[N] depth at the features' nearest pixels, 0 where none (non-finite, outside
+        [depth_min, depth_max])."""
+        r = np.clip(np.rint(features.uv).astype(int), 0, [self.width - 1, self.height - 1])
+        z = depth[r[:, 1], r[:, 0]]
+        ok = np.isfinite(z) & (z >= self.cfg.depth_min) & (z <= self.cfg.depth_max)
+        return np.where(ok, z, 0.0)
+
+    def _points_from_depth(self, kf: KeyFrame) -> int:
+        """Points for kf's untied features with depth (ORB-SLAM's RGB-D keyframe points)."""
+        f = np.flatnonzero((kf.point_ids < 0) & (kf.depth > 0))
+        if f.size == 0:
+            return 0
+        rays = np.concatenate([kf.features.uv[f], np.ones((f.size, 1))], 1)
+        Xc = rays @ np.linalg.inv(self.K).T * kf.depth[f, None]
+        ids = self.map.add_points(Xc @ kf.T_wc[:3, :3].T + kf.T_wc[:3, 3], kf, f)
+        self.map.recent.extend(ids.tolist())  # on probation like triangulated points
+        return int(f.size)
+
+    def _start_from_depth(self, frame: Frame, depth: np.ndarray,
+                          T_wc: np.ndarray | None = None) -> int:
+        """A map from one frame with depth: its first keyframe at T_wc (default identity), its
+        features with depth the points; 0 (still NOT_INITIALIZED) with too few of them."""
+        z = self._feature_depth(frame.features, depth)
+        if np.count_nonzero(z) < self.cfg.init_min_triangulated:
+            return 0
+        frame.T_wc = np.eye(4) if T_wc is None else np.asarray(T_wc, np.float64)
+        frame.point_ids = np.full(len(frame.features), -1, np.int64)
+        kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
+                                   frame.point_ids, depth=z)
+        n = self._points_from_depth(kf)
+        self.map.recent = []  # the first keyframe's points are the map (no culling)
         frame.point_ids = kf.point_ids.copy()
         self._start_tracks(frame, kf)
         self._ref_kf = kf
+        self._last_kf_index = frame.index
+        self._velocity = None
         self.state = TrackingState.OK
-        self._finish(frame, gray, t)
-        return self._result(frame, int(good.size))
+        return n
 
     # -- initialisation ----------------------------------------------------------------------
     def _initialize(self, frame: Frame, flow) -> int:
@@ -562,7 +602,11 @@ class Slam:
             tracks, origin = track_endpoints(tracks, frame.features, frame.point_ids)
             frame.sync()
         kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
-                                   frame.point_ids)
+                                   frame.point_ids, depth=None if self._depth is None else
+                                   self._feature_depth(frame.features, self._depth))
+        if kf.depth is not None:
+            self._points_from_depth(kf)
+            frame.point_ids = kf.point_ids.copy()
         kept = None
         if self._worker is not None:  # its new points reach tracking through the local map
             if self._worker.idle():
