@@ -2,7 +2,8 @@
 
 Writes trajectory.txt and keyframes.txt (TUM, T_wc; lost frames left out), map_points.ply,
 observations.txt (`timestamp u v depth` of each frame's filtered map points, the format of
-`--observations`; frames posed by backfill too), trajectory.png (top view, estimate
+`--observations`: by default against the map as it is at the end of the run, see
+`slam.refine_points`; frames posed by backfill too), trajectory.png (top view, estimate
 Sim3-aligned to ground truth when there is one) and, last, metrics.json (the trajectory
 block of `gr-jax run`; lost_frames counts every untracked frame, not_initialized_frames those
 before initialisation).
@@ -168,7 +169,11 @@ class SlamRecorder:
         t0 = time.perf_counter()
         slam.finish()  # work waiting for later frames (a deferred backfill)
         wall = self.seconds + time.perf_counter() - t0
-        obs_lines = merge_observations(self.obs_lines, slam.late_frame_points())
+        if cfg.slam.refine_points == "final":
+            obs_lines = [line for t, fp in slam.final_frame_points()
+                         for line in observation_lines(t, fp)]
+        else:
+            obs_lines = merge_observations(self.obs_lines, slam.late_frame_points())
         t, T, st = slam.trajectory()
         n = len(t)
         tracked = st == TrackingState.OK

@@ -214,6 +214,12 @@ class SlamConfig:
     # parallax drifts far in BA (seen at 300x the median in a 40-frame map) and would carry a
     # meaningless depth into refinement's map-point loss and scale alignment; 0: no bound
     refine_max_depth_ratio: float = 10.0
+    # which points `gr-jax slam` writes to observations.txt (and `gr-jax run --slam` refines
+    # with): "final", each frame's observations filtered against the map at the end of the run
+    # (keyframe counts, positions and poses after the last BA: a point seen in 5 keyframes
+    # only later counts in the early frames too), or "tracked", what each frame's TrackResult
+    # held when it was tracked (the online system's view; the pRGBD loop always uses it)
+    refine_points: str = "final"
     # pseudo-RGBD (paper Sec. 3.1): "prgbd" gives track() each frame's depth, predicted by the
     # depth network (`gr-jax slam` and `gr-jax run --slam` run the pretrained model); "mono":
     # images only. With depth, a map starts from one frame (the network's scale, no two-view
@@ -232,6 +238,9 @@ class SlamConfig:
             raise ValueError("SlamConfig: need n_features >= 50, n_levels >= 1, scale_factor > 1")
         if not 0 < self.flow_pose_fraction <= 1:
             raise ValueError("SlamConfig.flow_pose_fraction: expected in (0, 1]")
+        if self.refine_points not in ("final", "tracked"):
+            raise ValueError(f"SlamConfig.refine_points: expected 'final' or 'tracked', got "
+                             f"{self.refine_points!r}")
         if self.mode not in ("mono", "prgbd"):
             raise ValueError(f"SlamConfig.mode: expected 'mono' or 'prgbd', got {self.mode!r}")
         if not (self.depth_baseline >= 0 and 0 < self.depth_min < self.depth_max):

@@ -122,6 +122,9 @@ class Slam:
         self._pending_backfill: tuple[int, list[Frame]] | None = None
         # frame index -> (timestamp, the points it observes) of frames posed by backfill
         self._late_points: dict[int, tuple[float, FramePoints]] = {}
+        # frame index -> (its map, point ids [n], pixels [n, 2]) of the tracked frames' tied
+        # features (final_frame_points)
+        self._observed: dict[int, tuple[Map, np.ndarray, np.ndarray]] = {}
         self._lock = threading.RLock()  # the map, shared with a mapping thread
         self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
@@ -336,11 +339,15 @@ class Slam:
             if t == init.ref_timestamp:
                 self._frames[i] = (t, TrackingState.OK, kf0.id, np.eye(4))
                 self._frame_map[i] = self._map_index
+                self._observe(Frame(i, t, kf0.features, kf0.point_ids, np.eye(4)))
             elif t in waited:
                 T = self._pose_waited(kf0, kf1, *waited[t])
                 if T is not None:
                     self._frames[i] = (t, TrackingState.OK, kf0.id, T)
                     self._frame_map[i] = self._map_index
+                    uv, alive = waited[t]  # it observed the reference features it followed
+                    r = np.flatnonzero(alive & (kf0.point_ids >= 0))
+                    self._observed[i] = (self.map, kf0.point_ids[r].copy(), uv[r].copy())
         ref_t = init.ref_timestamp
         before = [f for f in self._recent if f.timestamp < ref_t]
         if before and self.cfg.backfill_after_keyframes > len(mp.keyframes):
@@ -401,6 +408,7 @@ class Slam:
                                np.linalg.inv(ref_kf.T_wc) @ f.T_wc)
             self._frame_map[i] = self._map_index
             self._late_points[i] = (f.timestamp, self._frame_points(f))
+            self._observe(f)
             posed += 1
         return posed
 
@@ -723,6 +731,7 @@ class Slam:
             ref = self._ref_kf
             self._frames.append((t, self.state, ref.id, np.linalg.inv(ref.T_wc) @ frame.T_wc))
             self._frame_map.append(self._map_index)
+            self._observe(frame)
             self._last = frame
         else:
             self._velocity = None
@@ -745,13 +754,44 @@ class Slam:
     def _frame_points(self, frame: Frame) -> FramePoints:
         """The frame's own tied points seen by enough keyframes and reprojecting within bound."""
         f = frame.tied()
-        pid = frame.point_ids[f]
-        n_kf = np.array([len(self.map.obs[p]) for p in pid], np.int64)
-        uv, z = project(frame.T_wc, self.map.xyz[pid], self.K)
-        err = np.linalg.norm(uv - frame.features.uv[f], axis=1)
+        return self._filter_points(self.map, frame.T_wc, frame.point_ids[f],
+                                   frame.features.uv[f])
+
+    def _filter_points(self, mp: Map, T_wc: np.ndarray, pid: np.ndarray, obs_uv: np.ndarray
+                       ) -> FramePoints:
+        """Points pid of map mp observed at obs_uv by a camera at T_wc, filtered for refinement
+        (paper Sec. 4.1): valid, seen by >= refine_min_keyframes keyframes, reprojecting within
+        refine_max_error_px, in front and within refine_max_depth_ratio of the median depth."""
+        live = mp.valid[pid]
+        pid, obs_uv = pid[live], obs_uv[live]
+        n_kf = np.array([len(mp.obs[p]) for p in pid], np.int64)
+        uv, z = project(T_wc, mp.xyz[pid], self.K)
+        err = np.linalg.norm(uv - obs_uv, axis=1)
         keep = (n_kf >= self.cfg.refine_min_keyframes) & (err < self.cfg.refine_max_error_px) \
             & (z > 0)
         if self.cfg.refine_max_depth_ratio > 0 and keep.any():
             keep &= z <= self.cfg.refine_max_depth_ratio * np.median(z[keep])
-        return FramePoints(pid[keep], frame.features.uv[f][keep].astype(np.float32),
-                           z[keep].astype(np.float32))
+        return FramePoints(pid[keep], obs_uv[keep].astype(np.float32), z[keep].astype(np.float32))
+
+    def final_frame_points(self) -> list[tuple[float, FramePoints]]:
+        """(timestamp, points) of every frame tracked in the end, filtered as `_frame_points`
+        but against the map as it is now: each frame's observations (its tied features, kept
+        when it was tracked) with the keyframe counts, point positions and frame pose after
+        the last BA. A point seen by fewer than refine_min_keyframes keyframes when the frame
+        came may have more now, so early frames get points that tracking could not give them
+        (an offline run's map points for refinement; slam.refine_points final)."""
+        self.flush()
+        out = []
+        for i, (t, st, kf, T_rc) in enumerate(self._frames):
+            rec = self._observed.get(i)
+            if st != TrackingState.OK or rec is None or self._frame_map[i] < 0:
+                continue
+            mp, pid, uv = rec
+            out.append((t, self._filter_points(mp, self._world_pose(kf, T_rc), pid, uv)))
+        return out
+
+    def _observe(self, frame: Frame) -> None:
+        """Keep what the tracked frame observes for `final_frame_points`."""
+        f = frame.tied()
+        self._observed[frame.index] = (self.map, frame.point_ids[f].copy(),
+                                       frame.features.uv[f].copy())

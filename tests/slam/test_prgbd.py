@@ -130,3 +130,9 @@ def test_run_with_the_online_prgbd_slam(tmp_path):
     rows = np.loadtxt(out / "slam" / "trajectory.txt")
     assert rows.shape[0] == s["trajectory"]["tracked_frames"]
     assert (out / "mesh.ply").stat().st_size > 0
+
+
+def test_refine_points_setting_is_checked():
+    assert SlamConfig().refine_points == "final"
+    with pytest.raises(ValueError, match="refine_points"):
+        SlamConfig(refine_points="all")

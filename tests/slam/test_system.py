@@ -7,6 +7,7 @@ import pytest
 
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import SlamConfig, TrackingState
+from gr_jax.slam.tracking import project
 
 
 def _check_run(clip, slam, results, min_tracked_after_init, max_ate_fraction, init_within=30):
@@ -52,6 +53,31 @@ def test_frame_points_are_the_frames_own_filtered_observations(handheld_run):
         assert np.all(fp.depth > 0) and fp.uv.shape == (fp.point_ids.size, 2)
         assert fp.point_ids.size <= r.n_tracked
     assert seen > 10
+
+
+def test_final_frame_points_filter_each_frames_observations_against_the_final_map(
+        handheld_clip, handheld_run):
+    """slam.refine_points final: every frame tracked in the end gets the points it observed,
+    filtered with the keyframe counts, positions and poses after the last BA, so the frames
+    tracked before any point was in 5 keyframes get points too."""
+    slam, results = handheld_run
+    cfg = slam.cfg
+    t, T, states = slam.trajectory()
+    final = dict(slam.final_frame_points())
+    tracked = {float(x) for x, st in zip(t, states, strict=True) if st == TrackingState.OK}
+    assert set(final) <= tracked and len(final) >= 0.9 * len(tracked)
+    early = [float(handheld_clip.timestamps[i]) for i, r in enumerate(results)
+             if r.frame_points.point_ids.size == 0 and float(handheld_clip.timestamps[i]) in final]
+    assert early and all(final[x].point_ids.size > 0 for x in early[-3:])
+    pose = dict(zip(t.tolist(), T, strict=True))
+    for x, fp in final.items():
+        assert np.all(slam.map.valid[fp.point_ids])
+        n_kf = np.array([len(slam.map.obs[p]) for p in fp.point_ids])
+        assert np.all(n_kf >= cfg.refine_min_keyframes)
+        uv, z = project(pose[x], slam.map.xyz[fp.point_ids], slam.K)
+        # trajectory() re-orthonormalises rotations the float32 solvers left ~1e-4 off SO(3)
+        assert np.all(np.linalg.norm(uv - fp.uv, axis=1) < cfg.refine_max_error_px + 0.05)
+        np.testing.assert_allclose(fp.depth, z, rtol=1e-3)
 
 
 def test_frame_points_deeper_than_the_bound_are_left_out(handheld_run):
