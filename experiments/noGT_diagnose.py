@@ -1,0 +1,104 @@
+"""What holds a ground-truth-free run back, on a synthetic sequence (ground truth read here only).
+
+    python experiments/noGT_diagnose.py points OBS.txt val/mav --frames 150
+    python experiments/noGT_diagnose.py fuse RUN_DIR val/mav --frames 150
+
+`points`: the accuracy of a SLAM observations file (`gr-jax slam`'s observations.txt): each
+point's depth over the ground-truth depth at its pixel, relative to the frame's median ratio
+(so the map's scale and its drift drop out), at the nearest pixel and at the best of the 3x3
+around it (a corner on a depth edge reads the wrong side at the nearest pixel); and the
+frame medians' spread (the map's scale drift, relative to the run's median).
+
+`fuse`: a `gr-jax run` folder's saved depth fused four ways and scored like the run's mesh
+(F@tau, accuracy, completeness): with the run's own poses (moved onto the ground truth by the
+trajectory's Sim3, as the run is scored), with the ground-truth poses, and both again with each
+frame's depth rescaled to its ground-truth median. The gaps split the mesh's error into the
+poses, the depth's per-frame scale (against the poses) and the depth's shape.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from gr_jax.config import Config
+from gr_jax.data.files import read_depth
+from gr_jax.data.synthetic import load_sequence
+from gr_jax.data.tum import read_trajectory
+from gr_jax.eval.trajectory import align_trajectory
+from gr_jax.pipeline import _mesh_block, fuse
+from gr_jax.refine.inputs import read_observations
+
+
+def points(seq, path: Path) -> None:
+    t, uv, d = read_observations(path)
+    ts = np.asarray(seq.timestamps)
+    fi = np.abs(ts[None, :] - t[:, None]).argmin(1)
+    near, best, medians = [], [], []
+    for i in np.unique(fi):
+        g = np.asarray(seq[int(i)].depth)
+        m = fi == i
+        u = np.clip(np.rint(uv[m]).astype(int), 1, [g.shape[1] - 2, g.shape[0] - 2])
+        r = d[m] / g[u[:, 1], u[:, 0]]
+        med = np.median(r)
+        medians.append(med)
+        around = np.stack([d[m] / g[u[:, 1] + dy, u[:, 0] + dx]
+                           for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+        near.append(np.abs(r / med - 1))
+        best.append(np.min(np.abs(around / med - 1), 0))
+    near, best = np.concatenate(near), np.concatenate(best)
+    medians = np.array(medians) / np.median(medians)
+    print(f"{path}: {len(t)} points in {len(medians)} of {len(seq)} frames")
+    for name, e in (("nearest pixel", near), ("best of 3x3", best)):
+        print(f"  relative depth error, {name}: median {np.median(e):.3f}, p90 "
+              f"{np.percentile(e, 90):.3f}, over 10 % {np.mean(e > 0.1):.3f}")
+    print(f"  frame median ratio / run median: p5 {np.percentile(medians, 5):.3f}, p95 "
+          f"{np.percentile(medians, 95):.3f}")
+
+
+def fused(seq, run: Path) -> None:
+    stamps, T = read_trajectory(run / "trajectory.txt")
+    ts = np.asarray(seq.timestamps)
+    idx = np.abs(ts[None, :] - stamps[:, None]).argmin(1)
+    gt = np.asarray(seq.gt_poses)[idx]
+    s, R, t = align_trajectory(T, gt, "sim3")
+    A = np.eye(4)
+    A[:3, :3], A[:3, 3] = s * R, t
+    own = A @ T
+    own[:, :3, :3] /= s
+    depths = [read_depth(run / "depth" / f"{float(x):.6f}.png", "run", 5000.0) * s
+              for x in stamps]
+    rescaled = []
+    for k, dk in enumerate(depths):
+        g = np.asarray(seq[int(idx[k])].depth)
+        v = (g > 0.1) & (dk > 0)
+        rescaled.append(dk * np.median(g[v] / dk[v]))
+    cfg, result = Config(), {"index": idx}
+    ks = list(range(len(idx)))
+    for name, poses, ds in (("own poses", own, depths), ("ground-truth poses", gt, depths),
+                            ("own poses, per-frame ground-truth median scale", own, rescaled),
+                            ("ground-truth poses, per-frame ground-truth median scale", gt,
+                             rescaled)):
+        mesh = fuse(seq, result, poses.astype(np.float32), cfg, ks, ds, progress=False
+                    ).extract_mesh()
+        m = _mesh_block(seq, mesh, result, (1.0, np.eye(3), np.zeros(3)), cfg)
+        print(f"{name}: F@{m['tau']:.2f} {m['fscore']:.3f}, accuracy {m['accuracy']:.3f} m, "
+              f"completeness {m['completeness']:.3f} m")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("what", choices=("points", "fuse"))
+    p.add_argument("path", type=Path, help="observations file (points) or run folder (fuse)")
+    p.add_argument("sequence", help="SPLIT/NAME of the synthetic sequence")
+    p.add_argument("--frames", type=int, required=True, help="the run's --frames")
+    args = p.parse_args()
+    split, name = args.sequence.split("/")
+    seq = load_sequence(split, name, num_frames=args.frames, progress=False)
+    (points if args.what == "points" else fused)(seq, args.path)
+
+
+if __name__ == "__main__":
+    main()
