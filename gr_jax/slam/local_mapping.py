@@ -108,9 +108,10 @@ class BundleAdjuster:
                 T_new[i, :3, 3] += origin
                 mp.keyframes[k].T_wc = T_new[i]
         mp.xyz[pts] = X_new + origin
-        # an observation with depth has three rows: ORB-SLAM's stereo threshold (95 %, 3 dof)
-        thr = np.where(depth > 0, CHI2_3DOF, self.cfg.chi2_threshold) if use_depth else \
-            self.cfg.chi2_threshold
+        # an observation with depth has three rows: the 3-dof quantile at the configured one's
+        # level (ORB-SLAM's 7.815 for stereo at the default 5.991)
+        thr = np.where(depth > 0, self.cfg.chi2_threshold * CHI2_3DOF / CHI2_2DOF,
+                       self.cfg.chi2_threshold) if use_depth else self.cfg.chi2_threshold
         bad = (chi2 > thr) | (z <= 0)
         for p, k in zip(obs_p[bad].tolist(), obs_k[bad].tolist(), strict=True):
             mp.erase_observation(p, k)

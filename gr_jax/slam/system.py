@@ -209,8 +209,10 @@ class Slam:
                 + ((self._prev_gray, gray),)
         n = 0
         if self.state == TrackingState.NOT_INITIALIZED:
+            # a map from depth starts where the last one left off (the identity at first):
+            # same scale, so a frame lost in between leaves the trajectory whole
             n = self._initialize(frame, flow) if self._depth is None else \
-                self._start_from_depth(frame, self._depth)
+                self._start_from_depth(frame, self._depth, self._last_good_T)
         elif self.state == TrackingState.OK:
             n = self._track(frame, flow)
             if self._too_few(n, self._tracked_ref):
@@ -228,7 +230,9 @@ class Slam:
 
     def initialize_from_depth(self, image: np.ndarray, timestamp: float, depth: np.ndarray,
                               T_wc: np.ndarray | None = None) -> TrackResult:
-        """Start the map from one frame with depth [H, W] metres (pRGBD / RGB-D start)."""
+        """Start the map from one frame with depth [H, W] metres (pRGBD / RGB-D start): its
+        features with depth in [slam.depth_min, slam.depth_max] become the points, and the
+        keyframe keeps that depth (local BA holds those observations to it)."""
         with self._lock:
             return self._initialize_from_depth(image, timestamp, depth, T_wc)
 
@@ -260,9 +264,14 @@ class Slam:
         ok = np.isfinite(z) & (z >= self.cfg.depth_min) & (z <= self.cfg.depth_max)
         return np.where(ok, z, 0.0)
 
-    def _points_from_depth(self, kf: KeyFrame) -> int:
-        """Points for kf's untied features with depth (ORB-SLAM's RGB-D keyframe points)."""
-        f = np.flatnonzero((kf.point_ids < 0) & (kf.depth > 0))
+    def _points_from_depth(self, kf: KeyFrame, skip: np.ndarray | None = None) -> int:
+        """Points for kf's untied features with depth (ORB-SLAM's RGB-D keyframe points), but
+        those in skip [N] (ends of flow tracks, which local mapping triangulates with the
+        keyframe they started in: two observations, not one)."""
+        new = (kf.point_ids < 0) & (kf.depth > 0)
+        if skip is not None:
+            new &= ~skip
+        f = np.flatnonzero(new)
         if f.size == 0:
             return 0
         rays = np.concatenate([kf.features.uv[f], np.ones((f.size, 1))], 1)
@@ -567,6 +576,7 @@ class Slam:
                 if small:
                     self._frame_map[i] = -1
                     self._late_points.pop(i, None)
+                    self._observed.pop(i, None)
         self._pending_backfill = None  # its frames stay unposed; a new map may pose them
         if small and self._alignment is not None:
             self._alignment["dropped"] = True
@@ -613,7 +623,8 @@ class Slam:
                                    frame.point_ids, depth=None if self._depth is None else
                                    self._feature_depth(frame.features, self._depth))
         if kf.depth is not None:
-            self._points_from_depth(kf)
+            n = len(kf.features)
+            self._points_from_depth(kf, None if origin is None else origin[:n, 0] >= 0)
             frame.point_ids = kf.point_ids.copy()
         kept = None
         if self._worker is not None:  # its new points reach tracking through the local map
@@ -667,6 +678,11 @@ class Slam:
             ratio = z_old[front] / z_new[front]
             scale = float(np.median(ratio))
             spread = float(np.median(np.abs(ratio / scale - 1.0)))
+            if self.map.keyframes[min(self.map.keyframes)].depth is not None:
+                # pRGBD: both maps have the depth's scale (and a new map's points keep coming
+                # from depth in it), so the alignment is rigid
+                spread = float(np.median(np.abs(ratio - 1.0)))
+                scale = 1.0
             if not np.isfinite(scale) or scale <= 0 or spread > cfg.align_max_scale_spread:
                 continue
             R = probe.T_wc[:3, :3] @ frame.T_wc[:3, :3].T

@@ -229,3 +229,46 @@ def test_triangulation_drops_points_far_nearer_than_the_scene():
     for bad in (-0.1, 1.0, float("nan")):
         with pytest.raises(ValueError, match="triangulation_min_depth_ratio"):
             SlamConfig(triangulation_min_depth_ratio=bad)
+
+
+def test_local_ba_holds_observations_with_depth_to_it_and_culls_those_far_off():
+    """pRGBD: a keyframe's depth at its features enters BA as ORB-SLAM's virtual right point.
+    Over a 2 cm baseline the pixels alone leave the depth of points 3-6 m away loose; with the
+    keyframes' depth the points come back to it, and an observation whose depth is twice the
+    truth is removed (3-dof chi2)."""
+    import dataclasses
+
+    X = _scene(300)
+    rng = np.random.default_rng(4)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    poses = [_pose(0.01 * i) for i in range(3)]
+
+    def build(with_depth: bool):
+        r = np.random.default_rng(5)
+        mp = Map()
+        kfs = []
+        for i, T in enumerate(poses):
+            z = ((X - T[:3, 3]) @ T[:3, :3])[:, 2]
+            kfs.append(mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc, 0.3, r),
+                                       np.full(len(X), -1), depth=z if with_depth else None))
+        if with_depth:
+            kfs[2].depth[:10] *= 2.0  # ten gross depth readings in the free keyframe
+        P = X.copy()
+        P[:, 2] *= 1.0 + 0.1 * r.standard_normal(len(X))  # depth off by ~10 %
+        ids = mp.add_points(P, kfs[0], np.arange(len(X)))
+        for kf in kfs[1:]:
+            for pid, f in zip(ids, range(len(X)), strict=True):
+                mp.add_observation(int(pid), kf, f)
+        return mp, ids
+
+    cfg = dataclasses.replace(SlamConfig(), depth_baseline=0.5)
+    errors = {}
+    for with_depth in (False, True):
+        mp, ids = build(with_depth)
+        BundleAdjuster(K, cfg)(mp, [2], [0, 1])
+        keep = np.arange(10, len(X))
+        errors[with_depth] = np.median(np.abs(mp.xyz[ids[keep], 2] / X[keep, 2] - 1))
+        if with_depth:
+            culled = [2 not in mp.obs[int(p)] for p in ids]
+            assert all(culled[:10]) and not any(culled[10:])
+    assert errors[True] < 0.02 and errors[True] < 0.5 * errors[False], errors

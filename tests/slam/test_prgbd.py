@@ -59,6 +59,34 @@ def test_prgbd_keyframes_carry_depth_and_make_points_from_it(handheld_clip, hand
     np.testing.assert_allclose(uv, kf.features.uv[f], atol=1e-6)
 
 
+def test_keyframe_points_from_depth_lie_on_it_and_leave_flow_track_ends_alone(handheld_clip,
+                                                                               handheld_gray):
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(mode="prgbd"))
+    slam.track(handheld_gray[0], 0.0, np.asarray(handheld_clip[0].depth))
+    gt = np.asarray(handheld_clip.gt_poses, np.float64)
+    T = np.linalg.inv(gt[0]) @ gt[5]
+    feats = slam.orb(handheld_gray[5])
+    z = slam._feature_depth(feats, np.asarray(handheld_clip[5].depth))
+    tied = np.zeros(len(feats), bool)
+    tied[::7] = True  # some features already tied to the first keyframe's points
+    ids = np.where(tied, np.flatnonzero(slam.map.valid[: slam.map.size])[0], -1)
+    kf = slam.map.add_keyframe(5, 5 / 30, T, feats, ids, depth=z)
+    skip = np.zeros(len(feats), bool)
+    skip[1::5] = True  # ends of flow tracks: local mapping triangulates those
+    want = np.flatnonzero((z > 0) & ~skip & (kf.point_ids < 0))
+    held = kf.point_ids.copy()
+    before = slam.map.size
+    n = slam._points_from_depth(kf, skip)
+    made = np.flatnonzero(kf.point_ids >= before)
+    assert n == made.size > 50 and np.array_equal(made, want)
+    untouched = np.setdiff1d(np.arange(len(feats)), want)
+    np.testing.assert_array_equal(kf.point_ids[untouched], held[untouched])
+    uv, depth = project(kf.T_wc, slam.map.xyz[kf.point_ids[made]], slam.K)
+    np.testing.assert_allclose(depth, z[made], rtol=1e-9)
+    np.testing.assert_allclose(uv, feats.uv[made], atol=1e-6)
+    assert set(kf.point_ids[made]) <= set(slam.map.recent)  # on probation, as triangulated
+
+
 def test_prgbd_without_valid_depth_stays_not_initialized(handheld_clip, handheld_gray):
     slam = Slam(handheld_clip.intrinsics, SlamConfig(mode="prgbd"))
     H, W = handheld_gray.shape[1:]

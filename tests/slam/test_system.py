@@ -69,6 +69,18 @@ def test_final_frame_points_filter_each_frames_observations_against_the_final_ma
     early = [float(handheld_clip.timestamps[i]) for i, r in enumerate(results)
              if r.frame_points.point_ids.size == 0 and float(handheld_clip.timestamps[i]) in final]
     assert early and all(final[x].point_ids.size > 0 for x in early[-3:])
+    # a point a frame held when tracked and still holds in the end: the same pixel
+    both = 0
+    for i, r in enumerate(results):
+        x = float(handheld_clip.timestamps[i])
+        if x not in final or r.frame_points.point_ids.size == 0:
+            continue
+        now = dict(zip(final[x].point_ids.tolist(), final[x].uv, strict=True))
+        for p, uv in zip(r.frame_points.point_ids.tolist(), r.frame_points.uv, strict=True):
+            if p in now:
+                both += 1
+                np.testing.assert_array_equal(now[p], uv)
+    assert both > 1000
     pose = dict(zip(t.tolist(), T, strict=True))
     for x, fp in final.items():
         assert np.all(slam.map.valid[fp.point_ids])
