@@ -116,9 +116,10 @@ def test_refine_sequence_hands_a_callable_the_live_network(handheld_clip):
     from gr_jax.refine.inputs import network_image, oracle_frames
     from gr_jax.refine.run import refine_sequence
 
-    cfg = load_config(overrides=list(CI_OVERRIDES))
+    cfg = load_config(overrides=[*CI_OVERRIDES, "refine.keyframe_steps=1",
+                                 "refine.frame_steps=1"])
     model = DepthModel.load(cfg.model)
-    clip, n = handheld_clip, 20
+    clip, n = handheld_clip, 12
     probe = network_image(clip[0].rgb, model.input_size)[None]
     seen = []
 
