@@ -22,12 +22,10 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from run_diagnose import load_run  # experiments/, the script's own folder
 
 from gr_jax.config import Config
-from gr_jax.data.files import read_depth
 from gr_jax.data.synthetic import load_sequence
-from gr_jax.data.tum import read_trajectory
-from gr_jax.eval.trajectory import align_trajectory
 from gr_jax.pipeline import _mesh_block, fuse
 from gr_jax.refine.inputs import read_observations
 
@@ -59,17 +57,7 @@ def points(seq, path: Path) -> None:
 
 
 def fused(seq, run: Path) -> None:
-    stamps, T = read_trajectory(run / "trajectory.txt")
-    ts = np.asarray(seq.timestamps)
-    idx = np.abs(ts[None, :] - stamps[:, None]).argmin(1)
-    gt = np.asarray(seq.gt_poses)[idx]
-    s, R, t = align_trajectory(T, gt, "sim3")
-    A = np.eye(4)
-    A[:3, :3], A[:3, 3] = s * R, t
-    own = A @ T
-    own[:, :3, :3] /= s
-    depths = [read_depth(run / "depth" / f"{float(x):.6f}.png", "run", 5000.0) * s
-              for x in stamps]
+    idx, _, gt, _, own, depths = load_run(run, seq)
     rescaled = []
     for k, dk in enumerate(depths):
         g = np.asarray(seq[int(idx[k])].depth)

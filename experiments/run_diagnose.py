@@ -25,17 +25,10 @@ from gr_jax.eval.trajectory import align_trajectory
 from gr_jax.pipeline import fuse
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("run")
-    p.add_argument("sequence", help="SPLIT/NAME of the synthetic sequence the run used")
-    p.add_argument("--frames", type=int, required=True, help="the run's --frames")
-    p.add_argument("--from", dest="starts", type=int, nargs="*", default=[0, 1, 2, 5])
-    p.add_argument("--window", type=int, default=30)
-    args = p.parse_args()
-    split, name = args.sequence.split("/")
-    seq = load_sequence(split, name, num_frames=args.frames, progress=False)
-    run = Path(args.run)
+def load_run(run: Path, seq):
+    """(idx [N] frame of each trajectory pose, T [N] the run's poses, gt [N] ground-truth
+    poses, s the trajectory's Sim3 scale onto the ground truth, Tw [N] the run's poses moved
+    onto the ground truth by that Sim3, depths [N] the run's saved depth times s)."""
     stamps, T = read_trajectory(run / "trajectory.txt")
     ts = np.asarray(seq.timestamps)
     idx = np.array([int(np.argmin(abs(ts - t))) for t in stamps])
@@ -48,7 +41,21 @@ def main() -> None:
     # depth/<timestamp>.png as gr_jax.outputs.write_depth_pngs names them, in the run's scale
     depths = [read_depth(run / "depth" / f"{float(x):.6f}.png", "run", 5000.0) * s
               for x in stamps]
-    print(f"trajectory: {len(stamps)} poses, Sim3 scale onto ground truth {s:.3f}")
+    return idx, T, gt, s, Tw, depths
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("run")
+    p.add_argument("sequence", help="SPLIT/NAME of the synthetic sequence the run used")
+    p.add_argument("--frames", type=int, required=True, help="the run's --frames")
+    p.add_argument("--from", dest="starts", type=int, nargs="*", default=[0, 1, 2, 5])
+    p.add_argument("--window", type=int, default=30)
+    args = p.parse_args()
+    split, name = args.sequence.split("/")
+    seq = load_sequence(split, name, num_frames=args.frames, progress=False)
+    idx, T, gt, s, Tw, depths = load_run(Path(args.run), seq)
+    print(f"trajectory: {len(idx)} poses, Sim3 scale onto ground truth {s:.3f}")
     print("depth / ground truth, median per frame (first 8, then every 10th):")
     for k in [*range(min(8, len(idx))), *range(10, len(idx), 10)]:
         g = seq[int(idx[k])].depth

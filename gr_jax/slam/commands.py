@@ -127,7 +127,11 @@ def run_slam(seq, cfg, out, name: str | None = None, progress: bool = True,
         depth_of = lambda rgb: np.asarray(model.predict(np.asarray(rgb, np.float32)[None]))[0]
     rec = SlamRecorder(seq, cfg, out)
     for i in tqdm(range(len(seq)), desc="slam", unit="frame", disable=not progress):
-        rec.track(i, None if depth_of is None else depth_of(seq[i].rgb))
+        if depth_of is None:
+            rec.track(i)
+        else:
+            f = seq[i]
+            rec.track(i, depth_of(f.rgb), f)
     return rec.finish(name)
 
 
@@ -144,13 +148,16 @@ class SlamRecorder:
         self.out = start_output(out)
         self.slam = Slam(seq.intrinsics, cfg.slam)
         self.obs_lines: list[str] = []
-        # in track() alone (reading the frame and the SLAM, not the depth network)
+        # in track() alone (reading the frame, unless the caller had, and the SLAM; not the
+        # depth network)
         self.seconds = 0.0
+        self.poses: np.ndarray | None = None  # [N, 4, 4] final T_wc (NaN: lost), by finish()
 
-    def track(self, i: int, depth: np.ndarray | None = None):
-        """Track frame i of seq (depth [H, W] metres in pRGBD); returns its TrackResult."""
+    def track(self, i: int, depth: np.ndarray | None = None, frame=None):
+        """Track frame i of seq (depth [H, W] metres in pRGBD; frame: seq[i] if the caller has
+        read it already); returns its TrackResult."""
         t0 = time.perf_counter()
-        f = self.seq[i]
+        f = self.seq[i] if frame is None else frame
         r = self.slam.track(f.rgb, f.timestamp, depth)
         self.seconds += time.perf_counter() - t0
         self.obs_lines += observation_lines(f.timestamp, r.frame_points)

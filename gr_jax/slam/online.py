@@ -23,13 +23,12 @@ class OnlineSlamFrames:
     """Refinement's frames from a pRGBD SLAM run fed the refined depth; the SLAM's files go
     to out (`finish`, once the loop is done). cfg: the whole `Config` (slam.mode prgbd)."""
 
-    def __init__(self, seq, cfg, out, size_hw: tuple[int, int], name: str | None = None):
+    def __init__(self, seq, cfg, out, size_hw: tuple[int, int]):
         if cfg.slam.mode != "prgbd":
             raise ValueError(f"online SLAM needs slam.mode prgbd, got {cfg.slam.mode!r}")
-        self.seq, self.size_hw, self.name = seq, tuple(size_hw), name
+        self.seq, self.size_hw = seq, tuple(size_hw)
         self.max_points = cfg.refine.max_map_points
         self.recorder = SlamRecorder(seq, cfg, out)
-        self.summary: dict | None = None
 
     def __call__(self, infer: Callable[[np.ndarray], np.ndarray]) -> Iterator[RefineFrame]:
         """Frames in order; infer: images [B, h, w, 3] -> depth [B, h, w] with the current
@@ -40,14 +39,13 @@ class OnlineSlamFrames:
             f = self.seq[i]
             depth = upsample_depth(np.asarray(infer(network_image(f.rgb, self.size_hw)[None])[0]),
                                    (H, W))
-            r = self.recorder.track(i, depth)
+            r = self.recorder.track(i, depth, f)
             yield refine_frame(r, i, f.timestamp, f.rgb, self.seq.intrinsics, self.size_hw,
                                self.max_points, rng)
 
     def finish(self) -> dict:
         """Write the SLAM's files (poses after its last BA) and return its summary."""
-        self.summary = self.recorder.finish(self.name)
-        return self.summary
+        return self.recorder.finish()
 
     @property
     def poses(self) -> np.ndarray:
