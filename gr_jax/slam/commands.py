@@ -209,6 +209,7 @@ class SlamRecorder:
         metrics = {"sequence": name or seq.name, "mode": cfg.slam.mode, "frames": n,
                    "trajectory": traj, "keyframes": len(kfs),
                    "map_points": len(slam.map_points), "alignments": slam.alignments,
+                   "final_alignment": slam.final_summary,
                    "runtime": {"wall_s": wall, "fps": n / wall}, "config": to_dict(cfg)}
         write_metrics(out, metrics)
         summary = {"out": str(out), **traj, "fps": round(n / wall, 2)}

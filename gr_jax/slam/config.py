@@ -214,12 +214,31 @@ class SlamConfig:
     # parallax drifts far in BA (seen at 300x the median in a 40-frame map) and would carry a
     # meaningless depth into refinement's map-point loss and scale alignment; 0: no bound
     refine_max_depth_ratio: float = 10.0
+    # and with a predicted relative depth error (final_alignment.point_depth_error: the RMS of
+    # its keyframe reprojection errors, at least refine_min_residual_px, over fx times its
+    # widest ray angle) within this; 0: no bound. Chosen on val/handheld and val/mav
+    refine_max_depth_error: float = 0.03
+    refine_min_residual_px: float = 0.25
     # which points `gr-jax slam` writes to observations.txt (and `gr-jax run --slam` refines
     # with): "final", each frame's observations filtered against the map at the end of the run
     # (keyframe counts, positions and poses after the last BA: a point seen in 5 keyframes
     # only later counts in the early frames too), or "tracked", what each frame's TrackResult
     # held when it was tracked (the online system's view; the pRGBD loop always uses it)
     refine_points: str = "final"
+    # at the end of the run (Slam.finish), each point's keyframe observations are aligned to
+    # its reference observation's patch by Lucas-Kanade (window px, pyramid levels, the most
+    # forward-backward error and shift in px), then one BA over all keyframes of each map
+    # (final_ba_iterations; 0: alignment only). Moves the points, the keyframes and the frames
+    # posed relative to them (gr_jax/slam/final_alignment.py); keeps keyframe images meanwhile
+    final_alignment: bool = True
+    final_align_window: int = 11
+    final_align_levels: int = 1
+    final_align_max_fb_px: float = 0.3
+    final_align_max_shift_px: float = 3.0
+    # a point's observations that could not be aligned leave the map where at least this
+    # fraction of its other observations aligned (> 1: never; 0: always)
+    final_align_drop_above: float = 0.5
+    final_ba_iterations: int = 10
     # pseudo-RGBD (paper Sec. 3.1): "prgbd" gives track() each frame's depth, predicted by the
     # depth network (`gr-jax slam` and `gr-jax run --slam` run the pretrained model); "mono":
     # images only. With depth, a map starts from one frame (the network's scale, no two-view
@@ -241,6 +260,12 @@ class SlamConfig:
         if self.refine_points not in ("final", "tracked"):
             raise ValueError(f"SlamConfig.refine_points: expected 'final' or 'tracked', got "
                              f"{self.refine_points!r}")
+        if self.final_align_window < 3 or self.final_align_levels < 0 \
+                or not self.final_align_max_fb_px > 0 or not self.final_align_max_shift_px > 0 \
+                or self.final_ba_iterations < 0:
+            raise ValueError("SlamConfig: final_align_window >= 3, final_align_levels >= 0, "
+                             "final_align_max_fb_px > 0, final_align_max_shift_px > 0 and "
+                             "final_ba_iterations >= 0 expected")
         if self.mode not in ("mono", "prgbd"):
             raise ValueError(f"SlamConfig.mode: expected 'mono' or 'prgbd', got {self.mode!r}")
         if not (self.depth_baseline >= 0 and 0 < self.depth_min < self.depth_max):

@@ -21,6 +21,7 @@ from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses_np import orthonormalize
 from gr_jax.slam import tracking as trk
 from gr_jax.slam.config import SlamConfig
+from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
 from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
@@ -125,6 +126,11 @@ class Slam:
         # frame index -> (its map, point ids [n], pixels [n, 2]) of the tracked frames' tied
         # features (final_frame_points)
         self._observed: dict[int, tuple[Map, np.ndarray, np.ndarray]] = {}
+        # frame index -> [H, W] uint8 gray of keyframes and of recent frames that may become
+        # one (slam.final_alignment; see _keep_image)
+        self._images: dict[int, np.ndarray] = {}
+        self._final_done = False
+        self.final_summary: list[dict] = []  # one entry per map refined by finish()
         self._lock = threading.RLock()  # the map, shared with a mapping thread
         self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
@@ -142,6 +148,52 @@ class Slam:
         with self._lock:
             self._run_pending_backfill()
         self.flush()
+        if self.cfg.final_alignment and not self._final_done:
+            with self._lock:
+                self._final_refinement()
+            self._final_done = True
+
+    def _final_refinement(self) -> None:
+        """Each map that posed frames: its keyframe observations aligned to their points'
+        reference patches (`final_alignment.align_observations`), then a BA over all of its
+        keyframes (the two oldest held) with slam.final_ba_iterations."""
+        maps = {id(self.map): self.map}
+        for mp, _, _ in self._observed.values():
+            maps.setdefault(id(mp), mp)
+        ba = BundleAdjuster(self.K, dataclasses.replace(
+            self.cfg, local_ba_iterations=self.cfg.final_ba_iterations))
+        for mp in maps.values():
+            if len(mp.keyframes) < 3:
+                continue
+            counts = align_observations(mp, self._images, self.cfg.final_align_window,
+                                        self.cfg.final_align_levels,
+                                        self.cfg.final_align_max_fb_px,
+                                        self.cfg.final_align_max_shift_px,
+                                        self.cfg.final_align_drop_above)
+            info = ba(mp, sorted(mp.keyframes), []) if self.cfg.final_ba_iterations > 0 else {}
+            self.final_summary.append({**counts, "keyframes": len(mp.keyframes),
+                                       "ba_rmse_px": info.get("final_rmse_px"),
+                                       "ba_outliers": info.get("outliers")})
+
+    def _keep_image(self, index: int, gray: np.ndarray) -> None:
+        """Keep frame index's gray for final_alignment: keyframes' for good, others for as long
+        as they can still become one (initialisation's reference, backfill)."""
+        self._images[index] = gray
+        window = self.cfg.backfill_frames + self.cfg.init_max_frames + 1
+        if index % 32 == 0 and len(self._images) > window:
+            keep = {kf.frame_index for mp in self._maps_in_use().values()
+                    for kf in mp.keyframes.values()}
+            for i in [i for i in self._images if i < index - window and i not in keep]:
+                del self._images[i]
+
+    def _maps_in_use(self) -> dict[int, Map]:
+        """The current map, the earlier ones kept and those that posed frames, by id()."""
+        maps = {id(self.map): self.map}
+        for mp, _ in self._old_maps:
+            maps.setdefault(id(mp), mp)
+        for mp, _, _ in self._observed.values():
+            maps.setdefault(id(mp), mp)
+        return maps
 
     @property
     def keyframes(self) -> list[KeyFrame]:
@@ -754,6 +806,8 @@ class Slam:
             self._frames.append((t, self.state, -1, self._last_good_T.copy()))
             self._frame_map.append(-1)
         self._prev_gray = gray
+        if self.cfg.final_alignment:
+            self._keep_image(frame.index, gray)
         self._last_t = t
         self._index += 1
         if self._recent.maxlen:
@@ -773,11 +827,13 @@ class Slam:
         return self._filter_points(self.map, frame.T_wc, frame.point_ids[f],
                                    frame.features.uv[f])
 
-    def _filter_points(self, mp: Map, T_wc: np.ndarray, pid: np.ndarray, obs_uv: np.ndarray
-                       ) -> FramePoints:
+    def _filter_points(self, mp: Map, T_wc: np.ndarray, pid: np.ndarray, obs_uv: np.ndarray,
+                       depth_error: dict[int, float] | None = None) -> FramePoints:
         """Points pid of map mp observed at obs_uv by a camera at T_wc, filtered for refinement
         (paper Sec. 4.1): valid, seen by >= refine_min_keyframes keyframes, reprojecting within
-        refine_max_error_px, in front and within refine_max_depth_ratio of the median depth."""
+        refine_max_error_px, in front and within refine_max_depth_ratio of the median depth,
+        and with a predicted relative depth error (`point_depth_error`; depth_error: a cache of
+        it by point id) within refine_max_depth_error."""
         live = mp.valid[pid]
         pid, obs_uv = pid[live], obs_uv[live]
         n_kf = np.array([len(mp.obs[p]) for p in pid], np.int64)
@@ -785,6 +841,19 @@ class Slam:
         err = np.linalg.norm(uv - obs_uv, axis=1)
         keep = (n_kf >= self.cfg.refine_min_keyframes) & (err < self.cfg.refine_max_error_px) \
             & (z > 0)
+        if self.cfg.refine_max_depth_error > 0 and keep.any():
+            cand = pid[keep].tolist()
+            if depth_error is None:
+                e = point_depth_error(mp, np.array(cand, np.int64), self.K,
+                                      self.cfg.refine_min_residual_px)
+            else:
+                todo = [p for p in cand if p not in depth_error]
+                if todo:
+                    depth_error.update(zip(todo, point_depth_error(
+                        mp, np.array(todo, np.int64), self.K,
+                        self.cfg.refine_min_residual_px).tolist(), strict=True))
+                e = np.array([depth_error[p] for p in cand])
+            keep[np.flatnonzero(keep)] = e <= self.cfg.refine_max_depth_error
         if self.cfg.refine_max_depth_ratio > 0 and keep.any():
             keep &= z <= self.cfg.refine_max_depth_ratio * np.median(z[keep])
         return FramePoints(pid[keep], obs_uv[keep].astype(np.float32), z[keep].astype(np.float32))
@@ -797,13 +866,14 @@ class Slam:
         came may have more now, so early frames get points that tracking could not give them
         (an offline run's map points for refinement; slam.refine_points final)."""
         self.flush()
-        out = []
+        out, depth_error = [], {}
         for i, (t, st, kf, T_rc) in enumerate(self._frames):
             rec = self._observed.get(i)
             if st != TrackingState.OK or rec is None or self._frame_map[i] < 0:
                 continue
             mp, pid, uv = rec
-            out.append((t, self._filter_points(mp, self._world_pose(kf, T_rc), pid, uv)))
+            out.append((t, self._filter_points(mp, self._world_pose(kf, T_rc), pid, uv,
+                                               depth_error.setdefault(id(mp), {}))))
         return out
 
     def _observe(self, frame: Frame) -> None:
