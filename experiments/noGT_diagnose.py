@@ -2,6 +2,7 @@
 
     python experiments/noGT_diagnose.py points OBS.txt val/mav --frames 150
     python experiments/noGT_diagnose.py fuse RUN_DIR val/mav --frames 150
+    python experiments/noGT_diagnose.py observations - val/handheld --frames 150
 
 `points`: the accuracy of a SLAM observations file (`gr-jax slam`'s observations.txt): each
 point's depth over the ground-truth depth at its pixel, relative to the frame's median ratio
@@ -14,6 +15,13 @@ frame medians' spread (the map's scale drift, relative to the run's median).
 trajectory's Sim3, as the run is scored), with the ground-truth poses, and both again with each
 frame's depth rescaled to its ground-truth median. The gaps split the mesh's error into the
 poses, the depth's per-frame scale (against the poses) and the depth's shape.
+
+`observations` (path unused, give -): runs the SLAM at the defaults with slam.final_alignment
+off, then triangulates each map point (>= 3 keyframes) with the ground-truth poses from its
+own keyframe observations, before and after the default end of a run (alignment, final BA):
+the depth error that the observed pixels alone leave (relative to the true depth at the first
+observation), with the poses taken out. Then the point depth-error bound's split of those points
+(`point_depth_error` <= slam.refine_max_depth_error, after the final BA).
 """
 
 from __future__ import annotations
@@ -76,16 +84,77 @@ def fused(seq, run: Path) -> None:
               f"completeness {m['completeness']:.3f} m")
 
 
+def _triangulated_errors(mp, seq) -> tuple[np.ndarray, np.ndarray]:
+    """(point ids, relative depth error) of mp's points with >= 3 keyframe observations,
+    triangulated (DLT) with seq's ground-truth poses, at the first observation's true depth."""
+    K = np.asarray(seq.intrinsics.K)
+    ids, errs = [], []
+    for p in np.flatnonzero(mp.valid[: mp.size]):
+        obs = [(mp.keyframes[k].frame_index, mp.keyframes[k].features.uv[f])
+               for k, f in mp.obs[p].items()]
+        if len(obs) < 3:
+            continue
+        A = []
+        for fi, uv in obs:
+            P = K @ np.linalg.inv(seq[fi].T_wc)[:3]
+            A += [uv[0] * P[2] - P[0], uv[1] * P[2] - P[1]]
+        X = np.linalg.svd(np.array(A))[2][-1]
+        fi, uv = obs[0]
+        c = np.linalg.inv(seq[fi].T_wc) @ (X / X[3])
+        g = np.asarray(seq[fi].depth)
+        u = np.clip(np.rint(uv).astype(int), 0, [g.shape[1] - 1, g.shape[0] - 1])
+        ids.append(p)
+        errs.append(abs(c[2] / g[u[1], u[0]] - 1) if g[u[1], u[0]] > 0 else np.nan)
+    return np.array(ids, np.int64), np.array(errs)
+
+
+def observations(seq, _path) -> None:
+    from gr_jax.slam import Slam, SlamConfig
+    from gr_jax.slam.final_alignment import point_depth_error
+    from gr_jax.slam.frontend import to_gray
+
+    cfg = SlamConfig(final_alignment=False)
+    slam = Slam(seq.intrinsics, cfg)
+    gray = {}
+    for i in range(len(seq)):
+        gray[i] = to_gray(seq[i].rgb)
+        slam.track(gray[i], seq.timestamps[i])
+    slam.finish()
+    images = {kf.frame_index: gray[kf.frame_index] for kf in slam.map.keyframes.values()}
+
+    def report(tag, e):
+        e = e[np.isfinite(e)]
+        print(f"  {tag}: {len(e)} points, depth error median {np.median(e):.3f}, p90 "
+              f"{np.percentile(e, 90):.3f}, over 10 % {np.mean(e > 0.1):.3f}")
+
+    print(f"{seq.name}: map points triangulated with ground-truth poses from their own "
+          "keyframe observations")
+    report("as tracked", _triangulated_errors(slam.map, seq)[1])
+    d = SlamConfig()
+    slam.cfg, slam._images = d, images  # the default end of a run: alignment, then final BA
+    slam._final_refinement()
+    ids, e = _triangulated_errors(slam.map, seq)
+    c = slam.final_summary[0]
+    report(f"aligned ({c['aligned']} of {c['observations']} observations moved, "
+           f"{c['dropped']} dropped)", e)
+    pe = point_depth_error(slam.map, ids, slam.K, d.refine_min_residual_px)
+    within = pe <= d.refine_max_depth_error
+    report(f"  of them predicted within {d.refine_max_depth_error} after the final BA",
+           e[within])
+    report("  predicted above", e[~within])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("what", choices=("points", "fuse"))
-    p.add_argument("path", type=Path, help="observations file (points) or run folder (fuse)")
+    p.add_argument("what", choices=("points", "fuse", "observations"))
+    p.add_argument("path", type=Path, help="observations file (points), run folder (fuse), "
+                   "- (observations)")
     p.add_argument("sequence", help="SPLIT/NAME of the synthetic sequence")
     p.add_argument("--frames", type=int, required=True, help="the run's --frames")
     args = p.parse_args()
     split, name = args.sequence.split("/")
     seq = load_sequence(split, name, num_frames=args.frames, progress=False)
-    (points if args.what == "points" else fused)(seq, args.path)
+    {"points": points, "fuse": fused, "observations": observations}[args.what](seq, args.path)
 
 
 if __name__ == "__main__":

@@ -216,8 +216,12 @@ class SlamConfig:
     refine_max_depth_ratio: float = 10.0
     # and with a predicted relative depth error (final_alignment.point_depth_error: the RMS of
     # its keyframe reprojection errors, at least refine_min_residual_px, over fx times its
-    # widest ray angle) within this; 0: no bound. Chosen on val/handheld and val/mav
-    refine_max_depth_error: float = 0.03
+    # widest ray angle) within this; 0: no bound (the default). At 0.03 val/handheld's frame
+    # points were 1.2 % off at the median and 4.6 % over 10 % (against 2.8 % and 17 %), half as
+    # many, and the depth refined from them (with final_align_drop_above 0.5) was not better
+    # (experiments/results/noGT_s16.md): past that level, how many points there are counts
+    # more for refinement than how exact they are
+    refine_max_depth_error: float = 0.0
     refine_min_residual_px: float = 0.25
     # which points `gr-jax slam` writes to observations.txt (and `gr-jax run --slam` refines
     # with): "final", each frame's observations filtered against the map at the end of the run
@@ -236,9 +240,14 @@ class SlamConfig:
     final_align_max_fb_px: float = 0.3
     final_align_max_shift_px: float = 3.0
     # a point's observations that could not be aligned leave the map where at least this
-    # fraction of its other observations aligned (> 1: never; 0: always)
-    final_align_drop_above: float = 0.5
+    # fraction of its other observations aligned (> 1: never, the default; 0: always). At 0.5,
+    # val/handheld's frame points are 2.2 % off at the median (2.8 % kept); with the depth
+    # bound below at 0.03 too, the depth refined from them was no better on val/handheld and
+    # val/mav (experiments/results/noGT_s16.md). At 0, val/mav kept 15k of 73k frame points and
+    # its ATE went 0.023 -> 0.044 m
+    final_align_drop_above: float = 2.0
     final_ba_iterations: int = 10
+    final_ba_max_keyframes: int = 400
     # pseudo-RGBD (paper Sec. 3.1): "prgbd" gives track() each frame's depth, predicted by the
     # depth network (`gr-jax slam` and `gr-jax run --slam` run the pretrained model); "mono":
     # images only. With depth, a map starts from one frame (the network's scale, no two-view
@@ -262,10 +271,10 @@ class SlamConfig:
                              f"{self.refine_points!r}")
         if self.final_align_window < 3 or self.final_align_levels < 0 \
                 or not self.final_align_max_fb_px > 0 or not self.final_align_max_shift_px > 0 \
-                or self.final_ba_iterations < 0:
+                or self.final_ba_iterations < 0 or self.final_ba_max_keyframes < 2:
             raise ValueError("SlamConfig: final_align_window >= 3, final_align_levels >= 0, "
                              "final_align_max_fb_px > 0, final_align_max_shift_px > 0 and "
-                             "final_ba_iterations >= 0 expected")
+                             "final_ba_iterations >= 0, final_ba_max_keyframes >= 2 expected")
         if self.mode not in ("mono", "prgbd"):
             raise ValueError(f"SlamConfig.mode: expected 'mono' or 'prgbd', got {self.mode!r}")
         if not (self.depth_baseline >= 0 and 0 < self.depth_min < self.depth_max):

@@ -156,10 +156,9 @@ class Slam:
     def _final_refinement(self) -> None:
         """Each map that posed frames: its keyframe observations aligned to their points'
         reference patches (`final_alignment.align_observations`), then a BA over all of its
-        keyframes (the two oldest held) with slam.final_ba_iterations."""
-        maps = {id(self.map): self.map}
-        for mp, _, _ in self._observed.values():
-            maps.setdefault(id(mp), mp)
+        keyframes (the two oldest held; at most slam.final_ba_max_keyframes, the latest) with
+        slam.final_ba_iterations."""
+        maps = self._maps_in_use()
         ba = BundleAdjuster(self.K, dataclasses.replace(
             self.cfg, local_ba_iterations=self.cfg.final_ba_iterations))
         for mp in maps.values():
@@ -170,7 +169,13 @@ class Slam:
                                         self.cfg.final_align_max_fb_px,
                                         self.cfg.final_align_max_shift_px,
                                         self.cfg.final_align_drop_above)
-            info = ba(mp, sorted(mp.keyframes), []) if self.cfg.final_ba_iterations > 0 else {}
+            info = {}
+            if self.cfg.final_ba_iterations > 0:
+                # the reduced camera system is dense: past final_ba_max_keyframes, the latest
+                # that many are adjusted, their covisible earlier keyframes held
+                kfs = sorted(mp.keyframes)
+                cap = self.cfg.final_ba_max_keyframes
+                info = ba(mp, kfs, []) if len(kfs) <= cap else ba(mp, kfs[-cap:])
             self.final_summary.append({**counts, "keyframes": len(mp.keyframes),
                                        "ba_rmse_px": info.get("final_rmse_px"),
                                        "ba_outliers": info.get("outliers")})
