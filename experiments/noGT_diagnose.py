@@ -21,7 +21,7 @@ off, then triangulates each map point (>= 3 keyframes) with the ground-truth pos
 own keyframe observations, before and after the default end of a run (alignment, final BA):
 the depth error that the observed pixels alone leave (relative to the true depth at the first
 observation), with the poses taken out. Then the point depth-error bound's split of those points
-(`point_depth_error` <= slam.refine_max_depth_error, after the final BA).
+(`point_depth_error` <= 0.03, after the final BA).
 """
 
 from __future__ import annotations
@@ -108,6 +108,9 @@ def _triangulated_errors(mp, seq) -> tuple[np.ndarray, np.ndarray]:
     return np.array(ids, np.int64), np.array(errs)
 
 
+BOUND = 0.03  # the predicted depth error split (slam.refine_max_depth_error is off by default)
+
+
 def observations(seq, _path) -> None:
     from gr_jax.slam import Slam, SlamConfig
     from gr_jax.slam.final_alignment import point_depth_error
@@ -124,6 +127,9 @@ def observations(seq, _path) -> None:
 
     def report(tag, e):
         e = e[np.isfinite(e)]
+        if not e.size:
+            print(f"  {tag}: no points")
+            return
         print(f"  {tag}: {len(e)} points, depth error median {np.median(e):.3f}, p90 "
               f"{np.percentile(e, 90):.3f}, over 10 % {np.mean(e > 0.1):.3f}")
 
@@ -133,14 +139,16 @@ def observations(seq, _path) -> None:
     d = SlamConfig()
     slam.cfg, slam._images = d, images  # the default end of a run: alignment, then final BA
     slam._final_refinement()
+    if not slam.final_summary:
+        print("  the map has fewer than 3 keyframes: nothing aligned")
+        return
     ids, e = _triangulated_errors(slam.map, seq)
-    c = slam.final_summary[0]
+    c = slam.final_summary[-1]
     report(f"aligned ({c['aligned']} of {c['observations']} observations moved, "
            f"{c['dropped']} dropped)", e)
     pe = point_depth_error(slam.map, ids, slam.K, d.refine_min_residual_px)
-    within = pe <= d.refine_max_depth_error
-    report(f"  of them predicted within {d.refine_max_depth_error} after the final BA",
-           e[within])
+    within = pe <= BOUND
+    report(f"  of them predicted within {BOUND} after the final BA", e[within])
     report("  predicted above", e[~within])
 
 

@@ -233,7 +233,8 @@ class SlamConfig:
     # its reference observation's patch by Lucas-Kanade (window px, pyramid levels, the most
     # forward-backward error and shift in px), then one BA over all keyframes of each map
     # (final_ba_iterations; 0: alignment only). Moves the points, the keyframes and the frames
-    # posed relative to them (gr_jax/slam/final_alignment.py); keeps keyframe images meanwhile
+    # posed relative to them, of the current map (gr_jax/slam/final_alignment.py); keeps the
+    # images of its keyframes and of the frames that may become one meanwhile
     final_alignment: bool = True
     final_align_window: int = 11
     final_align_levels: int = 1
@@ -271,10 +272,13 @@ class SlamConfig:
                              f"{self.refine_points!r}")
         if self.final_align_window < 3 or self.final_align_levels < 0 \
                 or not self.final_align_max_fb_px > 0 or not self.final_align_max_shift_px > 0 \
-                or self.final_ba_iterations < 0 or self.final_ba_max_keyframes < 2:
+                or self.final_ba_iterations < 0 or self.final_ba_max_keyframes < 2 \
+                or not self.refine_max_depth_error >= 0 or not self.refine_min_residual_px > 0:
             raise ValueError("SlamConfig: final_align_window >= 3, final_align_levels >= 0, "
                              "final_align_max_fb_px > 0, final_align_max_shift_px > 0 and "
-                             "final_ba_iterations >= 0, final_ba_max_keyframes >= 2 expected")
+                             "final_ba_iterations >= 0, final_ba_max_keyframes >= 2, "
+                             "refine_max_depth_error >= 0 (0: off) and refine_min_residual_px > 0 "
+                             "expected")
         if self.mode not in ("mono", "prgbd"):
             raise ValueError(f"SlamConfig.mode: expected 'mono' or 'prgbd', got {self.mode!r}")
         if not (self.depth_baseline >= 0 and 0 < self.depth_min < self.depth_max):

@@ -19,6 +19,8 @@ points and poses onto the aligned observations (`Slam.finish`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
@@ -27,16 +29,17 @@ from gr_jax.slam.map import Map
 
 def reference_observations(mp: Map, pids: np.ndarray) -> dict[int, int]:
     """point id -> keyframe id of its reference observation: the finest pyramid level, the
-    earliest keyframe on ties."""
+    earliest frame on ties (a backfill makes keyframes going back in time, so not by id)."""
     out = {}
     for p in pids.tolist():
         best = None
         for k, f in mp.obs[p].items():
-            key = (int(mp.keyframes[k].features.octave[f]), k)
+            kf = mp.keyframes[k]
+            key = (int(kf.features.octave[f]), kf.frame_index, k)
             if best is None or key < best:
                 best = key
         if best is not None:
-            out[p] = best[1]
+            out[p] = best[2]
     return out
 
 
@@ -64,16 +67,20 @@ def lk_align(ref_img: np.ndarray, img: np.ndarray, ref_uv: np.ndarray, uv: np.nd
 def align_observations(mp: Map, images: dict[int, np.ndarray], window: int = 11,
                        levels: int = 1, max_fb_px: float = 0.3, max_shift_px: float = 3.0,
                        drop_above: float = 2.0) -> dict[str, int]:
-    """Move every valid point's keyframe observations (keyframe features uv, in place) onto
-    its reference observation by Lucas-Kanade; images: frame index -> [H, W] uint8 gray of
-    the keyframes (a keyframe without one is left alone). Returns counts: observations tried
-    and moved."""
+    """Move every valid point's keyframe observations onto its reference observation by
+    Lucas-Kanade; images: frame index -> [H, W] uint8 gray of the keyframes (a keyframe
+    without one is left alone). Each keyframe gets a new `features` holding the moved pixels
+    (frames that shared the old one keep theirs). Observations with depth (pRGBD: the depth
+    was read at their pixel, and it holds them) are left where they are. A point's unaligned
+    observations leave the map where at least drop_above of its tried ones aligned. Returns
+    counts: observations tried, aligned and dropped."""
     pids = np.flatnonzero(mp.valid[: mp.size])
     ref = reference_observations(mp, pids)
     pairs: dict[tuple[int, int], list[tuple[int, int]]] = {}
     for p, r in ref.items():
         for k, f in mp.obs[p].items():
-            if k != r:
+            depth = mp.keyframes[k].depth
+            if k != r and (depth is None or not depth[f] > 0):
                 pairs.setdefault((r, k), []).append((p, f))
     uv = {k: kf.features.uv.copy() for k, kf in mp.keyframes.items()}
     tried = moved = 0
@@ -99,14 +106,11 @@ def align_observations(mp: Map, images: dict[int, np.ndarray], window: int = 11,
         tried += len(f)
         moved += int(ok.sum())
     for k, kf in mp.keyframes.items():
-        kf.features.uv = uv[k]
-    # per point: its observations that agree with the reference, the reference included
-    mp.aligned = {q: n_ok.get(q, 0) + 1 for q in ref}
+        kf.features = dataclasses.replace(kf.features, uv=uv[k])
     dropped = 0
     for q, k in failed:
         if n_ok[q] >= drop_above * n_try[q] and mp.valid[q]:
             mp.erase_observation(q, k)
-            mp.aligned[q] = n_ok[q] + 1
             dropped += 1
     return {"observations": tried, "aligned": moved, "dropped": dropped}
 

@@ -48,9 +48,6 @@ class Map:
         self.keyframes: dict[int, KeyFrame] = {}
         self._next_kf = 0
         self.recent: list[int] = []  # points on probation (local mapping's culling test)
-        # point id -> its observations aligned to its reference patch, set at the end of a run
-        # (gr_jax/slam/final_alignment.py); empty before
-        self.aligned: dict[int, int] = {}
 
     def _grow(self, need: int) -> None:
         cap = len(self.valid)

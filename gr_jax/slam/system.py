@@ -154,51 +154,58 @@ class Slam:
             self._final_done = True
 
     def _final_refinement(self) -> None:
-        """Each map that posed frames: its keyframe observations aligned to their points'
-        reference patches (`final_alignment.align_observations`), then a BA over all of its
+        """The current map, once it has 3 keyframes: its keyframe observations aligned to
+        their points' reference patches (`final_alignment.align_observations`), the frames
+        that are keyframes then observing at the aligned pixels, and a BA over all of its
         keyframes (the two oldest held; at most slam.final_ba_max_keyframes, the latest) with
-        slam.final_ba_iterations."""
-        maps = self._maps_in_use()
-        ba = BundleAdjuster(self.K, dataclasses.replace(
-            self.cfg, local_ba_iterations=self.cfg.final_ba_iterations))
-        for mp in maps.values():
-            if len(mp.keyframes) < 3:
+        slam.final_ba_iterations. Earlier maps are left as they are: their frames' poses were
+        frozen in world coordinates when the map was left (see _reset_map)."""
+        mp = self.map
+        if len(mp.keyframes) < 3:
+            return
+        cfg = self.cfg
+        counts = align_observations(mp, self._images, cfg.final_align_window,
+                                    cfg.final_align_levels, cfg.final_align_max_fb_px,
+                                    cfg.final_align_max_shift_px, cfg.final_align_drop_above)
+        for kf in mp.keyframes.values():  # a keyframe's frame observes what the keyframe does
+            rec = self._observed.get(kf.frame_index)
+            if rec is None or rec[0] is not mp:
                 continue
-            counts = align_observations(mp, self._images, self.cfg.final_align_window,
-                                        self.cfg.final_align_levels,
-                                        self.cfg.final_align_max_fb_px,
-                                        self.cfg.final_align_max_shift_px,
-                                        self.cfg.final_align_drop_above)
-            info = {}
-            if self.cfg.final_ba_iterations > 0:
-                # the reduced camera system is dense: past final_ba_max_keyframes, the latest
-                # that many are adjusted, their covisible earlier keyframes held
-                kfs = sorted(mp.keyframes)
-                cap = self.cfg.final_ba_max_keyframes
-                info = ba(mp, kfs, []) if len(kfs) <= cap else ba(mp, kfs[-cap:])
-            self.final_summary.append({**counts, "keyframes": len(mp.keyframes),
-                                       "ba_rmse_px": info.get("final_rmse_px"),
-                                       "ba_outliers": info.get("outliers")})
+            _, pid, uv = rec
+            f = np.flatnonzero(kf.point_ids >= 0)
+            where = dict(zip(kf.point_ids[f].tolist(), f.tolist(), strict=True))
+            at = np.array([where.get(p, -1) for p in pid.tolist()], np.int64)
+            uv = uv.copy()
+            uv[at >= 0] = kf.features.uv[at[at >= 0]]
+            self._observed[kf.frame_index] = (mp, pid, uv)
+        info = {}
+        if cfg.final_ba_iterations > 0:
+            ba = BundleAdjuster(self.K, dataclasses.replace(
+                cfg, local_ba_iterations=cfg.final_ba_iterations))
+            # the reduced camera system is dense: past final_ba_max_keyframes, the latest that
+            # many (by frame) are adjusted, their covisible earlier keyframes held
+            kfs = sorted(mp.keyframes, key=lambda k: mp.keyframes[k].frame_index)
+            cap = cfg.final_ba_max_keyframes
+            info = ba(mp, kfs, []) if len(kfs) <= cap else ba(mp, kfs[-cap:])
+        self.final_summary.append({**counts, "keyframes": len(mp.keyframes),
+                                   "ba_rmse_px": info.get("final_rmse_px"),
+                                   "ba_outliers": info.get("outliers")})
 
     def _keep_image(self, index: int, gray: np.ndarray) -> None:
-        """Keep frame index's gray for final_alignment: keyframes' for good, others for as long
-        as they can still become one (initialisation's reference, backfill)."""
+        """Keep frame index's gray for final_alignment while the frame is, or can still
+        become, a keyframe of the current map: its keyframes, the initialiser's reference,
+        the frames a backfill may pose (slam.backfill_frames, and those of a deferred one).
+        About 77 kB per kept frame at 320x240."""
         self._images[index] = gray
-        window = self.cfg.backfill_frames + self.cfg.init_max_frames + 1
-        if index % 32 == 0 and len(self._images) > window:
-            keep = {kf.frame_index for mp in self._maps_in_use().values()
-                    for kf in mp.keyframes.values()}
-            for i in [i for i in self._images if i < index - window and i not in keep]:
-                del self._images[i]
-
-    def _maps_in_use(self) -> dict[int, Map]:
-        """The current map, the earlier ones kept and those that posed frames, by id()."""
-        maps = {id(self.map): self.map}
-        for mp, _ in self._old_maps:
-            maps.setdefault(id(mp), mp)
-        for mp, _, _ in self._observed.values():
-            maps.setdefault(id(mp), mp)
-        return maps
+        if index % 32:
+            return
+        keep = {kf.frame_index for kf in self.map.keyframes.values()}
+        keep.add(self.initializer.ref_index)
+        keep.update(f.index for f in self._recent)
+        if self._pending_backfill is not None:
+            keep.update(f.index for f in self._pending_backfill[1])
+        for i in [i for i in self._images if i < index and i not in keep]:
+            del self._images[i]
 
     @property
     def keyframes(self) -> list[KeyFrame]:
@@ -257,6 +264,9 @@ class Slam:
             raise ValueError(f"timestamp {timestamp!r}: expected finite and after "
                              f"{self._last_t:.6f}")
         gray = to_gray(image, (self.width, self.height))
+        if self.cfg.final_alignment and np.shares_memory(gray, np.asarray(image)):
+            gray = gray.copy()  # kept for the end of the run: not the caller's buffer
+        self._final_done = False  # a later finish() aligns again, the new frames too
         self._depth = None if depth is None else self._check_depth(depth, gray.shape)
         frame = Frame(self._index, t, self.orb(gray), np.zeros(0, np.int64), np.eye(4))
         frame.sync()

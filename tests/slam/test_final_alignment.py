@@ -97,6 +97,7 @@ def test_finish_aligns_and_adjusts_each_map_once(handheld_clip, handheld_gray):
     assert all(np.array_equal(kf.features.uv, uv_off[k]) for k, kf in off.map.keyframes.items())
     on, uv_on = runs[True]
     assert len(on.final_summary) == 1 and on.final_summary[0]["aligned"] > 0
+    assert np.isfinite(on.final_summary[0]["ba_rmse_px"])  # the final BA ran
     moved = sum(int(np.any(kf.features.uv != uv_on[k], 1).sum())
                 for k, kf in on.map.keyframes.items())
     assert 0 < moved <= on.final_summary[0]["aligned"]
@@ -169,3 +170,19 @@ def test_frame_points_keep_only_points_within_the_depth_error_bound(handheld_run
     assert np.all(point_depth_error(slam.map, ids, slam.K, cfg.refine_min_residual_px) <= 0.02)
     for (t0, a), (t1, b) in zip(loose, tight, strict=True):  # a subset, frame by frame
         assert t0 == t1 and set(b.point_ids.tolist()) <= set(a.point_ids.tolist())
+
+
+def test_images_kept_for_a_reference_frame_through_a_static_start(handheld_clip,
+                                                                  handheld_gray):
+    """A camera that has not moved keeps its first frame as the initialiser's reference for
+    as long as it stands: that frame's image stays (the first keyframe's, once it moves),
+    while frames that can no longer become keyframes are let go."""
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(backfill_frames=0, init_max_frames=5))
+    for i in range(70):
+        slam.track(handheld_gray[0], 0.1 * i)
+    assert slam.initializer.ref_index == 0
+    assert 0 in slam._images and len(slam._images) < 40
+    buf = handheld_gray[1].copy()
+    slam.track(buf, 7.0)
+    buf[:] = 0  # the caller reuses its buffer: the image kept is a copy
+    assert slam._images[70].max() > 0
