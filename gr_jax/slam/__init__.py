@@ -3,7 +3,7 @@ matching, initializer, tracking, local_mapping, map, system.
 
     slam = Slam(intrinsics, SlamConfig())
     result = slam.track(image_u8_gray_or_rgb, timestamp)  # TrackResult(state, T_wc, ...)
-    slam.finish()  # end of the stream: pending work done
+    slam.finish()  # end of the stream: pending work, observation alignment, final BA
     timestamps, T_wc, states = slam.trajectory()
 
 `gr_jax.config` imports `SlamConfig` from here, so the heavier modules load on first use.

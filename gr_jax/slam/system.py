@@ -142,8 +142,10 @@ class Slam:
 
     def finish(self) -> None:
         """End of the stream: run the work still waiting for later frames (a backfill deferred
-        by slam.backfill_after_keyframes) and wait for local mapping. Frames it poses were
-        reported unposed when they came; `trajectory()` has their poses after it."""
+        by slam.backfill_after_keyframes), wait for local mapping, then (slam.final_alignment)
+        align the current map's observations and adjust all its keyframes. Frames it poses
+        were reported unposed when they came, and the final BA moves the others:
+        `trajectory()` and `final_frame_points()` have the poses after it."""
         self.flush()  # a mapping thread maps its queued keyframes first
         with self._lock:
             self._run_pending_backfill()
