@@ -34,6 +34,7 @@ from run_diagnose import load_run  # experiments/, the script's own folder
 
 from gr_jax.config import Config
 from gr_jax.data.synthetic import load_sequence
+from gr_jax.eval.map_points import triangulated_depth_errors
 from gr_jax.pipeline import _mesh_block, fuse
 from gr_jax.refine.inputs import read_observations
 
@@ -84,30 +85,6 @@ def fused(seq, run: Path) -> None:
               f"completeness {m['completeness']:.3f} m")
 
 
-def _triangulated_errors(mp, seq) -> tuple[np.ndarray, np.ndarray]:
-    """(point ids, relative depth error) of mp's points with >= 3 keyframe observations,
-    triangulated (DLT) with seq's ground-truth poses, at the first observation's true depth."""
-    K = np.asarray(seq.intrinsics.K)
-    ids, errs = [], []
-    for p in np.flatnonzero(mp.valid[: mp.size]):
-        obs = [(mp.keyframes[k].frame_index, mp.keyframes[k].features.uv[f])
-               for k, f in mp.obs[p].items()]
-        if len(obs) < 3:
-            continue
-        A = []
-        for fi, uv in obs:
-            P = K @ np.linalg.inv(seq[fi].T_wc)[:3]
-            A += [uv[0] * P[2] - P[0], uv[1] * P[2] - P[1]]
-        X = np.linalg.svd(np.array(A))[2][-1]
-        fi, uv = obs[0]
-        c = np.linalg.inv(seq[fi].T_wc) @ (X / X[3])
-        g = np.asarray(seq[fi].depth)
-        u = np.clip(np.rint(uv).astype(int), 0, [g.shape[1] - 1, g.shape[0] - 1])
-        ids.append(p)
-        errs.append(abs(c[2] / g[u[1], u[0]] - 1) if g[u[1], u[0]] > 0 else np.nan)
-    return np.array(ids, np.int64), np.array(errs)
-
-
 BOUND = 0.03  # the predicted depth error split (slam.refine_max_depth_error is off by default)
 
 
@@ -135,14 +112,14 @@ def observations(seq, _path) -> None:
 
     print(f"{seq.name}: map points triangulated with ground-truth poses from their own "
           "keyframe observations")
-    report("as tracked", _triangulated_errors(slam.map, seq)[1])
+    report("as tracked", triangulated_depth_errors(slam.map, seq)[1])
     d = SlamConfig()
     slam.cfg, slam._images = d, images  # the default end of a run: alignment, then final BA
     slam._final_refinement()
     if not slam.final_summary:
         print("  the map has fewer than 3 keyframes: nothing aligned")
         return
-    ids, e = _triangulated_errors(slam.map, seq)
+    ids, e = triangulated_depth_errors(slam.map, seq)
     c = slam.final_summary[-1]
     report(f"aligned ({c['aligned']} of {c['observations']} observations moved, "
            f"{c['dropped']} dropped)", e)

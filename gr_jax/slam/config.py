@@ -231,9 +231,9 @@ class SlamConfig:
     refine_points: str = "final"
     # at the end of the run (Slam.finish), each point's keyframe observations are aligned to
     # its reference observation's patch by Lucas-Kanade (window px, pyramid levels, the most
-    # forward-backward error and shift in px), then one BA over all keyframes of each map
-    # (final_ba_iterations; 0: alignment only). Moves the points, the keyframes and the frames
-    # posed relative to them, of the current map (gr_jax/slam/final_alignment.py); keeps the
+    # forward-backward error and shift in px), then one BA over all keyframes of the current
+    # map (final_ba_iterations; 0: alignment only). Moves its points, its keyframes and the
+    # frames posed relative to them (gr_jax/slam/final_alignment.py); keeps the
     # images of its keyframes and of the frames that may become one meanwhile
     final_alignment: bool = True
     final_align_window: int = 11

@@ -9,12 +9,12 @@ the median, a quarter of the points over 10 %: within the parallax of a hand-hel
 scatter, not the poses, limits the map points handed to refinement.
 
 Here every observation is aligned to one reference observation of its point, the one at the
-finest pyramid level (earliest keyframe on ties), by pyramidal Lucas-Kanade (OpenCV,
+finest pyramid level (earliest frame on ties), by pyramidal Lucas-Kanade (OpenCV,
 translation-only) from the observation's own position, with a forward-backward check: an
 observation whose aligned position does not map back to the reference within `max_fb_px`, or
 which moved more than `max_shift_px`, keeps its position. Aligning to one reference, not frame
-to frame, leaves no drift to accumulate. The final BA over every keyframe of the map then moves
-points and poses onto the aligned observations (`Slam.finish`).
+to frame, leaves no drift to accumulate. The final BA over every keyframe of the current map
+then moves points and poses onto the aligned observations (`Slam.finish`).
 """
 
 from __future__ import annotations
@@ -115,7 +115,6 @@ def align_observations(mp: Map, images: dict[int, np.ndarray], window: int = 11,
     return {"observations": tried, "aligned": moved, "dropped": dropped}
 
 
-
 def point_depth_error(mp: Map, pids: np.ndarray, K: np.ndarray, min_residual_px: float
                       ) -> np.ndarray:
     """[P] predicted relative depth error of points pids [P]: sqrt(2) sigma / (fx theta), the
@@ -161,4 +160,3 @@ def point_depth_error(mp: Map, pids: np.ndarray, K: np.ndarray, min_residual_px:
     ok = (n >= 2) & ~behind & (theta > 0)
     out[ok] = np.sqrt(2.0) * sigma[ok] / (K[0, 0] * theta[ok])
     return out
-

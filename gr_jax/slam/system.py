@@ -130,7 +130,7 @@ class Slam:
         # one (slam.final_alignment; see _keep_image)
         self._images: dict[int, np.ndarray] = {}
         self._final_done = False
-        self.final_summary: list[dict] = []  # one entry per map refined by finish()
+        self.final_summary: list[dict] = []  # one entry per finish() that refined the map
         self._lock = threading.RLock()  # the map, shared with a mapping thread
         self._worker = MappingThread(self.mapper, self._lock) if self.cfg.threads else None
 
@@ -859,18 +859,15 @@ class Slam:
         keep = (n_kf >= self.cfg.refine_min_keyframes) & (err < self.cfg.refine_max_error_px) \
             & (z > 0)
         if self.cfg.refine_max_depth_error > 0 and keep.any():
+            depth_error = {} if depth_error is None else depth_error
             cand = pid[keep].tolist()
-            if depth_error is None:
-                e = point_depth_error(mp, np.array(cand, np.int64), self.K,
-                                      self.cfg.refine_min_residual_px)
-            else:
-                todo = [p for p in cand if p not in depth_error]
-                if todo:
-                    depth_error.update(zip(todo, point_depth_error(
-                        mp, np.array(todo, np.int64), self.K,
-                        self.cfg.refine_min_residual_px).tolist(), strict=True))
-                e = np.array([depth_error[p] for p in cand])
-            keep[np.flatnonzero(keep)] = e <= self.cfg.refine_max_depth_error
+            todo = [p for p in cand if p not in depth_error]
+            if todo:
+                depth_error.update(zip(todo, point_depth_error(
+                    mp, np.array(todo, np.int64), self.K,
+                    self.cfg.refine_min_residual_px).tolist(), strict=True))
+            keep[np.flatnonzero(keep)] = \
+                np.array([depth_error[p] for p in cand]) <= self.cfg.refine_max_depth_error
         if self.cfg.refine_max_depth_ratio > 0 and keep.any():
             keep &= z <= self.cfg.refine_max_depth_ratio * np.median(z[keep])
         return FramePoints(pid[keep], obs_uv[keep].astype(np.float32), z[keep].astype(np.float32))

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from skimage import data
 
+from gr_jax.eval.map_points import triangulated_depth_errors
 from gr_jax.slam import Slam, SlamConfig
 from gr_jax.slam.final_alignment import align_observations, lk_align
 
@@ -47,25 +48,7 @@ def test_lk_align_rejects_a_jump_past_max_shift():
 def _gt_triangulation_error(slam: Slam, clip) -> float:
     """Median relative depth error of the map points triangulated with the ground-truth poses
     from their keyframe observations (so the poses drop out and the pixels alone count)."""
-    K = np.asarray(clip.intrinsics.K)
-    mp = slam.map
-    errs = []
-    for p in np.flatnonzero(mp.valid[: mp.size]):
-        obs = [(mp.keyframes[k].frame_index, mp.keyframes[k].features.uv[f])
-               for k, f in mp.obs[p].items()]
-        if len(obs) < 3:
-            continue
-        A = []
-        for fi, uv in obs:
-            P = K @ np.linalg.inv(clip[fi].T_wc)[:3]
-            A += [uv[0] * P[2] - P[0], uv[1] * P[2] - P[1]]
-        X = np.linalg.svd(np.array(A))[2][-1]
-        fi, uv = obs[0]
-        c = np.linalg.inv(clip[fi].T_wc) @ (X / X[3])
-        g = np.asarray(clip[fi].depth)
-        u = np.clip(np.rint(uv).astype(int), 0, [g.shape[1] - 1, g.shape[0] - 1])
-        errs.append(abs(c[2] / g[u[1], u[0]] - 1))
-    return float(np.median(errs))
+    return float(np.nanmedian(triangulated_depth_errors(slam.map, clip)[1]))
 
 
 @pytest.mark.slow
