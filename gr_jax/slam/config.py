@@ -275,7 +275,7 @@ class SlamConfig:
                 or self.final_ba_iterations < 0 or self.final_ba_max_keyframes < 2 \
                 or not self.refine_max_depth_error >= 0 or not self.refine_min_residual_px > 0:
             raise ValueError("SlamConfig: final_align_window >= 3, final_align_levels >= 0, "
-                             "final_align_max_fb_px > 0, final_align_max_shift_px > 0 and "
+                             "final_align_max_fb_px > 0, final_align_max_shift_px > 0, "
                              "final_ba_iterations >= 0, final_ba_max_keyframes >= 2, "
                              "refine_max_depth_error >= 0 (0: off) and refine_min_residual_px > 0 "
                              "expected")
