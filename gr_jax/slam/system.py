@@ -18,7 +18,7 @@ import numpy as np
 from gr_jax.flow import checked_flow, make_flow
 from gr_jax.flow.base import FlowEstimator
 from gr_jax.geometry.camera import Intrinsics
-from gr_jax.geometry.poses_np import orthonormalize
+from gr_jax.geometry.poses_np import orthonormalize, rotation_angle
 from gr_jax.slam import tracking as trk
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
@@ -98,6 +98,7 @@ class Slam:
         self._velocity: np.ndarray | None = None
         self._ref_kf: KeyFrame | None = None
         self._last_kf_index = 0
+        self._last_kf_id = -1  # the keyframe tracking made last (keyframe_max_rotation_deg)
         self._tracks: FlowTracks | None = None  # untied keyframe features followed by flow
         self._lost_frames = 0
         self._last_good_T = np.eye(4)
@@ -365,6 +366,7 @@ class Slam:
         frame.point_ids = kf.point_ids.copy()
         self._start_tracks(frame, kf)
         self._ref_kf = kf
+        self._last_kf_id = kf.id
         self._last_kf_index = frame.index
         self._velocity = None
         self.state = TrackingState.OK
@@ -406,6 +408,7 @@ class Slam:
         frame.T_wc = kf1.T_wc.copy()
         self._start_tracks(frame, kf1)
         self._ref_kf = kf1
+        self._last_kf_id = kf1.id
         self._last_kf_index = frame.index
         self._velocity = None
         self.state = TrackingState.OK
@@ -670,7 +673,9 @@ class Slam:
         """ORB-SLAM's monocular rule: fewer tracked points than a fraction of the reference
         keyframe's, once `keyframe_min_frames` passed (synchronous mapping: standing in for
         "mapping is idle"), or `keyframe_max_frames` passed (flow keeps points tracked longer,
-        so the map would otherwise stop growing). With a mapping thread, none while it is busy
+        so the map would otherwise stop growing); with `keyframe_max_rotation_deg`, also once the
+        camera turned that far from the last keyframe (a fast pan; again after
+        `keyframe_min_frames`). With a mapping thread, none while it is busy
         (ORB-SLAM interrupts its BA instead; an XLA solve cannot be interrupted). ref, since:
         the reference keyframe and the frames since it (default: tracking's)."""
         if self._worker is not None and not self._worker.idle():
@@ -679,8 +684,12 @@ class Slam:
         ref_tracked = sum(len(self.map.obs[p]) >= 2 for p in pid)
         since = frame.index - self._last_kf_index if since is None else since
         weak = n < self.cfg.keyframe_min_ratio * ref_tracked and n > 15
-        return since >= self.cfg.keyframe_max_frames or \
-            (weak and since >= self.cfg.keyframe_min_frames)
+        if not weak and self.cfg.keyframe_max_rotation_deg > 0:
+            last = ref if ref is not None else self.map.keyframes.get(self._last_kf_id)
+            weak = last is not None and np.degrees(rotation_angle(
+                last.T_wc[:3, :3].T @ frame.T_wc[:3, :3])) > self.cfg.keyframe_max_rotation_deg
+        return bool(since >= self.cfg.keyframe_max_frames or
+                    (weak and since >= self.cfg.keyframe_min_frames))
 
     def _insert_keyframe(self, frame: Frame) -> None:
         tracks, origin = self._tracks, None
@@ -709,6 +718,7 @@ class Slam:
                 kept = tracks.subset(keep)
         self._start_tracks(frame, kf, kept)
         self._ref_kf = kf
+        self._last_kf_id = kf.id
         self._last_kf_index = frame.index
         if self._worker is None:
             self._try_align(frame)

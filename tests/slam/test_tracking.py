@@ -57,3 +57,27 @@ def test_pose_optimizer_translation_information_pads_and_shifts_correctly():
     T2[:3, 3] += shift
     np.testing.assert_allclose(opt.translation_information(T2, X + shift, octave), S,
                                atol=1e-4 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("limit, expected", [(0.0, False), (10.0, True), (15.0, False)])
+def test_a_turn_past_keyframe_max_rotation_asks_for_a_keyframe(handheld_clip, handheld_gray,
+                                                               limit, expected):
+    """A frame turned 12 degrees from the last keyframe, every point still tracked: a keyframe
+    under a 10-degree limit once keyframe_min_frames passed, not before, not under a 15-degree
+    limit, not with the rule off."""
+    from gr_jax.slam.tracking import Frame
+
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(keyframe_max_rotation_deg=limit))
+    slam.initialize_from_depth(handheld_gray[0], 0.0, np.asarray(handheld_clip[0].depth))
+    kf = slam.keyframes[0]
+    a = np.radians(12.0)
+    turn = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    T = kf.T_wc.copy()
+    T[:3, :3] = kf.T_wc[:3, :3] @ turn
+    frame = Frame(5, 5 / 30.0, kf.features, kf.point_ids.copy(), T)
+    n = int((kf.point_ids >= 0).sum())
+    m = slam.cfg.keyframe_min_frames
+    assert slam._need_keyframe(frame, n, since=m) is expected
+    assert not slam._need_keyframe(frame, n, since=m - 1)
+    frame.T_wc = kf.T_wc.copy()  # not turned: no keyframe under any limit
+    assert not slam._need_keyframe(frame, n, since=m)
