@@ -151,10 +151,12 @@ class SlamConfig:
     keyframe_min_ratio: float = 0.9  # tracked / reference keyframe's tracked below: keyframe
     # a keyframe, once keyframe_min_frames passed, when the camera turned more than this
     # since the last keyframe (degrees; 0: off): a fast pan leaves the last keyframe's view
-    # long before the tracked count falls, since flow keeps the points tied. 10 on the
-    # train/val panel (experiments/results/slam_panel_s17.md): val/fast 0.259 -> 0.119 m,
-    # three of the four blurred fast-pan train rooms lower, geometric mean 0.0667 -> 0.0665
-    keyframe_max_rotation_deg: float = 10.0
+    # long before the tracked count falls, since flow keeps the points tied. Off: at 10 on
+    # the train/val panel (experiments/results/slam_panel_s17.md) val/fast's 300 frames went
+    # 0.259 -> 0.119 m and three of four blurred fast-pan train rooms lower, but the geometric
+    # mean stayed (0.0667 -> 0.0665), val/degenerate_rotation rose (0.059 -> 0.064) and
+    # val/fast's first 150 frames split into two maps
+    keyframe_max_rotation_deg: float = 0.0
     triangulation_keyframes: int = 10  # covisible keyframes searched for new points
     # untied keyframe detections followed by flow (flow prior only) and triangulated at a
     # keyframe tying fewer than track_below_tied points: the map keeps growing where the
