@@ -319,6 +319,9 @@ class SlamConfig:
         if not self.motion_prior >= 0:
             raise ValueError(f"SlamConfig.motion_prior: expected >= 0 (0: off), got "
                              f"{self.motion_prior}")
+        if not self.keyframe_max_rotation_deg >= 0:
+            raise ValueError(f"SlamConfig.keyframe_max_rotation_deg: expected >= 0 (0: off), "
+                             f"got {self.keyframe_max_rotation_deg}")
         if self.align_maps < 0 or self.align_keyframes < 1 or self.align_min_common < 3:
             raise ValueError(f"SlamConfig: align_maps >= 0 (0: off), align_keyframes >= 1 and "
                              f"align_min_common >= 3 expected, got {self.align_maps}, "

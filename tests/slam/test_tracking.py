@@ -81,3 +81,8 @@ def test_a_turn_past_keyframe_max_rotation_asks_for_a_keyframe(handheld_clip, ha
     assert not slam._need_keyframe(frame, n, since=m - 1)
     frame.T_wc = kf.T_wc.copy()  # not turned: no keyframe under any limit
     assert not slam._need_keyframe(frame, n, since=m)
+
+
+def test_keyframe_max_rotation_rejects_a_negative_limit():
+    with pytest.raises(ValueError, match="keyframe_max_rotation_deg"):
+        SlamConfig(keyframe_max_rotation_deg=-1.0)
