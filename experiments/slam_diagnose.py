@@ -120,6 +120,9 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
                wall_s=round(wall, 1),
                mapping_s_per_kf=round(float(np.mean([s["seconds"] for s in slam.mapper.stats])),
                                       3) if slam.mapper.stats else None)
+    if slam.alignments:  # maps placed in an earlier one's frame: how, at which frame
+        out["alignments"] = [{k: round(v, 3) if isinstance(v, float) else v
+                              for k, v in a.items()} for a in slam.alignments]
     if big.sum() >= 3 and out["maps"] > 1:
         out["ate_largest_map"] = round(ate(T[big], gt[big])["rmse"], 4)
         out["largest_map_fraction"] = round(float(big.mean()), 3)

@@ -215,6 +215,17 @@ class SlamConfig:
     align_keyframes: int = 3
     align_min_common: int = 20
     align_max_scale_spread: float = 0.15
+    # a motion bridge across a loss (gr_jax/slam/bridge.py): the frames lost are dead-reckoned
+    # (rotation from the flow, the lost map's last velocity) and a new map started within
+    # bridge_max_frames of the last tracked frame is placed at the bridged pose of its first
+    # keyframe, scaled by "depth" (the lost map's median scene depth) or "speed" (the distance
+    # the bridge travelled between the new map's two keyframes); a relocalisation in the old
+    # map later replaces it. 0: off (a new map stands alone until it relocalises). 60, "depth":
+    # on the train/val runs that lost a kept map (four low-texture and rotation rooms) the
+    # whole run's ATE fell in all four, 1.31 / 0.66 / 1.01 / 0.50 -> 0.88 / 0.62 / 0.60 / 0.38 m;
+    # "speed" 0.87 / 0.75 / 0.98 / 0.37 (experiments/results/slam_bridge_s18.md)
+    bridge_max_frames: int = 60
+    bridge_scale: str = "depth"
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0
@@ -326,6 +337,10 @@ class SlamConfig:
             raise ValueError(f"SlamConfig: align_maps >= 0 (0: off), align_keyframes >= 1 and "
                              f"align_min_common >= 3 expected, got {self.align_maps}, "
                              f"{self.align_keyframes}, {self.align_min_common}")
+        if self.bridge_max_frames < 0 or self.bridge_scale not in ("depth", "speed"):
+            raise ValueError(f"SlamConfig: bridge_max_frames >= 0 (0: off) and bridge_scale "
+                             f"'depth' or 'speed' expected, got {self.bridge_max_frames}, "
+                             f"{self.bridge_scale!r}")
         if not self.align_max_scale_spread > 0:
             raise ValueError(f"SlamConfig.align_max_scale_spread: expected > 0, got "
                              f"{self.align_max_scale_spread}")

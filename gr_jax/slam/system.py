@@ -20,6 +20,7 @@ from gr_jax.flow.base import FlowEstimator
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses_np import orthonormalize, rotation_angle
 from gr_jax.slam import tracking as trk
+from gr_jax.slam.bridge import Bridge, flow_rotation
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
@@ -102,6 +103,7 @@ class Slam:
         self._tracks: FlowTracks | None = None  # untied keyframe features followed by flow
         self._lost_frames = 0
         self._last_good_T = np.eye(4)
+        self._bridge: Bridge | None = None  # dead reckoning since a loss (slam.bridge_*)
         # per frame: (timestamp, state, reference keyframe id, T_ref_cur)
         self._frames: list[tuple[float, TrackingState, int, np.ndarray]] = []
         self._map_index = 0  # the map index of the current map's frames (see map_ids)
@@ -278,6 +280,8 @@ class Slam:
             flow = checked_flow(self.flow, self._prev_gray, gray, self.cfg.flow_fb_max_error) \
                 + ((self._prev_gray, gray),)
         n = 0
+        if self.state != TrackingState.OK:
+            self._step_bridge(frame, flow)
         if self.state == TrackingState.NOT_INITIALIZED:
             # a map from depth starts where the last one left off (the identity at first):
             # same scale, so a frame lost in between leaves the trajectory whole
@@ -287,6 +291,7 @@ class Slam:
             n = self._track(frame, flow)
             if self._too_few(n, self._tracked_ref):
                 self._lose()
+                self._step_bridge(frame, flow)
         else:
             n = self._relocalize(frame)
             if not self._too_few(n, self._ref_kf):
@@ -429,6 +434,7 @@ class Slam:
                     uv, alive = waited[t]  # it observed the reference features it followed
                     r = np.flatnonzero(alive & (kf0.point_ids >= 0))
                     self._observed[i] = (self.map, kf0.point_ids[r].copy(), uv[r].copy())
+        self._chain(frame, kf0, kf1)
         ref_t = init.ref_timestamp
         before = [f for f in self._recent if f.timestamp < ref_t]
         if before and self.cfg.backfill_after_keyframes > len(mp.keyframes):
@@ -621,9 +627,64 @@ class Slam:
         self._lost_frames = 1
         self._tracks = None
         if len(self.map.keyframes) <= self.cfg.reinit_max_keyframes:
+            self._bridge = None
             self._reset_map()
         else:  # the map is kept: a deferred backfill runs while it still holds the frames
             self._run_pending_backfill()
+            self._bridge = self._start_bridge() if self.cfg.bridge_max_frames > 0 else None
+
+    # -- the motion bridge across a loss (gr_jax/slam/bridge.py) ----------------------------
+    def _start_bridge(self) -> Bridge | None:
+        """A bridge from the last tracked frame of the map being lost: its world pose, the
+        mean velocity of its centre over up to its last 5 tracked steps, the last step's
+        rotation, the median depth of its points; None without a tracked frame with points."""
+        last = self._last
+        if last is None or not self._frames:
+            return None
+        steps = []
+        for i in range(len(self._frames) - 1, max(-1, len(self._frames) - 7), -1):
+            _, st, kf, T_rc = self._frames[i]
+            if st != TrackingState.OK or kf < 0 or self._frame_map[i] != self._map_index:
+                break
+            steps.append((i, self._world_pose(kf, T_rc)))
+        if not steps or steps[0][0] != last.index:
+            return None
+        (i1, T1), (i0, T0) = steps[0], steps[-1]
+        v = (T1[:3, 3] - T0[:3, 3]) / (i1 - i0) if i1 > i0 else np.zeros(3)
+        omega = T1[:3, :3].T @ steps[1][1][:3, :3] if len(steps) > 1 else np.eye(3)
+        t = last.tied()
+        z = project(last.T_wc, self.map.xyz[last.point_ids[t]], self.K)[1] if t.size else \
+            np.zeros(0)
+        depth = float(np.median(z[z > 0])) if (z > 0).any() else float("nan")
+        return Bridge(self._map_index, {i1: T1.copy()}, i1, v, omega, depth)
+
+    def _step_bridge(self, frame: Frame, flow) -> None:
+        """Dead-reckon the frame's pose on the bridge; drop a bridge past bridge_max_frames."""
+        b = self._bridge
+        if b is None:
+            return
+        if frame.index - min(b.poses) > self.cfg.bridge_max_frames:
+            self._bridge = None
+            return
+        b.step(frame.index, None if flow is None else flow_rotation(flow[0], flow[1], self.K))
+
+    def _chain(self, frame: Frame, kf0: KeyFrame, kf1: KeyFrame) -> None:
+        """Place a map just initialised (kf0 the identity, median depth 1 in it) at the
+        bridge's pose of kf0's frame, in the lost map's frame and scale (see bridge.py)."""
+        b, self._bridge = self._bridge, None
+        if b is None:
+            return
+        sim = b.sim3(kf0.frame_index, kf1.frame_index, kf1.T_wc, 1.0, self.cfg.bridge_scale)
+        if sim is None:
+            return
+        self._apply_sim3(*sim, frame)
+        for i, m in enumerate(self._frame_map):
+            if m == self._map_index:
+                self._frame_map[i] = b.index
+        self._map_index = b.index
+        self._alignment = dict(frame=frame.index, to_map=b.index, scale=sim[0], kind="motion",
+                               bridged_frames=kf0.frame_index - min(b.poses), dropped=False)
+        self.alignments.append(self._alignment)
 
     def _relocalize(self, frame: Frame) -> int:
         last = None if self._ref_kf is None else self._ref_kf.id
@@ -768,7 +829,8 @@ class Slam:
             t = probe.T_wc[:3, 3] - scale * R @ frame.T_wc[:3, 3]
             self._apply_sim3(scale, R, t, frame)
             self._alignment = dict(frame=frame.index, to_map=index, scale=scale,
-                                   common=int(front.sum()), scale_spread=spread, dropped=False)
+                                   kind="relocalisation", common=int(front.sum()),
+                                   scale_spread=spread, dropped=False)
             self.alignments.append(self._alignment)
             for i, m in enumerate(self._frame_map):
                 if m == self._map_index:
@@ -820,6 +882,7 @@ class Slam:
     def _finish(self, frame: Frame, gray: np.ndarray, t: float) -> None:
         """Velocity, reference-relative pose and the previous-frame state for the next call."""
         if self.state == TrackingState.OK:
+            self._bridge = None  # relocalised (a new map took it in _initialize)
             if self._last is not None and self._frames and self._frames[-1][1] == TrackingState.OK:
                 self._velocity = np.linalg.inv(self._last.T_wc) @ frame.T_wc
             self._last_good_T = frame.T_wc.copy()

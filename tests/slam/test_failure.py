@@ -86,8 +86,9 @@ def test_a_new_map_starts_after_reinit_after_lost_frames(handheld_clip, handheld
     a new map (NOT_INITIALIZED); the frames after the dark spell initialise it as map 1, and
     the first map's frames keep their poses and map id 0 (reinit_max_keyframes = 0: the
     30-frame map is not dropped as too small; align_maps = 0: the new map is not placed in
-    the first one's frame)."""
-    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0, align_maps=0)
+    the first one's frame; bridge_max_frames = 0: nor by motion, test_bridge.py)."""
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0, align_maps=0,
+                     bridge_max_frames=0)
     slam = Slam(handheld_clip.intrinsics, cfg)
     states = []
     for i in range(60):
@@ -109,7 +110,8 @@ def test_a_new_map_is_aligned_to_the_earlier_one(handheld_clip, handheld_gray):
     frames report map id 0 and one Sim3 aligns the whole trajectory to ground truth. Without
     alignment that single Sim3 cannot fit both maps (0.25 m here), with it 0.01 m; the bound
     sits between the two, well above the aligned figure."""
-    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0)
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0,
+                     bridge_max_frames=0)  # relocalisation alone, not the motion bridge
     slam = Slam(handheld_clip.intrinsics, cfg)
     for i in range(60):
         img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
@@ -143,7 +145,8 @@ def test_alignment_rescales_the_points_returned_before_it(handheld_clip, handhel
     late_frame_points() hands them over again, times the alignment's scale, so observations
     agree with the moved poses (the returned uv and point ids are unchanged).
     refine_min_keyframes 2: a young map's points are handed out at all."""
-    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0, refine_min_keyframes=2)
+    cfg = SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0, refine_min_keyframes=2,
+                     bridge_max_frames=0)  # the relocalisation's alignment alone
     slam = Slam(handheld_clip.intrinsics, cfg)
     returned = {}
     for i in range(60):

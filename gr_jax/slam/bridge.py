@@ -1,0 +1,105 @@
+"""A motion bridge across a loss: where a new map starts in the frame and scale of the lost one.
+
+A fast pan can leave the map behind: tracking is lost, a new map is initialised some frames
+later, and unless one of its keyframes relocalises in the old map (`Slam._try_align`) the two
+stay in unrelated frames and scales (on the blurred pans of the fast kind the descriptors of
+the two passes seldom match). The bridge dead-reckons the camera through the lost frames
+instead: each frame's rotation from the dense flow between it and the frame before
+(`flow_rotation`, the rotation that best maps the bearings of the checked flow's pixels onto
+their flowed positions), its centre moved on by the lost map's last velocity (world frame,
+the mean over its last tracked frames). When the new map initialises, its first keyframe is
+put at the bridged pose of that frame, with the scale that gives the new map's median scene
+depth in that keyframe the lost map's median depth in its last tracked frame ("depth": a room
+seen from one place and the next is about as deep), or that makes the new map's initial
+baseline the distance the bridge travelled between its two keyframes ("speed"). It is a
+guess, kept as such: the map is marked aligned by "motion", and a relocalisation in the old
+map later replaces it (`Slam._try_align`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+_STEP = 8  # flow sampled every _STEP pixels in each direction
+
+
+def flow_rotation(flow: np.ndarray, ok: np.ndarray, K: np.ndarray, min_points: int = 30
+                  ) -> np.ndarray | None:
+    """R_21 [3, 3] (camera 1 -> 2) that best maps the bearings of pixels p of frame 1 onto
+    those of p + flow(p) in frame 2 (Kabsch, twice trimmed at 3x the median angle), from the
+    pixels where ok [H, W]; None with fewer than min_points. Translation parallax is absorbed
+    into the rotation: small against a fast pan's rotation."""
+    H, W = ok.shape
+    v, u = np.mgrid[_STEP // 2:H:_STEP, _STEP // 2:W:_STEP]
+    keep = ok[v, u]
+    if keep.sum() < min_points:
+        return None
+    u, v = u[keep].astype(np.float64), v[keep].astype(np.float64)
+    f = flow[v.astype(int), u.astype(int)].astype(np.float64)
+    Kinv = np.linalg.inv(K)
+
+    def bearings(x, y):
+        b = np.stack([x, y, np.ones_like(x)], 1) @ Kinv.T
+        return b / np.linalg.norm(b, axis=1, keepdims=True)
+
+    b1, b2 = bearings(u, v), bearings(u + f[:, 0], v + f[:, 1])
+    use = np.ones(len(b1), bool)
+    R = np.eye(3)
+    for _ in range(3):
+        U, _, Vt = np.linalg.svd(b2[use].T @ b1[use])
+        d = np.sign(np.linalg.det(U @ Vt))
+        R = U @ np.diag([1.0, 1.0, d]) @ Vt
+        err = np.arccos(np.clip(np.sum(b2 * (b1 @ R.T), 1), -1.0, 1.0))
+        use = err <= max(3.0 * np.median(err[use]), 1e-4)
+        if use.sum() < min_points:
+            return None
+    return R
+
+
+@dataclasses.dataclass
+class Bridge:
+    """Dead-reckoned world poses (the lost map's frame) of the frames since the last tracked one.
+
+    index: the map index the lost map's frames report; poses: frame index -> T_wc [4, 4];
+    velocity [3]: world centre motion per frame; omega [3, 3]: the last tracked frame-to-frame
+    rotation (camera k -> k+1), the rotation used where no flow rotation is found; depth: the
+    median depth of the last tracked frame's points, in the lost map's units."""
+
+    index: int
+    poses: dict[int, np.ndarray]
+    last: int
+    velocity: np.ndarray
+    omega: np.ndarray
+    depth: float
+
+    def step(self, index: int, R_21: np.ndarray | None) -> None:
+        """Pose frame `index` (the next one) from the last: rotation R_21 (last -> this camera;
+        None: the last tracked one again), centre moved on by the velocity."""
+        T = self.poses[self.last]
+        R_cw = (self.omega if R_21 is None else R_21) @ T[:3, :3].T
+        out = np.eye(4)
+        out[:3, :3] = R_cw.T
+        out[:3, 3] = T[:3, 3] + self.velocity
+        self.poses[index] = out
+        self.last = index
+
+    def sim3(self, first: int, second: int, T_first_second: np.ndarray, median_depth: float,
+             how: str) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """(scale, R, t) with X -> scale * R @ X + t taking a new map whose first keyframe
+        (frame `first`) is the identity, whose second (frame `second`) is at T_first_second and
+        whose median scene depth in the first is median_depth, into the bridge's frame; None if
+        a pose is missing or the scale is not finite and positive."""
+        if first not in self.poses or second not in self.poses:
+            return None
+        T = self.poses[first]
+        if how == "depth":
+            scale = self.depth / median_depth if median_depth > 0 else np.nan
+        else:  # "speed"
+            travelled = np.linalg.norm(self.poses[second][:3, 3] - T[:3, 3])
+            base = np.linalg.norm(T_first_second[:3, 3])
+            scale = travelled / base if base > 0 else np.nan
+        if not np.isfinite(scale) or scale <= 0:
+            return None
+        return float(scale), T[:3, :3].copy(), T[:3, 3].copy()

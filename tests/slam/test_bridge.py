@@ -1,0 +1,124 @@
+"""The motion bridge across a loss (gr_jax/slam/bridge.py): the flow rotation, dead reckoning,
+the Sim3 that places a new map, and a run whose new map it places."""
+
+import numpy as np
+import pytest
+
+from gr_jax.eval.trajectory import ate
+from gr_jax.geometry.poses_np import rotation_angle
+from gr_jax.slam import Slam, SlamConfig, TrackingState
+from gr_jax.slam.bridge import Bridge, flow_rotation
+
+K = np.array([[250.0, 0, 160], [0, 250.0, 120], [0, 0, 1]])
+
+
+def rot(axis, deg):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    x = np.radians(deg)
+    A = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(x) * A + (1 - np.cos(x)) * A @ A
+
+
+def rotation_flow(R_21, H=240, W=320):
+    """Flow [H, W, 2] of a pure rotation R_21 (camera 1 -> 2): p2 ~ K R K^-1 p1."""
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    p = np.stack([u, v, np.ones_like(u)], -1) @ (K @ R_21 @ np.linalg.inv(K)).T
+    return np.stack([p[..., 0] / p[..., 2] - u, p[..., 1] / p[..., 2] - v], -1).astype(np.float32)
+
+
+@pytest.mark.parametrize("axis,deg", [((0, 1, 0), 5.0), ((1, 0.3, 0.1), 3.0), ((0, 0, 1), 2.0)])
+def test_flow_rotation_recovers_a_pure_rotation(axis, deg):
+    R = rot(axis, deg)
+    est = flow_rotation(rotation_flow(R), np.ones((240, 320), bool), K)
+    # float32 flow at ~10 px carries ~1e-6 px of rounding: far below 0.01 degrees
+    assert np.degrees(rotation_angle(est.T @ R)) < 0.01
+
+
+def test_flow_rotation_trims_outliers_and_needs_enough_pixels():
+    R = rot((0.2, 1, 0), 4.0)
+    F = rotation_flow(R)
+    rng = np.random.default_rng(0)
+    bad = rng.random(F.shape[:2]) < 0.15
+    F[bad] += rng.uniform(-30, 30, (int(bad.sum()), 2)).astype(np.float32)
+    est = flow_rotation(F, np.ones(F.shape[:2], bool), K)
+    # 15 % of pixels off by up to 30 px: one untrimmed Kabsch fit is 0.1 degrees off here, the
+    # trimmed fit drops them and is exact to float rounding
+    assert np.degrees(rotation_angle(est.T @ R)) < 0.01
+    ok = np.zeros(F.shape[:2], bool)
+    ok[:16, :16] = True  # 4 of the sampled pixels
+    assert flow_rotation(F, ok, K) is None
+
+
+def test_bridge_dead_reckons_and_places_a_new_map():
+    T0 = np.eye(4)
+    T0[:3, 3] = [1.0, 2.0, 0.5]
+    v = np.array([0.1, 0.0, 0.0])
+    b = Bridge(index=3, poses={10: T0}, last=10, velocity=v, omega=rot((0, 1, 0), 2.0),
+               depth=2.5)
+    R = rot((0, 1, 0), 4.0)
+    b.step(11, R)
+    b.step(12, None)  # no flow rotation: the last tracked step's
+    T12 = b.poses[12]
+    np.testing.assert_allclose(T12[:3, 3], T0[:3, 3] + 2 * v, atol=1e-12)
+    # camera-to-world rotation after turning by R then omega: R_wc = (omega R)^T
+    np.testing.assert_allclose(T12[:3, :3], (rot((0, 1, 0), 2.0) @ R).T, atol=1e-12)
+    T_01 = np.eye(4)
+    T_01[:3, 3] = [0.5, 0, 0]  # the new map's second keyframe, median depth 1 in its first
+    s, Rs, t = b.sim3(11, 12, T_01, 1.0, "depth")
+    assert s == pytest.approx(2.5)
+    np.testing.assert_allclose(Rs, b.poses[11][:3, :3])
+    np.testing.assert_allclose(t, b.poses[11][:3, 3])
+    s, _, _ = b.sim3(11, 12, T_01, 1.0, "speed")
+    assert s == pytest.approx(0.1 / 0.5)
+    assert b.sim3(9, 12, T_01, 1.0, "depth") is None  # a frame the bridge did not pose
+    assert b.sim3(11, 12, np.eye(4), 1.0, "speed") is None  # no baseline
+    assert b.sim3(11, 12, T_01, 0.0, "depth") is None
+
+
+def test_config_validates_the_bridge():
+    with pytest.raises(ValueError, match="bridge_max_frames"):
+        SlamConfig(bridge_max_frames=-1)
+    with pytest.raises(ValueError, match="bridge_scale"):
+        SlamConfig(bridge_scale="metric")
+
+
+def dark_spell_run(clip, gray, **kw):
+    """The dark spell of test_failure's new-map tests (frames 30-37 black, a new map after 5
+    lost frames, the 30-frame map kept), map alignment by relocalisation off."""
+    slam = Slam(clip.intrinsics, SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0,
+                                            align_maps=0, **kw))
+    for i in range(60):
+        img = np.zeros_like(gray[i]) if 30 <= i < 38 else gray[i]
+        slam.track(img, clip.timestamps[i])
+    return slam
+
+
+def test_a_new_map_is_placed_by_the_bridge(handheld_clip, handheld_gray):
+    """With the bridge on, the new map after the dark spell is placed in the first map's frame
+    and scale by motion alone: its frames report map id 0 and one Sim3 fits the whole run far
+    better than it fits the two unrelated maps of the same run with the bridge off."""
+    gt = np.asarray(handheld_clip.gt_poses)
+
+    def whole_ate(slam):
+        _, T, st = slam.trajectory()
+        ok = st == TrackingState.OK
+        assert ok[38:].any() and np.all(np.isfinite(T))
+        return ate(T[ok], gt[ok])["rmse"], slam.map_ids()[ok]
+
+    off, ids_off = whole_ate(dark_spell_run(handheld_clip, handheld_gray, bridge_max_frames=0))
+    slam = dark_spell_run(handheld_clip, handheld_gray, bridge_max_frames=30)
+    on, ids_on = whole_ate(slam)
+    (al,) = slam.alignments
+    assert al["kind"] == "motion" and al["to_map"] == 0 and al["frame"] >= 38
+    assert set(ids_off) == {0, 1} and set(ids_on) == {0}
+    assert on < 0.5 * off, (on, off)
+
+
+def test_a_bridge_longer_than_bridge_max_frames_is_dropped(handheld_clip, handheld_gray):
+    """The dark spell lasts 8 frames and the new map starts later still: a bridge of 5 frames
+    has been dropped by then, and the new map stands alone (map id 1)."""
+    slam = dark_spell_run(handheld_clip, handheld_gray, bridge_max_frames=5)
+    assert slam.alignments == []
+    _, _, st = slam.trajectory()
+    ids = slam.map_ids()
+    assert set(ids[38:][st[38:] == TrackingState.OK]) == {1}
