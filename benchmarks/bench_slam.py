@@ -65,7 +65,8 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
     track_s = track_wall if cfg.threads else track_wall - sum(mapping)
     t, T, st = slam.trajectory()
     return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=track_s,
-                system_s=wall,
+                system_s=wall, placements=[a.get("kind", "relocalisation")
+                                           for a in slam.alignments],
                 keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),
                 keyframe_median_s=float(np.median(mapping)) if mapping else float("nan"),
                 keyframes=len(slam.keyframes))
@@ -213,6 +214,10 @@ def report(case: str, seq, out: dict, baseline: dict | None = None) -> None:
     if "maps" in out:  # every map has its own frame and scale: the largest one alone too
         units = {"maps": "count", "ate_rmse_largest_map": "m", "largest_map_fraction": "fraction"}
         rows += [(k, v, units[k]) for k, v in map_metrics(gt, out).items()]
+    if "placements" in out:  # new maps placed in an earlier one's frame: by motion (the
+        # bridge) or relocalisation; a bridged map reports the map it was placed in
+        for kind in ("motion", "relocalisation"):
+            rows.append((f"placed_by_{kind}", out["placements"].count(kind), "count"))
     for metric, value, unit in rows:
         extra = {}
         if baseline is not None and metric in ("ate_rmse", "tracked_fraction", "track_fps"):

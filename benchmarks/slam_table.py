@@ -3,7 +3,8 @@
     cd benchmarks && ../.venv/bin/python bench_slam.py > slam.jsonl
     ../.venv/bin/python slam_table.py slam.jsonl
 
-Columns: tracked fraction, ATE RMSE (Sim3), ATE over the largest map, maps, RPE (1 frame),
+Columns: tracked fraction, ATE RMSE (Sim3), ATE over the largest map, maps, new maps placed in
+an earlier one by motion (the bridge) and by relocalisation (gr_jax only), RPE (1 frame),
 tracking frames/s, whole-system frames/s (tracking and local mapping, end to end) and mean /
 median local-mapping seconds per keyframe, with the load per core
 at which each row was measured (above 1 the rates are upper bounds of the cost).
@@ -18,6 +19,8 @@ from collections import defaultdict
 
 COLUMNS = [("tracked_fraction", "tracked", "{:.3f}"), ("ate_rmse", "ATE (m)", "{:.3f}"),
            ("ate_rmse_largest_map", "ATE largest map (m)", "{:.3f}"), ("maps", "maps", "{}"),
+           ("placed_by_motion", "placed by motion", "{}"),
+           ("placed_by_relocalisation", "by relocalisation", "{}"),
            ("rpe_trans", "RPE (m)", "{:.4f}"), ("rpe_rot", "RPE (deg)", "{:.2f}"),
            ("track_fps", "track fps", "{:.1f}"), ("system_fps", "system fps", "{:.1f}"),
            ("keyframe_s", "mapping s/KF mean", "{:.2f}"),
