@@ -66,7 +66,7 @@ def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
     t, T, st = slam.trajectory()
     return dict(T=T, ok=st == TrackingState.OK, maps=slam.map_ids(), track_s=track_s,
                 system_s=wall, placements=[a.get("kind", "relocalisation")
-                                           for a in slam.alignments],
+                                           for a in slam.alignments if not a.get("replaced")],
                 keyframe_s=float(np.mean(mapping)) if mapping else float("nan"),
                 keyframe_median_s=float(np.median(mapping)) if mapping else float("nan"),
                 keyframes=len(slam.keyframes))

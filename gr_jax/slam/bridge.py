@@ -25,15 +25,24 @@ import numpy as np
 _STEP = 8  # flow sampled every _STEP pixels in each direction
 
 
-def flow_rotation(flow: np.ndarray, ok: np.ndarray, K: np.ndarray, min_points: int = 30
-                  ) -> np.ndarray | None:
+def flow_rotation(flow: np.ndarray, ok: np.ndarray, K: np.ndarray,
+                  image: np.ndarray | None = None, min_gradient: float = 4.0,
+                  min_points: int = 30) -> np.ndarray | None:
     """R_21 [3, 3] (camera 1 -> 2) that best maps the bearings of pixels p of frame 1 onto
-    those of p + flow(p) in frame 2 (Kabsch, twice trimmed at 3x the median angle), from the
-    pixels where ok [H, W]; None with fewer than min_points. Translation parallax is absorbed
-    into the rotation: small against a fast pan's rotation."""
+    those of p + flow(p) in frame 2 (Kabsch, refitted twice on the pixels within 3x the median
+    angle), from the pixels where ok [H, W] and, given frame 1's image [H, W], its gradient
+    is at least min_gradient (grey levels a pixel: a black or bare frame's zero flow would
+    pass the forward-backward check and read as no rotation); None with fewer than min_points.
+    Translation parallax is absorbed into the rotation: small against a fast pan's rotation."""
     H, W = ok.shape
     v, u = np.mgrid[_STEP // 2:H:_STEP, _STEP // 2:W:_STEP]
     keep = ok[v, u]
+    if image is not None:
+        img = np.asarray(image, np.float32)
+        x0, x1 = np.clip(u - 1, 0, W - 1), np.clip(u + 1, 0, W - 1)
+        y0, y1 = np.clip(v - 1, 0, H - 1), np.clip(v + 1, 0, H - 1)
+        grad = np.hypot(img[v, x1] - img[v, x0], img[y1, u] - img[y0, u]) / 2
+        keep &= grad >= min_gradient
     if keep.sum() < min_points:
         return None
     u, v = u[keep].astype(np.float64), v[keep].astype(np.float64)
@@ -46,11 +55,12 @@ def flow_rotation(flow: np.ndarray, ok: np.ndarray, K: np.ndarray, min_points: i
 
     b1, b2 = bearings(u, v), bearings(u + f[:, 0], v + f[:, 1])
     use = np.ones(len(b1), bool)
-    R = np.eye(3)
-    for _ in range(3):
+    for it in range(3):
         U, _, Vt = np.linalg.svd(b2[use].T @ b1[use])
         d = np.sign(np.linalg.det(U @ Vt))
         R = U @ np.diag([1.0, 1.0, d]) @ Vt
+        if it == 2:
+            return R
         err = np.arccos(np.clip(np.sum(b2 * (b1 @ R.T), 1), -1.0, 1.0))
         use = err <= max(3.0 * np.median(err[use]), 1e-4)
         if use.sum() < min_points:

@@ -666,7 +666,8 @@ class Slam:
         if frame.index - min(b.poses) > self.cfg.bridge_max_frames:
             self._bridge = None
             return
-        b.step(frame.index, None if flow is None else flow_rotation(flow[0], flow[1], self.K))
+        b.step(frame.index, None if flow is None else
+               flow_rotation(flow[0], flow[1], self.K, image=flow[2][0]))
 
     def _chain(self, frame: Frame, kf0: KeyFrame, kf1: KeyFrame) -> None:
         """Place a map just initialised (kf0 the identity, median depth 1 in it) at the
@@ -677,13 +678,16 @@ class Slam:
         sim = b.sim3(kf0.frame_index, kf1.frame_index, kf1.T_wc, 1.0, self.cfg.bridge_scale)
         if sim is None:
             return
+        last_good = self._last_good_T  # the lost map's already: not moved
         self._apply_sim3(*sim, frame)
-        for i, m in enumerate(self._frame_map):
-            if m == self._map_index:
+        self._last_good_T = last_good
+        for i in range(len(self._frame_map)):
+            if self._in_current_map(i):
                 self._frame_map[i] = b.index
         self._map_index = b.index
         self._alignment = dict(frame=frame.index, to_map=b.index, scale=sim[0], kind="motion",
-                               bridged_frames=kf0.frame_index - min(b.poses), dropped=False)
+                               bridged_frames=kf0.frame_index - min(b.poses), dropped=False,
+                               replaced=False)
         self.alignments.append(self._alignment)
 
     def _relocalize(self, frame: Frame) -> int:
@@ -828,12 +832,14 @@ class Slam:
             R = probe.T_wc[:3, :3] @ frame.T_wc[:3, :3].T
             t = probe.T_wc[:3, 3] - scale * R @ frame.T_wc[:3, 3]
             self._apply_sim3(scale, R, t, frame)
+            if self._alignment is not None:  # a placement by motion, replaced by this one
+                self._alignment["replaced"] = True
             self._alignment = dict(frame=frame.index, to_map=index, scale=scale,
                                    kind="relocalisation", common=int(front.sum()),
                                    scale_spread=spread, dropped=False)
             self.alignments.append(self._alignment)
-            for i, m in enumerate(self._frame_map):
-                if m == self._map_index:
+            for i in range(len(self._frame_map)):
+                if self._in_current_map(i):
                     self._frame_map[i] = index
             self._map_index = index
             self._aligned = True
@@ -848,23 +854,23 @@ class Slam:
             out[:3, 3] = scale * R @ T_wc[:3, 3] + t
             return out
 
+        mine = self._in_current_map
         for kf in self.map.keyframes.values():
             kf.T_wc = move(kf.T_wc)
         n = self.map.size
         self.map.xyz[:n] = scale * self.map.xyz[:n] @ R.T + t
         for i, (ts, st, kf_id, T_rc) in enumerate(self._frames):
-            if kf_id >= 0 and self._frame_map[i] == self._map_index:
+            if mine(i):
                 T_rc = T_rc.copy()
                 T_rc[:3, 3] *= scale
                 self._frames[i] = (ts, st, kf_id, T_rc)
         # late points of this map, and the points track() returned in it before (handed over
         # again as late), rescaled; a frame's late points take precedence over its returned ones
         for i, (ts, fp) in {**self._unaligned_points, **self._late_points}.items():
-            if self._frame_map[i] == self._map_index:
+            if mine(i):
                 self._late_points[i] = (ts, dataclasses.replace(fp, depth=fp.depth * scale))
         self._unaligned_points = {}
-        posed = {id(f): f for f in self._recent
-                 if f.index < len(self._frame_map) and self._frame_map[f.index] == self._map_index}
+        posed = {id(f): f for f in self._recent if mine(f.index)}
         for f in (self._last, frame):
             if f is not None:
                 posed[id(f)] = f
@@ -874,6 +880,13 @@ class Slam:
             self._velocity = self._velocity.copy()
             self._velocity[:3, 3] *= scale
         self._last_good_T = move(self._last_good_T)
+
+    def _in_current_map(self, i: int) -> bool:
+        """Frame i is posed in the current map: relative to one of its keyframes. Frames of
+        earlier maps hold world poses (keyframe -1, `_reset_map`) and may carry the same map
+        index, the one a placement gave the current map."""
+        return i < len(self._frames) and self._frames[i][2] >= 0 \
+            and self._frame_map[i] == self._map_index
 
     def _start_tracks(self, frame: Frame, kf: KeyFrame, kept: FlowTracks | None = None) -> None:
         if self.cfg.flow_prior and self.cfg.track_triangulation:

@@ -49,19 +49,33 @@ def test_flow_rotation_trims_outliers_and_needs_enough_pixels():
     assert flow_rotation(F, ok, K) is None
 
 
+def test_flow_rotation_ignores_bare_pixels():
+    """A black frame's zero flow passes the forward-backward check; without gradient under
+    it, it gives no rotation (None), not the identity."""
+    F = np.zeros((240, 320, 2), np.float32)
+    ok = np.ones((240, 320), bool)
+    np.testing.assert_allclose(flow_rotation(F, ok, K), np.eye(3), atol=1e-12)
+    assert flow_rotation(F, ok, K, image=np.zeros((240, 320), np.uint8)) is None
+    img = (np.indices((240, 320)).sum(0) * 7 % 256).astype(np.uint8)  # textured everywhere
+    R = rot((0, 1, 0.2), 3.0)
+    est = flow_rotation(rotation_flow(R), ok, K, image=img)
+    assert np.degrees(rotation_angle(est.T @ R)) < 0.01
+
+
 def test_bridge_dead_reckons_and_places_a_new_map():
     T0 = np.eye(4)
+    T0[:3, :3] = rot((1, 0.5, 0), 30.0)  # camera-to-world, not the identity
     T0[:3, 3] = [1.0, 2.0, 0.5]
     v = np.array([0.1, 0.0, 0.0])
-    b = Bridge(index=3, poses={10: T0}, last=10, velocity=v, omega=rot((0, 1, 0), 2.0),
-               depth=2.5)
-    R = rot((0, 1, 0), 4.0)
+    omega = rot((1, 0, 0), 2.0)
+    b = Bridge(index=3, poses={10: T0}, last=10, velocity=v, omega=omega, depth=2.5)
+    R = rot((0, 1, 0), 4.0)  # about another axis than omega: the order matters
     b.step(11, R)
     b.step(12, None)  # no flow rotation: the last tracked step's
     T12 = b.poses[12]
     np.testing.assert_allclose(T12[:3, 3], T0[:3, 3] + 2 * v, atol=1e-12)
-    # camera-to-world rotation after turning by R then omega: R_wc = (omega R)^T
-    np.testing.assert_allclose(T12[:3, :3], (rot((0, 1, 0), 2.0) @ R).T, atol=1e-12)
+    # bearings turn by R, then by omega: R_cw(12) = omega R R_cw(10)
+    np.testing.assert_allclose(T12[:3, :3].T, omega @ R @ T0[:3, :3].T, atol=1e-12)
     T_01 = np.eye(4)
     T_01[:3, 3] = [0.5, 0, 0]  # the new map's second keyframe, median depth 1 in its first
     s, Rs, t = b.sim3(11, 12, T_01, 1.0, "depth")
@@ -84,9 +98,10 @@ def test_config_validates_the_bridge():
 
 def dark_spell_run(clip, gray, **kw):
     """The dark spell of test_failure's new-map tests (frames 30-37 black, a new map after 5
-    lost frames, the 30-frame map kept), map alignment by relocalisation off."""
-    slam = Slam(clip.intrinsics, SlamConfig(reinit_after_lost=5, reinit_max_keyframes=0,
-                                            align_maps=0, **kw))
+    lost frames, the 30-frame map kept), map alignment by relocalisation off unless kw says."""
+    slam = Slam(clip.intrinsics, SlamConfig(**{"reinit_after_lost": 5,
+                                               "reinit_max_keyframes": 0, "align_maps": 0,
+                                               **kw}))
     for i in range(60):
         img = np.zeros_like(gray[i]) if 30 <= i < 38 else gray[i]
         slam.track(img, clip.timestamps[i])
@@ -122,3 +137,27 @@ def test_a_bridge_longer_than_bridge_max_frames_is_dropped(handheld_clip, handhe
     _, _, st = slam.trajectory()
     ids = slam.map_ids()
     assert set(ids[38:][st[38:] == TrackingState.OK]) == {1}
+
+
+def test_a_relocalisation_replaces_the_placement_and_leaves_the_old_map(handheld_clip,
+                                                                       handheld_gray):
+    """Bridge and relocalisation both on: the new map is placed by motion first, then moved
+    again when a keyframe relocalises in the first map; the motion entry says it was
+    replaced. The first map's frames, which carry the same map id, are left as they were:
+    their poses equal those of a run without the bridge, and the second move (whose Sim3
+    rescales the points handed over late, `Slam._apply_sim3`) counts them out of the map it
+    moves."""
+    on = dark_spell_run(handheld_clip, handheld_gray, bridge_max_frames=30, align_maps=2)
+    off = dark_spell_run(handheld_clip, handheld_gray, bridge_max_frames=0, align_maps=2)
+    assert [a["kind"] for a in on.alignments] == ["motion", "relocalisation"]
+    assert on.alignments[0]["replaced"] is True
+    _, T_on, st = on.trajectory()
+    _, T_off, _ = off.trajectory()
+    # the same program on the same frames up to the loss
+    np.testing.assert_allclose(T_on[:30], T_off[:30], atol=1e-9)
+    ok = st == TrackingState.OK
+    ids = on.map_ids()
+    assert set(ids[ok]) == {0}
+    mine = [on._in_current_map(i) for i in range(len(ids))]
+    assert not any(mine[:30]) and any(mine[38:])
+    assert ate(T_on[ok], np.asarray(handheld_clip.gt_poses)[ok])["rmse"] < 0.05
