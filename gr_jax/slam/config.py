@@ -222,8 +222,9 @@ class SlamConfig:
     # the bridge travelled between the new map's two keyframes); a relocalisation in the old
     # map later replaces it. 0: off (a new map stands alone until it relocalises). 60, "depth":
     # on the train/val runs that lost a kept map (four low-texture and rotation rooms) the
-    # whole run's ATE fell in all four, 1.31 / 0.66 / 1.01 / 0.50 -> 0.88 / 0.62 / 0.60 / 0.38 m;
-    # "speed" 0.87 / 0.75 / 0.98 / 0.37 (experiments/results/slam_bridge_s18.md)
+    # whole run's ATE went 1.31 / 0.66 / 1.01 / 0.50 -> 0.88 / 0.73 / 0.62 / 0.37 m (geometric
+    # mean 0.81 -> 0.62); "speed" was worse than "depth" on two of the four
+    # (experiments/results/slam_bridge_s18.md)
     bridge_max_frames: int = 60
     bridge_scale: str = "depth"
     # map points handed to refinement (paper Sec. 3.2)
