@@ -22,6 +22,8 @@ import dataclasses
 
 import numpy as np
 
+from gr_jax.slam.initializer import rotation_from_rays, unit_rays
+
 _STEP = 8  # flow sampled every _STEP pixels in each direction
 
 
@@ -39,33 +41,23 @@ def flow_rotation(flow: np.ndarray, ok: np.ndarray, K: np.ndarray,
     keep = ok[v, u]
     if image is not None:
         img = np.asarray(image, np.float32)
-        x0, x1 = np.clip(u - 1, 0, W - 1), np.clip(u + 1, 0, W - 1)
-        y0, y1 = np.clip(v - 1, 0, H - 1), np.clip(v + 1, 0, H - 1)
-        grad = np.hypot(img[v, x1] - img[v, x0], img[y1, u] - img[y0, u]) / 2
+        left, right = np.clip(u - 1, 0, W - 1), np.clip(u + 1, 0, W - 1)
+        up, down = np.clip(v - 1, 0, H - 1), np.clip(v + 1, 0, H - 1)
+        grad = np.hypot(img[v, right] - img[v, left], img[down, u] - img[up, u]) / 2
         keep &= grad >= min_gradient
     if keep.sum() < min_points:
         return None
-    u, v = u[keep].astype(np.float64), v[keep].astype(np.float64)
-    f = flow[v.astype(int), u.astype(int)].astype(np.float64)
-    Kinv = np.linalg.inv(K)
-
-    def bearings(x, y):
-        b = np.stack([x, y, np.ones_like(x)], 1) @ Kinv.T
-        return b / np.linalg.norm(b, axis=1, keepdims=True)
-
-    b1, b2 = bearings(u, v), bearings(u + f[:, 0], v + f[:, 1])
+    x1 = np.stack([u[keep], v[keep]], 1).astype(np.float64)
+    x2 = x1 + flow[v[keep], u[keep]].astype(np.float64)
+    b1, b2 = unit_rays(x1, K), unit_rays(x2, K)
     use = np.ones(len(b1), bool)
-    for it in range(3):
-        U, _, Vt = np.linalg.svd(b2[use].T @ b1[use])
-        d = np.sign(np.linalg.det(U @ Vt))
-        R = U @ np.diag([1.0, 1.0, d]) @ Vt
-        if it == 2:
-            return R
+    for _ in range(2):  # fit, keep the pixels within 3x the median angle, fit again
+        R = rotation_from_rays(b1[use], b2[use])
         err = np.arccos(np.clip(np.sum(b2 * (b1 @ R.T), 1), -1.0, 1.0))
         use = err <= max(3.0 * np.median(err[use]), 1e-4)
         if use.sum() < min_points:
             return None
-    return R
+    return rotation_from_rays(b1[use], b2[use])
 
 
 @dataclasses.dataclass
@@ -79,7 +71,6 @@ class Bridge:
 
     index: int
     poses: dict[int, np.ndarray]
-    last: int
     velocity: np.ndarray
     omega: np.ndarray
     depth: float
@@ -87,13 +78,12 @@ class Bridge:
     def step(self, index: int, R_21: np.ndarray | None) -> None:
         """Pose frame `index` (the next one) from the last: rotation R_21 (last -> this camera;
         None: the last tracked one again), centre moved on by the velocity."""
-        T = self.poses[self.last]
+        T = self.poses[max(self.poses)]
         R_cw = (self.omega if R_21 is None else R_21) @ T[:3, :3].T
         out = np.eye(4)
         out[:3, :3] = R_cw.T
         out[:3, 3] = T[:3, 3] + self.velocity
         self.poses[index] = out
-        self.last = index
 
     def sim3(self, first: int, second: int, T_first_second: np.ndarray, median_depth: float,
              how: str) -> tuple[float, np.ndarray, np.ndarray] | None:

@@ -168,16 +168,22 @@ def reconstruct(x1: np.ndarray, x2: np.ndarray, K: np.ndarray, cfg: SlamConfig,
     return best
 
 
+def unit_rays(x: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """[N, 3] unit rays of pixels x [N, 2] of a camera K."""
+    b = np.concatenate([x, np.ones((len(x), 1))], 1) @ np.linalg.inv(K).T
+    return b / np.linalg.norm(b, axis=1, keepdims=True)
+
+
+def rotation_from_rays(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
+    """R [3, 3] that best turns unit rays r1 into r2 [N, 3] (Kabsch): R @ r1 ~ r2."""
+    U, _, Vt = np.linalg.svd(r2.T @ r1)
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
 def rotation_only(x1: np.ndarray, x2: np.ndarray, K: np.ndarray) -> np.ndarray:
     """R [3, 3] that best turns the rays of pixels x1 into those of x2 [N, 2] (a camera that
     only rotates; Kabsch on unit rays): R @ ray1 ~ ray2."""
-    Ki = np.linalg.inv(K)
-    rays = []
-    for x in (x1, x2):
-        b = np.concatenate([x, np.ones((len(x), 1))], 1) @ Ki.T
-        rays.append(b / np.linalg.norm(b, axis=1, keepdims=True))
-    U, _, Vt = np.linalg.svd(rays[1].T @ rays[0])
-    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return rotation_from_rays(unit_rays(x1, K), unit_rays(x2, K))
 
 
 class Initializer:

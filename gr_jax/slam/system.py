@@ -656,7 +656,7 @@ class Slam:
         z = project(last.T_wc, self.map.xyz[last.point_ids[t]], self.K)[1] if t.size else \
             np.zeros(0)
         depth = float(np.median(z[z > 0])) if (z > 0).any() else float("nan")
-        return Bridge(self._map_index, {i1: T1.copy()}, i1, v, omega, depth)
+        return Bridge(self._map_index, {i1: T1.copy()}, v, omega, depth)
 
     def _step_bridge(self, frame: Frame, flow) -> None:
         """Dead-reckon the frame's pose on the bridge; drop a bridge past bridge_max_frames."""

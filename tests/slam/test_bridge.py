@@ -68,7 +68,7 @@ def test_bridge_dead_reckons_and_places_a_new_map():
     T0[:3, 3] = [1.0, 2.0, 0.5]
     v = np.array([0.1, 0.0, 0.0])
     omega = rot((1, 0, 0), 2.0)
-    b = Bridge(index=3, poses={10: T0}, last=10, velocity=v, omega=omega, depth=2.5)
+    b = Bridge(index=3, poses={10: T0}, velocity=v, omega=omega, depth=2.5)
     R = rot((0, 1, 0), 4.0)  # about another axis than omega: the order matters
     b.step(11, R)
     b.step(12, None)  # no flow rotation: the last tracked step's
