@@ -37,6 +37,7 @@ from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.data.synthetic.variants import load_named, parse_name
 from gr_jax.eval.trajectory import ate, rpe
 from gr_jax.slam import Slam, SlamConfig, TrackingState
+from gr_jax.slam.bridge import as_rgb, network_depth
 from gr_jax.slam.frontend import to_gray
 from gr_jax.slam.system import largest_map
 
@@ -50,6 +51,8 @@ def _load():
 
 def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
     slam = Slam(seq.intrinsics, cfg)
+    if cfg.bridge_scale == "cnn":  # the depth network loaded and compiled before the timing
+        network_depth(cfg.bridge_model)(as_rgb(gray[0]))
     wall = 0.0
     for i, g in enumerate(gray):
         t0 = time.perf_counter()

@@ -33,6 +33,9 @@ decide on the panel's geometric mean and its per-sequence spread, not on one seq
 `--jobs N` runs N sequences at a time (one process each; the same results as serial, but
 wall_s and mapping_s_per_kf are then taken under each other's load).
 `--compare A.jsonl B.jsonl ...` tabulates earlier outputs side by side.
+A run whose new map was placed by motion (slam.bridge_*) also prints `placement_scale`: per
+placement, its scale, the scale the same points give with the true depth, and the log of
+their ratio (the placement's scale error alone, which a run's ATE mixes with its drift).
 `--dither SEED` adds seeded +-1 grey-level noise to every frame: the same run once more as
 chance would have it (a run moves in the last bit between CPUs, and then by tens of percent),
 so a change can be weighed against the spread of a few seeds.
@@ -93,6 +96,24 @@ def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip(gray.astype(np.int16) + step, 0, 255).astype(np.uint8)
 
 
+def placement_truth(seq, p: dict) -> dict:
+    """A placement by motion (Slam.placement_points) against ground truth: the scale the same
+    points give with the true depth in place of the map's guess (the lost map's map units per
+    true metre in its last tracked frame over the new map's in its second keyframe), and the
+    log of the placement's scale over it."""
+    def per_metre(frame, z, uv):
+        d = np.asarray(seq[frame].depth, np.float64)
+        u = np.clip(np.floor(uv[:, 0]), 0, d.shape[1] - 1).astype(np.int64)
+        v = np.clip(np.floor(uv[:, 1]), 0, d.shape[0] - 1).astype(np.int64)
+        d = d[v, u]
+        ok = (z > 0) & np.isfinite(d) & (d > 0)
+        return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
+
+    true = per_metre(*p["old"]) / per_metre(*p["new"])
+    return dict(frame=p["frame"], scale=round(p["scale"], 3), true_scale=round(true, 3),
+                log_error=round(float(np.log(p["scale"] / true)), 3))
+
+
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None,
              dither: int = 0, save: str | None = None) -> dict:
     name, seq = load_named(name, exposure, style)
@@ -123,6 +144,8 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     if slam.alignments:  # maps placed in an earlier one's frame: how, at which frame
         out["alignments"] = [{k: round(v, 3) if isinstance(v, float) else v
                               for k, v in a.items()} for a in slam.alignments]
+    if slam.placement_points:  # each placement's scale against the one true depth gives
+        out["placement_scale"] = [placement_truth(seq, p) for p in slam.placement_points]
     if big.sum() >= 3 and out["maps"] > 1:
         out["ate_largest_map"] = round(ate(T[big], gt[big])["rmse"], 4)
         out["largest_map_fraction"] = round(float(big.mean()), 3)

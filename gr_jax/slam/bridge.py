@@ -19,6 +19,8 @@ map later replaces it (`Slam._try_align`).
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 
 import numpy as np
 
@@ -67,13 +69,16 @@ class Bridge:
     index: the map index the lost map's frames report; poses: frame index -> T_wc [4, 4];
     velocity [3]: world centre motion per frame; omega [3, 3]: the last tracked frame-to-frame
     rotation (camera k -> k+1), the rotation used where no flow rotation is found; depth: the
-    median depth of the last tracked frame's points, in the lost map's units."""
+    median depth of the last tracked frame's points, in the lost map's units (bridge_scale
+    "cnn": their median ratio of map depth to the depth network's, map units per metre)."""
 
     index: int
     poses: dict[int, np.ndarray]
     velocity: np.ndarray
     omega: np.ndarray
     depth: float
+    # (frame index, z [n], uv [n, 2]): the last tracked frame's points depth was judged on
+    seen: tuple | None = None
 
     def step(self, index: int, R_21: np.ndarray | None) -> None:
         """Pose frame `index` (the next one) from the last: rotation R_21 (last -> this camera;
@@ -89,12 +94,13 @@ class Bridge:
              how: str) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(scale, R, t) with X -> scale * R @ X + t taking a new map whose first keyframe
         (frame `first`) is the identity, whose second (frame `second`) is at T_first_second and
-        whose median scene depth in the first is median_depth, into the bridge's frame; None if
-        a pose is missing or the scale is not finite and positive."""
+        whose median scene depth in the first is median_depth (how "cnn": the new map's units
+        per network metre), into the bridge's frame; None if a pose is missing or the scale is
+        not finite and positive."""
         if first not in self.poses or second not in self.poses:
             return None
         T = self.poses[first]
-        if how == "depth":
+        if how in ("depth", "cnn"):  # cnn: depth and median_depth are map units per metre
             scale = self.depth / median_depth if median_depth > 0 else np.nan
         else:  # "speed"
             travelled = np.linalg.norm(self.poses[second][:3, 3] - T[:3, 3])
@@ -103,3 +109,31 @@ class Bridge:
         if not np.isfinite(scale) or scale <= 0:
             return None
         return float(scale), T[:3, :3].copy(), T[:3, 3].copy()
+
+
+def as_rgb(image: np.ndarray) -> np.ndarray:
+    """[H, W] / [H, W, 1] / [H, W, 3] uint8 or float in [0, 1] -> [H, W, 3] float32 in [0, 1]
+    (grey repeated in the three channels)."""
+    im = np.asarray(image)
+    if im.ndim == 3 and im.shape[2] == 1:
+        im = im[..., 0]
+    im = im.astype(np.float32) / 255.0 if im.dtype == np.uint8 else \
+        np.clip(np.nan_to_num(im.astype(np.float32), nan=0.0), 0.0, 1.0)
+    return np.repeat(im[..., None], 3, -1) if im.ndim == 2 else im
+
+
+def network_depth(model: str) -> Callable[[np.ndarray], np.ndarray]:
+    """image [H, W, 3] float RGB in [0, 1] -> [H, W] metres from the shipped depth network (or
+    checkpoint path) `model`: loaded at the first call, once per process (a first call also
+    compiles it for the image size, some seconds)."""
+
+    def predict(image: np.ndarray) -> np.ndarray:
+        return np.asarray(_depth_model(model).predict(image[None])[0])
+
+    return predict
+
+
+@functools.lru_cache(maxsize=4)
+def _depth_model(model: str):
+    from gr_jax.models import DepthModel  # the SLAM imports no network until it needs one
+    return DepthModel.load(model)

@@ -227,6 +227,15 @@ class SlamConfig:
     # (experiments/results/slam_bridge_s18.md)
     bridge_max_frames: int = 60
     bridge_scale: str = "depth"
+    # "cnn": the new map's units per metre of the depth network bridge_model (median of map
+    # depth / network depth over a frame's tied points) made the lost map's, in the new map's
+    # second keyframe and the lost map's last tracked frame. On the nine placements of the
+    # train/val runs that lose a map, its scale error (against the same ratio taken with true
+    # depth) was half of "depth"'s (mean |log error| 0.19 against 0.35, worst 1.9x against
+    # 4.0x), but the runs' ATE did not follow (geometric mean of four rooms 0.618 -> 0.626 m;
+    # val/fast:150 with keyframe_max_rotation_deg 10: 0.147 -> 0.262 m), so "depth" stays the
+    # default (experiments/results/slam_bridge_cnn_s19.md)
+    bridge_model: str = "gr_jax_base"  # the depth network of bridge_scale "cnn"
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0
@@ -338,9 +347,9 @@ class SlamConfig:
             raise ValueError(f"SlamConfig: align_maps >= 0 (0: off), align_keyframes >= 1 and "
                              f"align_min_common >= 3 expected, got {self.align_maps}, "
                              f"{self.align_keyframes}, {self.align_min_common}")
-        if self.bridge_max_frames < 0 or self.bridge_scale not in ("depth", "speed"):
+        if self.bridge_max_frames < 0 or self.bridge_scale not in ("depth", "speed", "cnn"):
             raise ValueError(f"SlamConfig: bridge_max_frames >= 0 (0: off) and bridge_scale "
-                             f"'depth' or 'speed' expected, got {self.bridge_max_frames}, "
+                             f"'depth', 'speed' or 'cnn' expected, got {self.bridge_max_frames}, "
                              f"{self.bridge_scale!r}")
         if not self.align_max_scale_spread > 0:
             raise ValueError(f"SlamConfig.align_max_scale_spread: expected > 0, got "

@@ -11,6 +11,7 @@ import collections
 import dataclasses
 import enum
 import threading
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -20,7 +21,7 @@ from gr_jax.flow.base import FlowEstimator
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses_np import orthonormalize, rotation_angle
 from gr_jax.slam import tracking as trk
-from gr_jax.slam.bridge import Bridge, flow_rotation
+from gr_jax.slam.bridge import Bridge, as_rgb, flow_rotation, network_depth
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
@@ -76,8 +77,17 @@ class Slam:
     """Flow-guided monocular ORB SLAM (tracking + initialisation + local mapping)."""
 
     def __init__(self, intrinsics: Intrinsics, cfg: SlamConfig | None = None,
-                 flow: FlowEstimator | None = None):
+                 flow: FlowEstimator | None = None,
+                 depth_prior: Callable[[np.ndarray], np.ndarray] | None = None):
         self.cfg = cfg or SlamConfig()
+        # image [H, W, 3] float RGB in [0, 1] -> depth [h, w] metres, any h, w: the depth
+        # network that scales a map placed after a loss (bridge_scale "cnn"); built from
+        # cfg.bridge_model when needed and not given
+        self._depth_prior = depth_prior
+        if self.cfg.bridge_scale == "cnn" and depth_prior is None:
+            self._depth_prior = network_depth(self.cfg.bridge_model)
+        self._image: np.ndarray | None = None  # this and the last frame's input (bridge "cnn")
+        self._prev_image: np.ndarray | None = None
         self.intrinsics = intrinsics
         self.width, self.height = int(intrinsics.width), int(intrinsics.height)
         self.K = np.asarray(intrinsics.K, np.float64)
@@ -114,6 +124,10 @@ class Slam:
         # one entry per new map aligned to an earlier one; "dropped": True once that map was
         # dropped as too small to keep (its frames are then LOST)
         self.alignments: list[dict] = []
+        # per placement by motion, what its scale was judged on, for diagnostics against true
+        # depth: {"frame", "scale", "old": (frame index, z [n], uv [n, 2]) of the lost map's
+        # last tracked frame, "new": the same of the new map's second keyframe}
+        self.placement_points: list[dict] = []
         self._alignment: dict | None = None  # the current map's entry, if it was aligned
         # frame index -> (timestamp, points) returned by track() in a map not yet aligned: its
         # depths are rescaled into late_frame_points() if the map is aligned later
@@ -269,6 +283,8 @@ class Slam:
             raise ValueError(f"timestamp {timestamp!r}: expected finite and after "
                              f"{self._last_t:.6f}")
         gray = to_gray(image, (self.width, self.height))
+        if self._depth_prior is not None and self.cfg.bridge_scale == "cnn":
+            self._image = np.array(image, copy=True)  # the caller may reuse its buffer
         if self.cfg.final_alignment and np.shares_memory(gray, np.asarray(image)):
             gray = gray.copy()  # kept for the end of the run: not the caller's buffer
         self._final_done = False  # a later finish() aligns again, the new frames too
@@ -656,7 +672,23 @@ class Slam:
         z = project(last.T_wc, self.map.xyz[last.point_ids[t]], self.K)[1] if t.size else \
             np.zeros(0)
         depth = float(np.median(z[z > 0])) if (z > 0).any() else float("nan")
-        return Bridge(self._map_index, {i1: T1.copy()}, v, omega, depth)
+        if self.cfg.bridge_scale == "cnn":  # map units per network metre, the same points
+            depth = self._network_ratio(self._prev_image, z, last.features.uv[t])
+        return Bridge(self._map_index, {i1: T1.copy()}, v, omega, depth,
+                      seen=(last.index, z, last.features.uv[t].copy()))
+
+    def _network_ratio(self, image: np.ndarray | None, z: np.ndarray, uv: np.ndarray) -> float:
+        """Median of z / the depth network's depth at uv (pixels of this camera): the map's
+        units per network metre over points at camera depths z; nan with < 10 usable."""
+        if image is None or self._depth_prior is None:
+            return float("nan")
+        d = np.asarray(self._depth_prior(as_rgb(image)), np.float64)
+        h, w = d.shape
+        u = np.clip(np.floor(uv[:, 0] * (w / self.width)), 0, w - 1).astype(np.int64)
+        v = np.clip(np.floor(uv[:, 1] * (h / self.height)), 0, h - 1).astype(np.int64)
+        d = d[v, u]
+        ok = (z > 0) & np.isfinite(d) & (d > 0)
+        return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
 
     def _step_bridge(self, frame: Frame, flow) -> None:
         """Dead-reckon the frame's pose on the bridge; drop a bridge past bridge_max_frames."""
@@ -675,9 +707,18 @@ class Slam:
         b, self._bridge = self._bridge, None
         if b is None:
             return
-        sim = b.sim3(kf0.frame_index, kf1.frame_index, kf1.T_wc, 1.0, self.cfg.bridge_scale)
+        f = np.flatnonzero(kf1.point_ids >= 0)
+        z = project(kf1.T_wc, self.map.xyz[kf1.point_ids[f]], self.K)[1]
+        if self.cfg.bridge_scale == "cnn":
+            # the new map's units per network metre: scale = b.depth / this
+            median = self._network_ratio(self._image, z, kf1.features.uv[f])
+        else:
+            median = 1.0  # the new map's median scene depth in kf0
+        sim = b.sim3(kf0.frame_index, kf1.frame_index, kf1.T_wc, median, self.cfg.bridge_scale)
         if sim is None:
             return
+        self.placement_points.append(dict(frame=frame.index, scale=sim[0], old=b.seen,
+                                          new=(kf1.frame_index, z, kf1.features.uv[f].copy())))
         last_good = self._last_good_T  # the lost map's already: not moved
         self._apply_sim3(*sim, frame)
         self._last_good_T = last_good
@@ -909,6 +950,7 @@ class Slam:
             self._frames.append((t, self.state, -1, self._last_good_T.copy()))
             self._frame_map.append(-1)
         self._prev_gray = gray
+        self._prev_image, self._image = self._image, None
         if self.cfg.final_alignment:
             self._keep_image(frame.index, gray)
         self._last_t = t

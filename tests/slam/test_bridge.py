@@ -161,3 +161,72 @@ def test_a_relocalisation_replaces_the_placement_and_leaves_the_old_map(handheld
     mine = [on._in_current_map(i) for i in range(len(ids))]
     assert not any(mine[:30]) and any(mine[38:])
     assert ate(T_on[ok], np.asarray(handheld_clip.gt_poses)[ok])["rmse"] < 0.05
+
+
+def test_as_rgb_takes_the_image_kinds_track_takes():
+    from gr_jax.slam.bridge import as_rgb
+    g = np.array([[0, 255], [51, 102]], np.uint8)
+    out = as_rgb(g)
+    assert out.shape == (2, 2, 3) and out.dtype == np.float32
+    np.testing.assert_allclose(out[..., 1], g / 255.0, rtol=0, atol=1e-7)
+    np.testing.assert_array_equal(as_rgb(g[..., None]), out)
+    f = np.array([[[0.5, np.nan, 2.0]]], np.float64)
+    np.testing.assert_array_equal(as_rgb(f), np.array([[[0.5, 0.0, 1.0]]], np.float32))
+
+
+def test_network_ratio_samples_the_prior_at_any_resolution():
+    """The map's units per network metre: z / the prior's depth at the observed pixels, with a
+    prior at half the camera's resolution; fewer than 10 usable points give nan."""
+    from gr_jax.geometry.camera import Intrinsics
+    intr = Intrinsics(250.0, 250.0, 160.0, 120.0, 320, 240)
+    depth = np.full((120, 160), 2.0, np.float32)
+    depth[:, 80:] = 4.0  # right half of the image 4 m away
+    slam = Slam(intr, SlamConfig(bridge_scale="cnn"), depth_prior=lambda im: depth)
+    image = np.zeros((240, 320), np.uint8)
+    uv = np.array([[10.0 + 7 * k, 100.0] for k in range(20)] + [[300.0, 5.0]] * 5)
+    z = np.r_[np.full(20, 3.0), np.full(5, 6.0)]  # 3 map units at 2 m, 6 at 4 m: 1.5 / m
+    assert slam._network_ratio(image, z, uv) == pytest.approx(1.5, rel=1e-12)
+    assert np.isnan(slam._network_ratio(image, z[:9], uv[:9]))
+    assert np.isnan(slam._network_ratio(None, z, uv))
+
+
+def test_cnn_scale_places_a_new_map_at_the_first_maps_scale(handheld_clip, handheld_gray):
+    """bridge_scale "cnn" with a depth prior that is right up to one factor (true depth x 1.7,
+    looked up by image): the placed map gets the first map's scale, so one Sim3 fitted to
+    each side of the dark spell gives about the same scale; a prior that reads the frames
+    after the spell twice as deep places the same map at twice the scale."""
+    gt = np.asarray(handheld_clip.gt_poses)
+    depth = {handheld_gray[i].tobytes(): (i, 1.7 * np.asarray(handheld_clip[i].depth))
+             for i in range(len(handheld_gray))}
+
+    def run(after_factor):
+        seen = []
+
+        def prior(image):
+            assert image.shape == (240, 320, 3) and image.dtype == np.float32
+            i, d = depth[np.round(image[..., 0] * 255).astype(np.uint8).tobytes()]
+            seen.append(i)
+            return d * (after_factor if i >= 38 else 1.0)
+
+        slam = Slam(handheld_clip.intrinsics, SlamConfig(
+            reinit_after_lost=5, reinit_max_keyframes=0, align_maps=0, bridge_max_frames=30,
+            bridge_scale="cnn"), depth_prior=prior)
+        for i in range(60):
+            img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
+            slam.track(img, handheld_clip.timestamps[i])
+        (al,) = slam.alignments
+        # asked twice: the last tracked frame before the spell, the new map's second keyframe
+        assert al["kind"] == "motion" and len(seen) == 2 and seen[0] < 30 <= 38 <= seen[1]
+        return slam, al["scale"]
+
+    slam, scale = run(1.0)
+    _, T, st = slam.trajectory()
+    ok = st == TrackingState.OK
+    before, after = ok & (np.arange(60) < 30), ok & (np.arange(60) >= 38)
+    assert before.sum() >= 20 and after.sum() >= 10
+    s0 = ate(T[before], gt[before])["scale"]
+    s1 = ate(T[after], gt[after])["scale"]
+    # the map points' depth error (a few %), drift and the two Sim3 fits bound the agreement
+    assert abs(np.log(s1 / s0)) < 0.2, (s0, s1)
+    # everything up to the placement is the same run: the scale follows the prior exactly
+    assert run(2.0)[1] == pytest.approx(2.0 * scale, rel=1e-9)
