@@ -4,7 +4,8 @@ Main case: the synthetic `test/handheld` sequence (`--sequence SPLIT/NAME` anoth
 boxroom`: the analytic box room),
 320x240, 2 cm voxels, truncation 3 voxels (6 cm), depth range [0.1, 10] m. Prints one JSON
 object per line: integrate_fps (steady state: a fresh volume after a warm-up pass, including
-the driver's allocation), extract_s, fscore (@5 cm against the scene mesh, completeness on the
+the driver's allocation; each system's volume is built before its clock starts, and create_s
+is that build), extract_s, fscore (@5 cm against the scene mesh, completeness on the
 ground-truth surface visible in the frames). Open3D's `t.geometry.VoxelBlockGrid` (block
 resolution 8, extraction weight threshold 1 = ours) is the baseline when importable; its legacy
 `ScalableTSDFVolume` is reported too. Timings are medians over rounds that alternate the two,
@@ -81,6 +82,10 @@ def run_ours(frames, K, touch_stride: int | None = None):
     kw = {} if touch_stride is None else {"touch_stride": touch_stride}
     fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX,
                         capacity_blocks=POOL_BLOCKS, **kw)
+    # the pool (20000 blocks, 205 MB) is zeroed asynchronously, 0.16-0.18 s here: done before
+    # the clock starts, as Open3D's grid is built before its clock (until 2026-12-25 the
+    # zeroing ran into the timed pass, which then read ~15 % slower)
+    fusion.volume.voxels.block_until_ready()
     t0 = time.perf_counter()
     for depth, rgb, T in frames:
         fusion.integrate(depth, rgb, T, K)
@@ -88,13 +93,38 @@ def run_ours(frames, K, touch_stride: int | None = None):
     return time.perf_counter() - t0, fusion
 
 
-def run_open3d_vbg(o3d, frames, K):
-    """(seconds for the pass, VoxelBlockGrid) with Open3D's tensor VoxelBlockGrid on CPU."""
+def open3d_grid(o3d):
+    """An empty Open3D VoxelBlockGrid with room for POOL_BLOCKS blocks (the main case's)."""
     o3c = o3d.core
-    grid = o3d.t.geometry.VoxelBlockGrid(
+    return o3d.t.geometry.VoxelBlockGrid(
         attr_names=("tsdf", "weight", "color"),
         attr_dtypes=(o3c.float32, o3c.float32, o3c.float32), attr_channels=((1), (1), (3)),
         voxel_size=VOXEL, block_resolution=8, block_count=POOL_BLOCKS, device=o3c.Device("CPU:0"))
+
+
+def create_seconds(o3d, reps: int = 3) -> tuple[float, float | None]:
+    """Median seconds to build each system's empty volume of the main case, outside the timed
+    integration passes (gr_jax's includes zeroing its pool)."""
+    ours, theirs = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX,
+                            capacity_blocks=POOL_BLOCKS)
+        fusion.volume.voxels.block_until_ready()
+        ours.append(time.perf_counter() - t0)
+        del fusion
+        if o3d is not None:
+            t0 = time.perf_counter()
+            grid = open3d_grid(o3d)
+            theirs.append(time.perf_counter() - t0)
+            del grid
+    return statistics.median(ours), statistics.median(theirs) if theirs else None
+
+
+def run_open3d_vbg(o3d, frames, K):
+    """(seconds for the pass, VoxelBlockGrid) with Open3D's tensor VoxelBlockGrid on CPU."""
+    o3c = o3d.core
+    grid = open3d_grid(o3d)
     intr = o3c.Tensor(K, o3c.float64)
     t0 = time.perf_counter()
     for depth, rgb, T in frames:
@@ -436,6 +466,9 @@ def main_case(args) -> None:
     emit(case, "extract_again_s", ext_again, "s", note="nothing dirty: incremental re-extraction")
     emit(case, "fscore", f_ours, "F@5cm", **bases["fscore"])
     emit(case, "blocks", fusion.num_blocks, "blocks")
+    create_ours, create_o3d = create_seconds(o3d)
+    emit(case, "create_s", create_ours, "s", note="an empty volume for 20000 blocks, outside "
+         "the timed passes", baseline="open3d VoxelBlockGrid", baseline_value=create_o3d)
     if alt:
         f_alt = mesh_metrics(alt_fusion.extract_mesh(), gt, views=views)["fscore"]
         emit(f"{case}_stride{alt}", "integrate_fps", n / statistics.median(alt_s), "frames/s",
