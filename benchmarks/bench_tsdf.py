@@ -82,7 +82,7 @@ def run_ours(frames, K, touch_stride: int | None = None):
     kw = {} if touch_stride is None else {"touch_stride": touch_stride}
     fusion = TSDFFusion(VOXEL, TRUNC_VOXELS * VOXEL, depth_max=DEPTH_MAX,
                         capacity_blocks=POOL_BLOCKS, **kw)
-    # the pool (20000 blocks, 205 MB) is zeroed asynchronously, 0.16-0.18 s here: done before
+    # the pool (20000 blocks, 205 MB) is zeroed asynchronously, 0.14-0.18 s here: done before
     # the clock starts, as Open3D's grid is built before its clock (until 2026-12-25 the
     # zeroing ran into the timed pass, which then read ~15 % slower)
     fusion.volume.voxels.block_until_ready()

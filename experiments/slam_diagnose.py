@@ -60,6 +60,7 @@ from gr_jax.data.synthetic.scenes import STYLES
 from gr_jax.data.synthetic.variants import load_named, parse_name
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
+from gr_jax.slam.bridge import as_rgb, network_depth
 from gr_jax.slam.frontend import to_gray
 from gr_jax.slam.system import largest_map
 
@@ -103,8 +104,8 @@ def placement_truth(seq, p: dict) -> dict:
     log of the placement's scale over it."""
     def per_metre(frame, z, uv):
         d = np.asarray(seq[frame].depth, np.float64)
-        u = np.clip(np.floor(uv[:, 0]), 0, d.shape[1] - 1).astype(np.int64)
-        v = np.clip(np.floor(uv[:, 1]), 0, d.shape[0] - 1).astype(np.int64)
+        u = np.clip(np.rint(uv[:, 0]), 0, d.shape[1] - 1).astype(np.int64)
+        v = np.clip(np.rint(uv[:, 1]), 0, d.shape[0] - 1).astype(np.int64)
         d = d[v, u]
         ok = (z > 0) & np.isfinite(d) & (d > 0)
         return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
@@ -118,6 +119,8 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
              dither: int = 0, save: str | None = None) -> dict:
     name, seq = load_named(name, exposure, style)
     slam = Slam(seq.intrinsics, cfg)
+    if cfg.bridge_scale == "cnn":  # the depth network loaded and compiled before wall_s
+        network_depth(cfg.bridge_model)(as_rgb(to_gray(seq[0].rgb)))
     rng = np.random.default_rng(dither)
     t0 = time.perf_counter()
     for i in range(len(seq)):

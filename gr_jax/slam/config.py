@@ -229,12 +229,12 @@ class SlamConfig:
     bridge_scale: str = "depth"
     # "cnn": the new map's units per metre of the depth network bridge_model (median of map
     # depth / network depth over a frame's tied points) made the lost map's, in the new map's
-    # second keyframe and the lost map's last tracked frame. On the nine placements of the
-    # train/val runs that lose a map, its scale error (against the same ratio taken with true
-    # depth) was half of "depth"'s (mean |log error| 0.19 against 0.35, worst 1.9x against
-    # 4.0x), but the runs' ATE did not follow (geometric mean of four rooms 0.618 -> 0.626 m;
-    # val/fast:150 with keyframe_max_rotation_deg 10: 0.147 -> 0.262 m), so "depth" stays the
-    # default (experiments/results/slam_bridge_cnn_s19.md)
+    # second keyframe and the lost map's last tracked frame. On the train/val runs that lose a
+    # map, its scale error (against the same ratio taken with true depth) was about half of
+    # "depth"'s (mean |log error| 0.20 against 0.35, worst 1.9x against 4.0x), but the runs'
+    # ATE did not follow (geometric mean of four rooms 0.618 -> 0.675 m; val/fast:150 with
+    # keyframe_max_rotation_deg 10: 0.147 -> 0.248 m), so "depth" stays the default
+    # (experiments/results/slam_bridge_cnn_s19.md)
     bridge_model: str = "gr_jax_base"  # the depth network of bridge_scale "cnn"
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5

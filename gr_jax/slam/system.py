@@ -684,8 +684,9 @@ class Slam:
             return float("nan")
         d = np.asarray(self._depth_prior(as_rgb(image)), np.float64)
         h, w = d.shape
-        u = np.clip(np.floor(uv[:, 0] * (w / self.width)), 0, w - 1).astype(np.int64)
-        v = np.clip(np.floor(uv[:, 1] * (h / self.height)), 0, h - 1).astype(np.int64)
+        # the network pixel holding each point (pixel centres at integers in both images)
+        u = np.clip(np.floor((uv[:, 0] + 0.5) * (w / self.width)), 0, w - 1).astype(np.int64)
+        v = np.clip(np.floor((uv[:, 1] + 0.5) * (h / self.height)), 0, h - 1).astype(np.int64)
         d = d[v, u]
         ok = (z > 0) & np.isfinite(d) & (d > 0)
         return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")

@@ -183,7 +183,9 @@ def test_network_ratio_samples_the_prior_at_any_resolution():
     depth[:, 80:] = 4.0  # right half of the image 4 m away
     slam = Slam(intr, SlamConfig(bridge_scale="cnn"), depth_prior=lambda im: depth)
     image = np.zeros((240, 320), np.uint8)
-    uv = np.array([[10.0 + 7 * k, 100.0] for k in range(20)] + [[300.0, 5.0]] * 5)
+    # 20 points in the left half of the prior (camera u 100-157.5: its columns 50-78), where
+    # pixels not rescaled would read the right half's 4 m; 5 in its right half
+    uv = np.array([[100.0 + 3 * k, 100.0] for k in range(20)] + [[300.0, 5.0]] * 5)
     z = np.r_[np.full(20, 3.0), np.full(5, 6.0)]  # 3 map units at 2 m, 6 at 4 m: 1.5 / m
     assert slam._network_ratio(image, z, uv) == pytest.approx(1.5, rel=1e-12)
     assert np.isnan(slam._network_ratio(image, z[:9], uv[:9]))
@@ -215,8 +217,11 @@ def test_cnn_scale_places_a_new_map_at_the_first_maps_scale(handheld_clip, handh
             img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
             slam.track(img, handheld_clip.timestamps[i])
         (al,) = slam.alignments
-        # asked twice: the last tracked frame before the spell, the new map's second keyframe
-        assert al["kind"] == "motion" and len(seen) == 2 and seen[0] < 30 <= 38 <= seen[1]
+        _, _, st = slam.trajectory()
+        last_ok = int(np.flatnonzero(st[:30] == TrackingState.OK)[-1])
+        # asked twice: the last tracked frame before the spell, then the frame the new map's
+        # second keyframe is (where it is placed)
+        assert al["kind"] == "motion" and seen == [last_ok, al["frame"]] and al["frame"] >= 38
         return slam, al["scale"]
 
     slam, scale = run(1.0)
