@@ -125,7 +125,10 @@ def as_rgb(image: np.ndarray) -> np.ndarray:
 def network_depth(model: str) -> Callable[[np.ndarray], np.ndarray]:
     """image [H, W, 3] float RGB in [0, 1] -> [H, W] metres from the shipped depth network (or
     checkpoint path) `model`: loaded at the first call, once per process (a first call also
-    compiles it for the image size, some seconds)."""
+    compiles it for the image size, some seconds). A model that is not there fails here, at
+    once, not at the first loss (FileNotFoundError)."""
+    from gr_jax.models.depth_model import resolve
+    resolve(model)
 
     def predict(image: np.ndarray) -> np.ndarray:
         return np.asarray(_depth_model(model).predict(image[None])[0])

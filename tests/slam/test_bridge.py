@@ -235,3 +235,11 @@ def test_cnn_scale_places_a_new_map_at_the_first_maps_scale(handheld_clip, handh
     assert abs(np.log(s1 / s0)) < 0.2, (s0, s1)
     # everything up to the placement is the same run: the scale follows the prior exactly
     assert run(2.0)[1] == pytest.approx(2.0 * scale, rel=1e-9)
+
+
+def test_cnn_scale_with_a_missing_model_fails_at_construction():
+    """Not at the first loss, minutes into a run."""
+    from gr_jax.geometry.camera import Intrinsics
+    intr = Intrinsics(250.0, 250.0, 160.0, 120.0, 320, 240)
+    with pytest.raises(FileNotFoundError, match="no_such_model"):
+        Slam(intr, SlamConfig(bridge_scale="cnn", bridge_model="no_such_model"))
