@@ -60,7 +60,7 @@ from gr_jax.data.synthetic.scenes import STYLES
 from gr_jax.data.synthetic.variants import load_named, parse_name
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
-from gr_jax.slam.bridge import as_rgb, network_depth
+from gr_jax.slam.bridge import as_rgb, depth_ratio, network_depth
 from gr_jax.slam.frontend import to_gray
 from gr_jax.slam.system import largest_map
 
@@ -102,15 +102,9 @@ def placement_truth(seq, p: dict) -> dict:
     points give with the true depth in place of the map's guess (the lost map's map units per
     true metre in its last tracked frame over the new map's in its second keyframe), and the
     log of the placement's scale over it."""
-    def per_metre(frame, z, uv):
-        d = np.asarray(seq[frame].depth, np.float64)
-        u = np.clip(np.rint(uv[:, 0]), 0, d.shape[1] - 1).astype(np.int64)
-        v = np.clip(np.rint(uv[:, 1]), 0, d.shape[0] - 1).astype(np.int64)
-        d = d[v, u]
-        ok = (z > 0) & np.isfinite(d) & (d > 0)
-        return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
-
-    true = per_metre(*p["old"]) / per_metre(*p["new"])
+    size = (seq.intrinsics.width, seq.intrinsics.height)
+    (i0, z0, uv0), (i1, z1, uv1) = p["old"], p["new"]
+    true = depth_ratio(z0, uv0, seq[i0].depth, size) / depth_ratio(z1, uv1, seq[i1].depth, size)
     return dict(frame=p["frame"], scale=round(p["scale"], 3), true_scale=round(true, 3),
                 log_error=round(float(np.log(p["scale"] / true)), 3))
 

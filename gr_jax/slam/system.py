@@ -21,7 +21,7 @@ from gr_jax.flow.base import FlowEstimator
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses_np import orthonormalize, rotation_angle
 from gr_jax.slam import tracking as trk
-from gr_jax.slam.bridge import Bridge, as_rgb, flow_rotation, network_depth
+from gr_jax.slam.bridge import Bridge, as_rgb, depth_ratio, flow_rotation, network_depth
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
@@ -671,9 +671,10 @@ class Slam:
         t = last.tied()
         z = project(last.T_wc, self.map.xyz[last.point_ids[t]], self.K)[1] if t.size else \
             np.zeros(0)
-        depth = float(np.median(z[z > 0])) if (z > 0).any() else float("nan")
         if self.cfg.bridge_scale == "cnn":  # map units per network metre, the same points
             depth = self._network_ratio(self._prev_image, z, last.features.uv[t])
+        else:
+            depth = float(np.median(z[z > 0])) if (z > 0).any() else float("nan")
         return Bridge(self._map_index, {i1: T1.copy()}, v, omega, depth,
                       seen=(last.index, z, last.features.uv[t].copy()))
 
@@ -682,14 +683,7 @@ class Slam:
         units per network metre over points at camera depths z; nan with < 10 usable."""
         if image is None or self._depth_prior is None:
             return float("nan")
-        d = np.asarray(self._depth_prior(as_rgb(image)), np.float64)
-        h, w = d.shape
-        # the network pixel holding each point (pixel centres at integers in both images)
-        u = np.clip(np.floor((uv[:, 0] + 0.5) * (w / self.width)), 0, w - 1).astype(np.int64)
-        v = np.clip(np.floor((uv[:, 1] + 0.5) * (h / self.height)), 0, h - 1).astype(np.int64)
-        d = d[v, u]
-        ok = (z > 0) & np.isfinite(d) & (d > 0)
-        return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
+        return depth_ratio(z, uv, self._depth_prior(as_rgb(image)), (self.width, self.height))
 
     def _step_bridge(self, frame: Frame, flow) -> None:
         """Dead-reckon the frame's pose on the bridge; drop a bridge past bridge_max_frames."""
