@@ -91,6 +91,58 @@ def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
     return out
 
 
+LOCAL_MIN_POINTS = 10  # refinement points a frame needs for its local scale
+JUMP_WINDOW, JUMP_FACTOR = 10, 1.2
+
+
+def scale_jumps(local: np.ndarray, maps: np.ndarray, window: int = JUMP_WINDOW,
+                factor: float = JUMP_FACTOR) -> list[dict]:
+    """Where a map's scale jumps. local [N]: each frame's map depth over true depth at the
+    points it observes (NaN where it has too few): the frame's own scale, unlike the Sim3 of
+    a third. The step at frame i is the log of the median over the first `window` measured
+    frames of i's map from i over the median over the last `window` measured before it
+    (within 3 windows of i, at least half a window each side, so that a stretch where the
+    map's points were all new and none was measured lies between the two); a jump is a run
+    of frames whose step exceeds log(factor), reported once, in the middle of its largest
+    steps, as {frame, before, after}. A map whose scale drifts slowly has none; one that a
+    thin stretch re-scales has one where it happened."""
+    n, half, reach = len(local), window // 2, 3 * window
+    step = np.zeros(n)
+    med = np.full((n, 2), np.nan)
+    for i in range(1, n):
+        if maps[i] < 0:
+            continue
+        lo, hi = max(0, i - reach), min(n, i + reach)
+        idx = np.arange(lo, hi)
+        idx = idx[(maps[lo:hi] == maps[i]) & np.isfinite(local[lo:hi])]
+        a, b = local[idx[idx < i][-window:]], local[idx[idx >= i][:window]]
+        if len(a) < half or len(b) < half:
+            continue
+        med[i] = np.median(a), np.median(b)
+        step[i] = abs(np.log(med[i, 1] / med[i, 0]))
+    out, big = [], step > np.log(factor)
+    i = 0
+    while i < n:
+        if not big[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and big[j]:
+            j += 1
+        top = i + np.flatnonzero(step[i:j] >= step[i:j].max() - 1e-9)
+        k = int(top[len(top) // 2])  # the middle of the largest steps (a median's plateau)
+        jump = dict(frame=k, before=round(float(med[k, 0]), 4),
+                    after=round(float(med[k, 1]), 4))
+        last = out[-1] if out else None
+        if last and k - last["frame"] <= reach and \
+                (jump["after"] > jump["before"]) == (last["after"] > last["before"]):
+            last["after"] = jump["after"]  # one event whose run of steps was broken
+        else:
+            out.append(jump)
+        i = j
+    return out
+
+
 def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """uint8 gray image with -1 / 0 / +1 grey level added per pixel (clipped)."""
     step = rng.integers(-1, 2, gray.shape, dtype=np.int16)
@@ -117,9 +169,14 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
         network_depth(cfg.bridge_model)(as_rgb(to_gray(seq[0].rgb)))
     rng = np.random.default_rng(dither)
     t0 = time.perf_counter()
+    local = np.full(len(seq), np.nan)  # map depth over true depth at each frame's points
+    size = (seq.intrinsics.width, seq.intrinsics.height)
     for i in range(len(seq)):
         gray = to_gray(seq[i].rgb)
-        slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
+        r = slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
+        fp = r.frame_points
+        if len(fp.depth) >= LOCAL_MIN_POINTS and seq[i].depth is not None:
+            local[i] = depth_ratio(fp.depth, fp.uv, seq[i].depth, size)
     slam.finish()
     wall = time.perf_counter() - t0
     _, T, st = slam.trajectory()
@@ -138,6 +195,9 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
                wall_s=round(wall, 1),
                mapping_s_per_kf=round(float(np.mean([s["seconds"] for s in slam.mapper.stats])),
                                       3) if slam.mapper.stats else None)
+    jumps = scale_jumps(local, maps)
+    if jumps:
+        out["scale_jumps"] = jumps
     if slam.alignments:  # maps placed in an earlier one's frame: how, at which frame
         out["alignments"] = [{k: round(v, 3) if isinstance(v, float) else v
                               for k, v in a.items()} for a in slam.alignments]

@@ -296,12 +296,7 @@ class LocalMapper:
         from_tracks, keep = (0, np.zeros(len(kf.features), bool)) if origin is None else \
             self.triangulate_tracks(mp, kf, origin)
         created = from_tracks
-        for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
-            other = mp.keyframes[nb]
-            depth = median_depth(mp, other)
-            baseline = np.linalg.norm(kf.T_wc[:3, 3] - other.T_wc[:3, 3])
-            if depth > 0 and baseline / depth < 0.01:
-                continue  # too little baseline for depth (ORB-SLAM's ratio test)
+        for other in self._triangulation_partners(mp, kf):
             created += triangulate_pair(mp, kf, other, self.K, cfg)
         mp.recent.extend(range(before, mp.size))  # every new point starts on probation
         fused = self.fuse_neighbors(mp, kf) if cfg.fuse_keyframes > 0 else 0
@@ -316,6 +311,23 @@ class LocalMapper:
                    seconds=time.perf_counter() - t0)
         self.stats.append(out)
         return dict(out, track_keep=keep)
+
+    def _triangulation_partners(self, mp: Map, kf: KeyFrame) -> list[KeyFrame]:
+        """The covisible keyframes (at most triangulation_keyframes, most shared points first)
+        whose baseline to kf is at least triangulation_min_baseline_ratio of their median scene
+        depth; widest baseline first when triangulation_order is "baseline"."""
+        cfg = self.cfg
+        out = []
+        for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):
+            other = mp.keyframes[nb]
+            depth = median_depth(mp, other)
+            ratio = np.linalg.norm(kf.T_wc[:3, 3] - other.T_wc[:3, 3]) / depth \
+                if depth > 0 else np.inf
+            if ratio >= cfg.triangulation_min_baseline_ratio:
+                out.append((ratio, other))
+        if cfg.triangulation_order == "baseline":
+            out.sort(key=lambda r: -r[0])
+        return [other for _, other in out]
 
     def fuse_neighbors(self, mp: Map, kf: KeyFrame) -> int:
         """ORB-SLAM's SearchInNeighbors: kf's points are fused into its covisible keyframes

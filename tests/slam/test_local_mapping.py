@@ -272,3 +272,45 @@ def test_local_ba_holds_observations_with_depth_to_it_and_culls_those_far_off():
             culled = [2 not in mp.obs[int(p)] for p in ids]
             assert all(culled[:10]) and not any(culled[10:])
     assert errors[True] < 0.02 and errors[True] < 0.5 * errors[False], errors
+
+
+def _partner_map():
+    """A new keyframe (id 3) and three covisible ones at baselines 0.05, 0.2 and 0.4 m from it,
+    scene depth 3-6 m (median about 4.5 m): baseline ratios about 0.011, 0.044 and 0.089. The
+    nearest shares the most points, the farthest the fewest."""
+    X = _scene(300)
+    desc = np.zeros((len(X), 32), np.uint8)
+    mp = Map()
+    new_T = _pose(0.4)
+    others = []
+    for i, (x, shared) in enumerate(((0.0, 100), (0.2, 200), (0.35, 300))):
+        T = _pose(x)
+        others.append((mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc),
+                                       np.full(len(X), -1)), shared))
+    kf = mp.add_keyframe(3, 0.3, new_T, _observe(new_T, X, desc), np.full(len(X), -1))
+    ids = mp.add_points(X, kf, np.arange(len(X)))
+    for other, shared in others:
+        for f in range(shared):
+            mp.add_observation(int(ids[f]), other, f)
+    return mp, kf
+
+
+@pytest.mark.parametrize("order", ["covisibility", "baseline"])
+def test_triangulation_skips_short_baselines_and_orders_partners(order):
+    mp, kf = _partner_map()
+    cfg = SlamConfig(triangulation_min_baseline_ratio=0.02, triangulation_order=order)
+    got = [k.id for k in LocalMapper(K, cfg, BundleAdjuster(K, cfg))._triangulation_partners(
+        mp, kf)]
+    # keyframe 2 (baseline 0.05 m) is below the ratio; covisibility order puts keyframe 1
+    # (200 shared) before keyframe 0 (100), the baseline order the wider keyframe 0 first
+    assert got == ([1, 0] if order == "covisibility" else [0, 1])
+    cfg = SlamConfig(triangulation_min_baseline_ratio=0.0)
+    assert [k.id for k in LocalMapper(K, cfg, BundleAdjuster(K, cfg))._triangulation_partners(
+        mp, kf)] == [2, 1, 0]
+
+
+def test_triangulation_settings_are_checked():
+    with pytest.raises(ValueError, match="triangulation_order"):
+        SlamConfig(triangulation_order="widest")
+    with pytest.raises(ValueError, match="triangulation_min_baseline_ratio"):
+        SlamConfig(triangulation_min_baseline_ratio=-0.1)

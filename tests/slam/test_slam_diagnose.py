@@ -64,3 +64,23 @@ def test_dither_moves_each_pixel_by_at_most_one_grey_level():
     d = a.astype(int) - gray
     assert np.abs(d).max() == 1 and (d[:, 2:] != 0).mean() > 0.5  # ~2/3 move, unclipped
     assert a[:, 0].min() == 0 and a[:, 1].max() == 255  # clipped, no wrap-around
+
+
+def test_scale_jumps_finds_a_step_once_and_ignores_drift_and_map_changes():
+    local = np.r_[np.full(50, 0.22), np.full(50, 0.15)]
+    maps = np.zeros(100, int)
+    assert sd.scale_jumps(local, maps) == [dict(frame=50, before=0.22, after=0.15)]
+    holes = local.copy()
+    holes[::3] = np.nan  # frames with too few points
+    assert [j["frame"] for j in sd.scale_jumps(holes, maps)] == [50]
+    drift = 0.2 * np.exp(np.linspace(0.0, 0.5, 100))  # 65 % over the run, 1 % per window
+    assert sd.scale_jumps(drift, maps) == []
+    two = maps.copy()
+    two[50:] = 1  # a new map has a scale of its own: no jump
+    assert sd.scale_jumps(local, two) == []
+    small = np.r_[np.full(50, 0.22), np.full(50, 0.20)]  # 10 %: under the 1.2 factor
+    assert sd.scale_jumps(small, maps) == []
+    # a stretch where no frame was measured (all its points new): the jump spans it
+    gap = np.r_[np.full(50, 0.3), np.full(12, np.nan), np.full(50, 0.17)]
+    jumps = sd.scale_jumps(gap, np.zeros(len(gap), int))
+    assert len(jumps) == 1 and 50 <= jumps[0]["frame"] <= 62 and jumps[0]["after"] == 0.17

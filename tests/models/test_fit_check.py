@@ -1,0 +1,31 @@
+"""experiments/pretrain/fit_check.py: which randomised rooms a model's manifest says it saw."""
+
+import importlib.util
+from pathlib import Path
+from types import SimpleNamespace
+
+_PATH = Path(__file__).resolve().parents[2] / "experiments" / "pretrain" / "fit_check.py"
+_spec = importlib.util.spec_from_file_location("fit_check", _PATH)
+fc = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fc)
+
+
+def _model(cfg: dict | None):
+    return SimpleNamespace(manifest={} if cfg is None else {"training": {"pretrain_config": cfg}})
+
+
+def test_trained_rooms_follow_the_manifest():
+    mixed = _model({"train_data": "mixed", "train_first": 1600, "train_sequences": 1600})
+    assert fc.trained_rooms(mixed) == range(1600, 3200)
+    assert 0 not in fc.trained_rooms(mixed) and 3199 in fc.trained_rooms(mixed)
+    # the split rooms alone, or no training record: no randomised room was seen
+    assert len(fc.trained_rooms(_model({"train_data": "synthetic", "train_sequences": 0}))) == 0
+    assert len(fc.trained_rooms(_model(None))) == 0
+
+
+def test_the_shipped_base_model_saw_the_first_rooms_and_small_none():
+    from gr_jax.models.depth_model import DepthModel
+
+    assert 0 in fc.trained_rooms(DepthModel.load("gr_jax_base"))
+    assert 6000 not in fc.trained_rooms(DepthModel.load("gr_jax_base"))
+    assert len(fc.trained_rooms(DepthModel.load("gr_jax_small"))) == 0
