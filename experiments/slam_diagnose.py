@@ -1,6 +1,9 @@
 """SLAM diagnostics for tuning on `val` and `train` (never `test`): per sequence, the tracked
 fraction, ATE (Sim3), the Sim3 scale fitted to each third of the run (monocular scale drift:
-a drift-free run keeps the three equal), keyframes, map points and observations per point.
+a drift-free run keeps the three equal), keyframes, map points and observations per point,
+and `scale_jumps`: where a map's own scale (map over true depth at each frame's points in the
+final map) steps by more than 1.2x within a few frames (`scale_jumps()`; a thin stretch
+that re-scales the map, not slow drift).
 
     python experiments/slam_diagnose.py                        # val/mav + four train rooms
     python experiments/slam_diagnose.py train/room_000:400 --set slam.flow_prior=false
@@ -91,55 +94,66 @@ def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
     return out
 
 
-LOCAL_MIN_POINTS = 10  # refinement points a frame needs for its local scale
 JUMP_WINDOW, JUMP_FACTOR = 10, 1.2
+
+
+def local_scale(slam: Slam, seq) -> np.ndarray:
+    """[N] each frame's map depth over true depth at its points in the final map
+    (`Slam.final_frame_points`: after the alignments of later maps into earlier ones and the
+    final BA, so a map placed into another's frame is read at the scale it was given); NaN
+    for a frame without a pose or with fewer than 10 points (`depth_ratio`)."""
+    local = np.full(len(seq), np.nan)
+    row = {t: i for i, t in enumerate(seq.timestamps)}
+    size = (seq.intrinsics.width, seq.intrinsics.height)
+    for t, fp in slam.final_frame_points():
+        i = row[t]
+        local[i] = depth_ratio(fp.depth, fp.uv, seq[i].depth, size)
+    return local
 
 
 def scale_jumps(local: np.ndarray, maps: np.ndarray, window: int = JUMP_WINDOW,
                 factor: float = JUMP_FACTOR) -> list[dict]:
     """Where a map's scale jumps. local [N]: each frame's map depth over true depth at the
     points it observes (NaN where it has too few): the frame's own scale, unlike the Sim3 of
-    a third. The step at frame i is the log of the median over the first `window` measured
-    frames of i's map from i over the median over the last `window` measured before it
-    (within 3 windows of i, at least half a window each side, so that a stretch where the
-    map's points were all new and none was measured lies between the two); a jump is a run
-    of frames whose step exceeds log(factor), reported once, in the middle of its largest
-    steps, as {frame, before, after}. A map whose scale drifts slowly has none; one that a
-    thin stretch re-scales has one where it happened."""
-    n, half, reach = len(local), window // 2, 3 * window
-    step = np.zeros(n)
-    med = np.full((n, 2), np.nan)
-    for i in range(1, n):
-        if maps[i] < 0:
-            continue
-        lo, hi = max(0, i - reach), min(n, i + reach)
-        idx = np.arange(lo, hi)
-        idx = idx[(maps[lo:hi] == maps[i]) & np.isfinite(local[lo:hi])]
-        a, b = local[idx[idx < i][-window:]], local[idx[idx >= i][:window]]
-        if len(a) < half or len(b) < half:
-            continue
-        med[i] = np.median(a), np.median(b)
-        step[i] = abs(np.log(med[i, 1] / med[i, 0]))
-    out, big = [], step > np.log(factor)
-    i = 0
-    while i < n:
-        if not big[i]:
-            i += 1
-            continue
-        j = i
-        while j < n and big[j]:
-            j += 1
-        top = i + np.flatnonzero(step[i:j] >= step[i:j].max() - 1e-9)
-        k = int(top[len(top) // 2])  # the middle of the largest steps (a median's plateau)
-        jump = dict(frame=k, before=round(float(med[k, 0]), 4),
-                    after=round(float(med[k, 1]), 4))
-        last = out[-1] if out else None
-        if last and k - last["frame"] <= reach and \
-                (jump["after"] > jump["before"]) == (last["after"] > last["before"]):
-            last["after"] = jump["after"]  # one event whose run of steps was broken
-        else:
-            out.append(jump)
-        i = j
+    a third. maps [N]: each frame's map (-1: no pose). Within each map, over its measured
+    frames in order (frames without a pose or without enough points are skipped, so a jump
+    across such a stretch is one jump), the step at a measured frame is the log of the median
+    over the `window` measured frames from it over the median over the `window` before it
+    (at least half a window each side). A jump is a run of steps above log(factor), reported
+    once, at the middle of its largest steps, as {frame: the first measured frame at the new
+    scale, last_before: the measured frame before it, map, before, after}; two runs of one
+    map in the same direction less than a window apart are one jump. A map whose scale
+    drifts slowly has none; one that a thin stretch re-scales has one where it happened."""
+    half = max(window // 2, 1)
+    out: list[dict] = []
+    for m in np.unique(maps[maps >= 0]):
+        idx = np.flatnonzero((maps == m) & np.isfinite(local))
+        v = local[idx]
+        step = np.zeros(len(idx))
+        med = np.full((len(idx), 2), np.nan)
+        for j in range(half, len(idx) - half + 1):
+            med[j] = np.median(v[max(0, j - window):j]), np.median(v[j:j + window])
+            step[j] = abs(np.log(med[j, 1] / med[j, 0]))
+        big = step > np.log(factor)
+        j, last_end = 0, None
+        while j < len(idx):
+            if not big[j]:
+                j += 1
+                continue
+            e = j
+            while e < len(idx) and big[e]:
+                e += 1
+            top = j + np.flatnonzero(step[j:e] >= step[j:e].max() - 1e-9)
+            k = int(top[len(top) // 2])
+            jump = dict(frame=int(idx[k]), last_before=int(idx[k - 1]), map=int(m),
+                        before=round(float(med[k, 0]), 4), after=round(float(med[k, 1]), 4))
+            prev = out[-1] if out and out[-1]["map"] == m else None
+            if prev is not None and last_end is not None and j - last_end < window and \
+                    (jump["after"] > jump["before"]) == (prev["after"] > prev["before"]):
+                prev["after"] = jump["after"]  # one event whose run of steps was broken
+            else:
+                out.append(jump)
+            last_end, j = e, e
     return out
 
 
@@ -169,14 +183,9 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
         network_depth(cfg.bridge_model)(as_rgb(to_gray(seq[0].rgb)))
     rng = np.random.default_rng(dither)
     t0 = time.perf_counter()
-    local = np.full(len(seq), np.nan)  # map depth over true depth at each frame's points
-    size = (seq.intrinsics.width, seq.intrinsics.height)
     for i in range(len(seq)):
         gray = to_gray(seq[i].rgb)
-        r = slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
-        fp = r.frame_points
-        if len(fp.depth) >= LOCAL_MIN_POINTS and seq[i].depth is not None:
-            local[i] = depth_ratio(fp.depth, fp.uv, seq[i].depth, size)
+        slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
     slam.finish()
     wall = time.perf_counter() - t0
     _, T, st = slam.trajectory()
@@ -195,7 +204,7 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
                wall_s=round(wall, 1),
                mapping_s_per_kf=round(float(np.mean([s["seconds"] for s in slam.mapper.stats])),
                                       3) if slam.mapper.stats else None)
-    jumps = scale_jumps(local, maps)
+    jumps = scale_jumps(local_scale(slam, seq), maps)
     if jumps:
         out["scale_jumps"] = jumps
     if slam.alignments:  # maps placed in an earlier one's frame: how, at which frame

@@ -1,14 +1,16 @@
 """Does a depth model fit the rooms it was trained on? Median-scaled and raw AbsRel of a model
-on four sets: train-split rooms (in every shipped model's data), the first domain-randomised
-rooms (in gr_jax_base's, not in gr_jax_small's), randomised rooms no stage saw, and val; each
-line says whether the model's last stage trained on the set (`trained_on`, from its manifest).
+on four sets, all at the network's resolution: train-split rooms rendered as its last stage
+rendered them (clips of that stage's length: a clip's camera path and sensor depend on its
+length), the first domain-randomised rooms, randomised rooms no stage saw, and val (every
+5th frame of the six sequences, pooled: longer sequences weigh more). Each line says whether
+the model's last stage trained on the set (`trained_on`, from its manifest's pretrain_config).
 
     python experiments/pretrain/fit_check.py [--model gr_jax_base] [--rooms 24] [--unseen 6000]
 
-A network that fits its training rooms far better than val lacks variety (more rooms help);
-one that fits them no better lacks capacity or optimisation steps (more rooms do not). Frames:
-every 5th of the split rooms (320x240), the 16 views of each randomised room at the network's
-resolution; range 0.1-10 m, median scaling per frame. Prints one JSON object per set.
+A network that fits its training rooms far better than new ones lacks variety (more rooms
+help); one that fits them little better is short of capacity or optimisation steps (more
+rooms do not). Randomised rooms: their 16 views each; split rooms: 16 frames of each of 8 (every
+6th of the 48); range 0.1-10 m, median scaling per frame. One JSON object per set.
 """
 
 from __future__ import annotations
@@ -20,10 +22,10 @@ import time
 import numpy as np
 
 from gr_jax.data import synthetic
-from gr_jax.data.synthetic.randomize import RandomizedSource
+from gr_jax.data.synthetic.randomize import MixedSource, RandomizedSource
 from gr_jax.eval.depth_metrics import depth_metrics
 from gr_jax.models.depth_model import DepthModel
-from gr_jax.models.evaluate import predict_frames, sequence_frames
+from gr_jax.models.evaluate import predict_frames
 from gr_jax.models.pretrain import load_frames
 
 
@@ -36,24 +38,49 @@ def scores(model: DepthModel, rgb: np.ndarray, gt: np.ndarray) -> dict:
             "abs_rel_median": round(med["abs_rel"], 4), "delta1_median": round(med["delta1"], 4)}
 
 
-def split_frames(split: str, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    parts = [sequence_frames(synthetic.load_sequence(split, n), 5) for n in names]
-    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+def training_setup(model: DepthModel) -> dict:
+    """How the model's last training stage read its data (its manifest's pretrain_config):
+    the source, the randomised rooms it held and the frames of each train-split room."""
+    cfg = model.manifest.get("training", {}).get("pretrain_config", {})
+    source = cfg.get("train_data") or "synthetic"  # early manifests: the 48-room split alone
+    first = int(cfg.get("train_first", 0))
+    rooms = range(first, first + int(cfg.get("train_sequences", 0))) \
+        if source in ("randomized", "mixed") else range(0)
+    split = int(cfg.get("mixed_split_frames", 80)) if source == "mixed" \
+        else int(cfg.get("train_frames", 80))
+    return {"source": source, "rooms": rooms, "split_frames": split,
+            "split_trained": source in ("synthetic", "mixed")}
+
+
+def trained_rooms(model: DepthModel) -> range:
+    """The randomised rooms in the model's last stage's training data (earlier stages are
+    not read: for the shipped gr_jax_base every stage's rooms lie within its last's)."""
+    return training_setup(model)["rooms"]
+
+
+def split_training_frames(model: DepthModel, names: list[str], per_room: int = 16) -> tuple:
+    """The train-split rooms as the model's last stage rendered them: clips of its length
+    (a clip's trajectory and sensor depend on its length) at the network's resolution,
+    per_room frames of each."""
+    net, setup = model.network.config, training_setup(model)
+    n = setup["split_frames"]
+    src = MixedSource(1, 1, split_frames=n)
+    return load_frames(src, "train", names, net.height, net.width, None,
+                       stride=max(n // per_room, 1))
+
+
+def val_frames(model: DepthModel) -> tuple:
+    """Every 5th frame of each val sequence at the network's resolution (as pretraining
+    validates)."""
+    net = model.network.config
+    return load_frames(synthetic, "val", synthetic.list_sequences("val"), net.height,
+                       net.width, None, stride=5)
 
 
 def randomized_frames(model: DepthModel, rooms: int, first: int) -> tuple:
     net = model.network.config
     src = RandomizedSource(rooms=rooms, views=16, first=first)
     return load_frames(src, "train", src.list_sequences("train"), net.height, net.width, None)
-
-
-def trained_rooms(model: DepthModel) -> range:
-    """The randomised rooms in the model's (last stage's) training data, from its manifest."""
-    cfg = model.manifest.get("training", {}).get("pretrain_config", {})
-    if cfg.get("train_data") not in ("randomized", "mixed"):
-        return range(0)
-    first = int(cfg.get("train_first", 0))
-    return range(first, first + int(cfg.get("train_sequences", 0)))
 
 
 def main() -> None:
@@ -66,13 +93,16 @@ def main() -> None:
     args = p.parse_args()
     model = DepthModel.load(args.model)
     split_rooms = synthetic.list_sequences("train")[::6]
-    seen = trained_rooms(model)
-    sets = {"train-split rooms": (lambda: split_frames("train", split_rooms), True),
+    setup = training_setup(model)
+    seen = setup["rooms"]
+    inside = lambda first: all(r in seen for r in range(first, first + args.rooms))  # noqa: E731
+    sets = {f"train-split rooms ({setup['split_frames']}-frame clips)":
+                (lambda: split_training_frames(model, split_rooms), setup["split_trained"]),
             f"randomised rooms 0-{args.rooms - 1}":
-                (lambda: randomized_frames(model, args.rooms, 0), 0 in seen),
+                (lambda: randomized_frames(model, args.rooms, 0), inside(0)),
             f"randomised rooms {args.unseen}-{args.unseen + args.rooms - 1}":
-                (lambda: randomized_frames(model, args.rooms, args.unseen), args.unseen in seen),
-            "val": (lambda: split_frames("val", synthetic.list_sequences("val")), False)}
+                (lambda: randomized_frames(model, args.rooms, args.unseen), inside(args.unseen)),
+            "val": (lambda: val_frames(model), False)}
     for label, (frames, trained) in sets.items():
         t0 = time.perf_counter()
         rgb, gt = frames()

@@ -162,8 +162,9 @@ class SlamConfig:
     # at least this fraction of its median scene depth (ORB-SLAM: 0.01)
     triangulation_min_baseline_ratio: float = 0.01
     # the order the covisible keyframes are searched in: "covisibility" (most shared points
-    # first, ORB-SLAM) or "baseline" (widest baseline to the new keyframe first); a feature
-    # matched in several becomes a point with the first
+    # first, ORB-SLAM) or "baseline" (largest baseline over the partner's median scene depth
+    # first; a partner without points first of all); a feature matched in several becomes a
+    # point with the first
     triangulation_order: str = "covisibility"
     # untied keyframe detections followed by flow (flow prior only) and triangulated at a
     # keyframe tying fewer than track_below_tied points: the map keeps growing where the
@@ -329,12 +330,12 @@ class SlamConfig:
         if not 0 <= self.triangulation_min_depth_ratio < 1:
             raise ValueError(f"SlamConfig.triangulation_min_depth_ratio: expected in [0, 1) "
                              f"(0: off), got {self.triangulation_min_depth_ratio}")
-        if not self.triangulation_min_baseline_ratio >= 0 \
-                or self.triangulation_order not in ("covisibility", "baseline"):
-            raise ValueError(f"SlamConfig: triangulation_min_baseline_ratio >= 0 and "
-                             f"triangulation_order 'covisibility' or 'baseline' expected, got "
-                             f"{self.triangulation_min_baseline_ratio}, "
-                             f"{self.triangulation_order!r}")
+        if not self.triangulation_min_baseline_ratio >= 0:
+            raise ValueError(f"SlamConfig.triangulation_min_baseline_ratio: expected >= 0, got "
+                             f"{self.triangulation_min_baseline_ratio}")
+        if self.triangulation_order not in ("covisibility", "baseline"):
+            raise ValueError(f"SlamConfig.triangulation_order: expected 'covisibility' or "
+                             f"'baseline', got {self.triangulation_order!r}")
         if not self.motion_prior_gate >= 0:
             raise ValueError(f"SlamConfig.motion_prior_gate: expected >= 0 (0: no gate), got "
                              f"{self.motion_prior_gate}")

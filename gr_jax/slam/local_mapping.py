@@ -315,7 +315,8 @@ class LocalMapper:
     def _triangulation_partners(self, mp: Map, kf: KeyFrame) -> list[KeyFrame]:
         """The covisible keyframes (at most triangulation_keyframes, most shared points first)
         whose baseline to kf is at least triangulation_min_baseline_ratio of their median scene
-        depth; widest baseline first when triangulation_order is "baseline"."""
+        depth; largest baseline-to-depth ratio first when triangulation_order is "baseline"
+        (a partner without points, whose median depth is 0, counts as infinite)."""
         cfg = self.cfg
         out = []
         for nb in mp.covisible(kf.id, cfg.triangulation_keyframes):

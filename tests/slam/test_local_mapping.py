@@ -304,13 +304,17 @@ def test_triangulation_skips_short_baselines_and_orders_partners(order):
     # keyframe 2 (baseline 0.05 m) is below the ratio; covisibility order puts keyframe 1
     # (200 shared) before keyframe 0 (100), the baseline order the wider keyframe 0 first
     assert got == ([1, 0] if order == "covisibility" else [0, 1])
-    cfg = SlamConfig(triangulation_min_baseline_ratio=0.0)
-    assert [k.id for k in LocalMapper(K, cfg, BundleAdjuster(K, cfg))._triangulation_partners(
-        mp, kf)] == [2, 1, 0]
+    for cfg in (SlamConfig(), SlamConfig(triangulation_min_baseline_ratio=0.0)):
+        # the default 0.01 (ORB-SLAM's) keeps keyframe 2 (ratio about 0.011), as 0 does
+        assert [k.id for k in LocalMapper(K, cfg, BundleAdjuster(K, cfg))
+                ._triangulation_partners(mp, kf)] == [2, 1, 0]
+    cfg = SlamConfig(triangulation_min_baseline_ratio=0.012)
+    assert 2 not in [k.id for k in LocalMapper(K, cfg, BundleAdjuster(K, cfg))
+                     ._triangulation_partners(mp, kf)]
 
 
 def test_triangulation_settings_are_checked():
-    with pytest.raises(ValueError, match="triangulation_order"):
+    with pytest.raises(ValueError, match="triangulation_order: expected"):
         SlamConfig(triangulation_order="widest")
-    with pytest.raises(ValueError, match="triangulation_min_baseline_ratio"):
+    with pytest.raises(ValueError, match="triangulation_min_baseline_ratio: expected"):
         SlamConfig(triangulation_min_baseline_ratio=-0.1)

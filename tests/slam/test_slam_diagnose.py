@@ -69,18 +69,32 @@ def test_dither_moves_each_pixel_by_at_most_one_grey_level():
 def test_scale_jumps_finds_a_step_once_and_ignores_drift_and_map_changes():
     local = np.r_[np.full(50, 0.22), np.full(50, 0.15)]
     maps = np.zeros(100, int)
-    assert sd.scale_jumps(local, maps) == [dict(frame=50, before=0.22, after=0.15)]
+    assert sd.scale_jumps(local, maps) == [
+        dict(frame=50, last_before=49, map=0, before=0.22, after=0.15)]
     holes = local.copy()
-    holes[::3] = np.nan  # frames with too few points
-    assert [j["frame"] for j in sd.scale_jumps(holes, maps)] == [50]
-    drift = 0.2 * np.exp(np.linspace(0.0, 0.5, 100))  # 65 % over the run, 1 % per window
+    holes[::3] = np.nan  # frames with too few points are skipped
+    assert [(j["frame"], j["last_before"]) for j in sd.scale_jumps(holes, maps)] == [(50, 49)]
+    drift = 0.2 * np.exp(np.linspace(0.0, 0.5, 100))  # 65 % over the run, 5 % per window
     assert sd.scale_jumps(drift, maps) == []
     two = maps.copy()
     two[50:] = 1  # a new map has a scale of its own: no jump
     assert sd.scale_jumps(local, two) == []
     small = np.r_[np.full(50, 0.22), np.full(50, 0.20)]  # 10 %: under the 1.2 factor
     assert sd.scale_jumps(small, maps) == []
-    # a stretch where no frame was measured (all its points new): the jump spans it
-    gap = np.r_[np.full(50, 0.3), np.full(12, np.nan), np.full(50, 0.17)]
-    jumps = sd.scale_jumps(gap, np.zeros(len(gap), int))
-    assert len(jumps) == 1 and 50 <= jumps[0]["frame"] <= 62 and jumps[0]["after"] == 0.17
+
+
+def test_scale_jumps_across_unmeasured_and_lost_stretches_and_per_map():
+    # all points new (no measured frame) or no pose at all: the jump spans the stretch
+    for fill in ("nan", "lost"):
+        local = np.r_[np.full(50, 0.3), np.full(12, np.nan), np.full(50, 0.17)]
+        maps = np.zeros(len(local), int)
+        if fill == "lost":
+            maps[50:62] = -1
+        assert sd.scale_jumps(local, maps) == [
+            dict(frame=62, last_before=49, map=0, before=0.3, after=0.17)]
+    # one map steps down at 40, another at 60: two jumps, not one merged across the maps
+    local = np.r_[np.full(40, 0.3), np.full(10, 0.2), np.full(10, 0.5), np.full(40, 0.33)]
+    maps = np.r_[np.zeros(50, int), np.ones(50, int)]
+    got = sd.scale_jumps(local, maps, window=4)
+    assert [(j["map"], j["frame"], j["before"], j["after"]) for j in got] == [
+        (0, 40, 0.3, 0.2), (1, 60, 0.5, 0.33)]
