@@ -1,0 +1,85 @@
+"""How far off are the points a keyframe pair triangulates, by the pair's baseline? (train/val)
+
+    python experiments/slam_triangulation_scale.py train/room_016:450 [--frames 380]
+        [--from 340] [--set slam.KEY=VALUE ...]
+
+Runs the SLAM on a synthetic sequence and, for every keyframe pair that local mapping
+triangulates new points from (descriptor matches along epipolar lines,
+`local_mapping.triangulate_pair`), prints the pair's baseline over the partner's median scene
+depth and the median of the new points' map depth over their true depth in the new keyframe.
+A map whose points are right has one such ratio everywhere (its scale); a pair whose ratio
+falls below the map's makes points too near. Then a table by baseline ratio. Diagnosis only:
+ground truth is read here, never by the SLAM.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+import gr_jax.slam.local_mapping as lm
+from gr_jax.config import Config
+from gr_jax.config_tree import override
+from gr_jax.data.synthetic.variants import load_named
+from gr_jax.slam import Slam
+from gr_jax.slam.frontend import to_gray
+
+BINS = (0.0, 0.02, 0.03, 0.05, 0.08, 0.12, np.inf)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("sequence")
+    p.add_argument("--frames", type=int, default=None)
+    p.add_argument("--from", dest="start", type=int, default=0,
+                   help="print and count pairs whose new keyframe is at this frame or later")
+    p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
+    args = p.parse_args()
+    root = Config()
+    for item in args.set:
+        root = override(root, item)
+    cfg = root.slam
+    _, seq = load_named(args.sequence)
+    pairs = []
+    plain = lm.triangulate_pair
+
+    def measured(mp, kf1, kf2, K, c):
+        before = mp.size
+        n = plain(mp, kf1, kf2, K, c)
+        if kf1.frame_index < args.start or n == 0:
+            return n
+        f = np.flatnonzero(kf1.point_ids >= before)
+        uv = kf1.features.uv[f]
+        true = seq[kf1.frame_index].depth[uv[:, 1].astype(int), uv[:, 0].astype(int)]
+        z = (mp.xyz[kf1.point_ids[f]] - kf1.T_wc[:3, 3]) @ kf1.T_wc[:3, 2]
+        depth = lm.median_depth(mp, kf2)
+        ratio = np.linalg.norm(kf1.T_wc[:3, 3] - kf2.T_wc[:3, 3]) / depth if depth > 0 else np.inf
+        pairs.append((kf1.frame_index, kf2.frame_index, ratio, len(f), float(np.median(z / true))))
+        print(f"keyframes at frames {kf1.frame_index}-{kf2.frame_index}: baseline / depth "
+              f"{ratio:.4f}, {len(f)} new points, map / true depth {pairs[-1][-1]:.3f}",
+              flush=True)
+        return n
+
+    lm.triangulate_pair = measured
+    try:
+        slam = Slam(seq.intrinsics, cfg)
+        for i in range(args.frames or len(seq)):
+            slam.track(to_gray(seq[i].rgb), seq.timestamps[i])
+    finally:
+        lm.triangulate_pair = plain
+    if not pairs:
+        return
+    R = np.array(pairs)
+    print("\n| baseline / depth | pairs | new points | map / true depth, median over pairs |")
+    print("| --- | --- | --- | --- |")
+    for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
+        m = (R[:, 2] >= lo) & (R[:, 2] < hi)
+        if m.any():
+            print(f"| {lo:.2f}-{hi:.2f} | {int(m.sum())} | {int(R[m, 3].sum())} | "
+                  f"{np.median(R[m, 4]):.3f} |")
+
+
+if __name__ == "__main__":
+    main()
