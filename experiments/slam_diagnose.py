@@ -107,7 +107,8 @@ def local_scale(slam: Slam, seq) -> np.ndarray:
     size = (seq.intrinsics.width, seq.intrinsics.height)
     for t, fp in slam.final_frame_points():
         i = row[t]
-        local[i] = depth_ratio(fp.depth, fp.uv, seq[i].depth, size)
+        if seq[i].depth is not None:
+            local[i] = depth_ratio(fp.depth, fp.uv, seq[i].depth, size)
     return local
 
 
@@ -121,7 +122,8 @@ def scale_jumps(local: np.ndarray, maps: np.ndarray, window: int = JUMP_WINDOW,
     over the `window` measured frames from it over the median over the `window` before it
     (at least half a window each side). A jump is a run of steps above log(factor), reported
     once, at the middle of its largest steps, as {frame: the first measured frame at the new
-    scale, last_before: the measured frame before it, map, before, after}; two runs of one
+    scale (exactly so for a clean step; within about half a window of it in noise),
+    last_before: the measured frame before it, map, before, after}; two runs of one
     map in the same direction less than a window apart are one jump. A map whose scale
     drifts slowly has none; one that a thin stretch re-scales has one where it happened."""
     half = max(window // 2, 1)

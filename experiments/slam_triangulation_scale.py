@@ -6,7 +6,8 @@
 Runs the SLAM on a synthetic sequence and, for every keyframe pair that local mapping
 triangulates new points from (descriptor matches along epipolar lines,
 `local_mapping.triangulate_pair`), prints the pair's baseline over the partner's median scene
-depth and the median of the new points' map depth over their true depth in the new keyframe.
+depth (before the pair's points) and the median of the new points' map depth over their true
+depth in the new keyframe (at the pixel holding each point).
 A map whose points are right has one such ratio everywhere (its scale); a pair whose ratio
 falls below the map's makes points too near. Then a table by baseline ratio. Diagnosis only:
 ground truth is read here, never by the SLAM.
@@ -46,20 +47,23 @@ def main() -> None:
     plain = lm.triangulate_pair
 
     def measured(mp, kf1, kf2, K, c):
+        depth = lm.median_depth(mp, kf2)  # before the pair's points: the partner test's value
+        ratio = np.linalg.norm(kf1.T_wc[:3, 3] - kf2.T_wc[:3, 3]) / depth if depth > 0 else np.inf
         before = mp.size
         n = plain(mp, kf1, kf2, K, c)
         if kf1.frame_index < args.start or n == 0:
             return n
         f = np.flatnonzero(kf1.point_ids >= before)
-        uv = kf1.features.uv[f]
-        true = seq[kf1.frame_index].depth[uv[:, 1].astype(int), uv[:, 0].astype(int)]
         z = (mp.xyz[kf1.point_ids[f]] - kf1.T_wc[:3, 3]) @ kf1.T_wc[:3, 2]
-        depth = lm.median_depth(mp, kf2)
-        ratio = np.linalg.norm(kf1.T_wc[:3, 3] - kf2.T_wc[:3, 3]) / depth if depth > 0 else np.inf
-        pairs.append((kf1.frame_index, kf2.frame_index, ratio, len(f), float(np.median(z / true))))
+        d = seq[kf1.frame_index].depth
+        px = np.floor(kf1.features.uv[f] + 0.5).astype(np.int64)  # the pixel holding each
+        true = d[np.clip(px[:, 1], 0, d.shape[0] - 1), np.clip(px[:, 0], 0, d.shape[1] - 1)]
+        ok = (z > 0) & np.isfinite(true) & (true > 0)
+        r = z[ok] / true[ok]
+        scale = float(np.median(r)) if r.size else float("nan")
+        pairs.append((kf1.frame_index, kf2.frame_index, ratio, r))
         print(f"keyframes at frames {kf1.frame_index}-{kf2.frame_index}: baseline / depth "
-              f"{ratio:.4f}, {len(f)} new points, map / true depth {pairs[-1][-1]:.3f}",
-              flush=True)
+              f"{ratio:.4f}, {r.size} new points, map / true depth {scale:.3f}", flush=True)
         return n
 
     lm.triangulate_pair = measured
@@ -71,14 +75,16 @@ def main() -> None:
         lm.triangulate_pair = plain
     if not pairs:
         return
-    R = np.array(pairs)
-    print("\n| baseline / depth | pairs | new points | map / true depth, median over pairs |")
-    print("| --- | --- | --- | --- |")
+    ratio = np.array([p[2] for p in pairs])
+    print("\n| baseline / depth | pairs | new points | map / true depth: median over the points |"
+          " median over the pairs |")
+    print("| --- | --- | --- | --- | --- |")
     for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
-        m = (R[:, 2] >= lo) & (R[:, 2] < hi)
-        if m.any():
-            print(f"| {lo:.2f}-{hi:.2f} | {int(m.sum())} | {int(R[m, 3].sum())} | "
-                  f"{np.median(R[m, 4]):.3f} |")
+        sel = [p for p, x in zip(pairs, ratio, strict=True) if lo <= x < hi and p[3].size]
+        if sel:
+            pts = np.concatenate([p[3] for p in sel])
+            print(f"| {lo:.2f}-{hi:.2f} | {len(sel)} | {pts.size} | {np.median(pts):.3f} | "
+                  f"{np.median([np.median(p[3]) for p in sel]):.3f} |")
 
 
 if __name__ == "__main__":

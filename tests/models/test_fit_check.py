@@ -29,3 +29,14 @@ def test_the_shipped_base_model_saw_the_first_rooms_and_small_none():
     assert 0 in fc.trained_rooms(DepthModel.load("gr_jax_base"))
     assert 6000 not in fc.trained_rooms(DepthModel.load("gr_jax_base"))
     assert len(fc.trained_rooms(DepthModel.load("gr_jax_small"))) == 0
+
+
+def test_split_rooms_are_read_as_each_model_trained_on_them():
+    from gr_jax.models.depth_model import DepthModel
+
+    base = fc.training_setup(DepthModel.load("gr_jax_base"))
+    assert (base["source"], base["split_frames"], base["split_trained"]) == ("mixed", 240, True)
+    small = fc.training_setup(DepthModel.load("gr_jax_small"))
+    assert (small["split_frames"], small["split_trained"]) == (80, True)
+    only = fc.training_setup(_model({"train_data": "randomized", "train_sequences": 160}))
+    assert only["split_trained"] is False and only["rooms"] == range(0, 160)

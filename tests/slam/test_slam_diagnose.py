@@ -98,3 +98,16 @@ def test_scale_jumps_across_unmeasured_and_lost_stretches_and_per_map():
     got = sd.scale_jumps(local, maps, window=4)
     assert [(j["map"], j["frame"], j["before"], j["after"]) for j in got] == [
         (0, 40, 0.3, 0.2), (1, 60, 0.5, 0.33)]
+
+
+def test_scale_jumps_merge_a_broken_run_but_not_an_opposite_step():
+    # two steps down (1.25x, 1.26x) 6 frames apart, their runs of steps broken between them:
+    # one event, from the first scale to the last; 20 frames apart: two
+    for gap, want in ((6, [(0.3, 0.19)]), (20, [(0.3, 0.24), (0.24, 0.19)])):
+        local = np.r_[np.full(40, 0.3), np.full(gap, 0.24), np.full(40, 0.19)]
+        got = sd.scale_jumps(local, np.zeros(len(local), int), window=4)
+        assert [(j["before"], j["after"]) for j in got] == want, gap
+    # down and straight back up within a window: two jumps, opposite in direction
+    local = np.r_[np.full(40, 0.3), np.full(6, 0.15), np.full(40, 0.3)]
+    got = sd.scale_jumps(local, np.zeros(len(local), int), window=4)
+    assert [(j["before"], j["after"]) for j in got] == [(0.3, 0.15), (0.15, 0.3)]
