@@ -107,8 +107,9 @@ def local_scale(slam: Slam, seq) -> np.ndarray:
     size = (seq.intrinsics.width, seq.intrinsics.height)
     for t, fp in slam.final_frame_points():
         i = row[t]
-        if seq[i].depth is not None:
-            local[i] = depth_ratio(fp.depth, fp.uv, seq[i].depth, size)
+        depth = seq[i].depth
+        if depth is not None:
+            local[i] = depth_ratio(fp.depth, fp.uv, depth, size)
     return local
 
 
@@ -137,7 +138,7 @@ def scale_jumps(local: np.ndarray, maps: np.ndarray, window: int = JUMP_WINDOW,
             med[j] = np.median(v[max(0, j - window):j]), np.median(v[j:j + window])
             step[j] = abs(np.log(med[j, 1] / med[j, 0]))
         big = step > np.log(factor)
-        j, last_end = 0, None
+        j, last_end = 0, 0  # last_end: where the map's previous run of steps ended
         while j < len(idx):
             if not big[j]:
                 j += 1
@@ -150,7 +151,7 @@ def scale_jumps(local: np.ndarray, maps: np.ndarray, window: int = JUMP_WINDOW,
             jump = dict(frame=int(idx[k]), last_before=int(idx[k - 1]), map=int(m),
                         before=round(float(med[k, 0]), 4), after=round(float(med[k, 1]), 4))
             prev = out[-1] if out and out[-1]["map"] == m else None
-            if prev is not None and last_end is not None and j - last_end < window and \
+            if prev is not None and j - last_end < window and \
                     (jump["after"] > jump["before"]) == (prev["after"] > prev["before"]):
                 prev["after"] = jump["after"]  # one event whose run of steps was broken
             else:

@@ -7,7 +7,7 @@ Runs the SLAM on a synthetic sequence and, for every keyframe pair that local ma
 triangulates new points from (descriptor matches along epipolar lines,
 `local_mapping.triangulate_pair`), prints the pair's baseline over the partner's median scene
 depth (before the pair's points) and the median of the new points' map depth over their true
-depth in the new keyframe (at the pixel holding each point).
+depth in the new keyframe (at the pixel holding each point, `bridge.depth_at`).
 A map whose points are right has one such ratio everywhere (its scale); a pair whose ratio
 falls below the map's makes points too near. Then a table by baseline ratio. Diagnosis only:
 ground truth is read here, never by the SLAM.
@@ -24,6 +24,7 @@ from gr_jax.config import Config
 from gr_jax.config_tree import override
 from gr_jax.data.synthetic.variants import load_named
 from gr_jax.slam import Slam
+from gr_jax.slam.bridge import depth_at
 from gr_jax.slam.frontend import to_gray
 
 BINS = (0.0, 0.02, 0.03, 0.05, 0.08, 0.12, np.inf)
@@ -55,9 +56,8 @@ def main() -> None:
             return n
         f = np.flatnonzero(kf1.point_ids >= before)
         z = (mp.xyz[kf1.point_ids[f]] - kf1.T_wc[:3, 3]) @ kf1.T_wc[:3, 2]
-        d = seq[kf1.frame_index].depth
-        px = np.floor(kf1.features.uv[f] + 0.5).astype(np.int64)  # the pixel holding each
-        true = d[np.clip(px[:, 1], 0, d.shape[0] - 1), np.clip(px[:, 0], 0, d.shape[1] - 1)]
+        true = depth_at(kf1.features.uv[f], seq[kf1.frame_index].depth,
+                        (seq.intrinsics.width, seq.intrinsics.height))
         ok = (z > 0) & np.isfinite(true) & (true > 0)
         r = z[ok] / true[ok]
         scale = float(np.median(r)) if r.size else float("nan")

@@ -40,7 +40,9 @@ def scores(model: DepthModel, rgb: np.ndarray, gt: np.ndarray) -> dict:
 
 def training_setup(model: DepthModel) -> dict:
     """How the model's last training stage read its data (its manifest's pretrain_config):
-    the source, the randomised rooms it held and the frames of each train-split room."""
+    the source, the randomised rooms it held (earlier stages are not read: for the shipped
+    gr_jax_base every stage's rooms lie within its last's) and the frames of each
+    train-split room."""
     cfg = model.manifest.get("training", {}).get("pretrain_config", {})
     source = cfg.get("train_data") or "synthetic"  # early manifests: the 48-room split alone
     first = int(cfg.get("train_first", 0))
@@ -50,12 +52,6 @@ def training_setup(model: DepthModel) -> dict:
         else int(cfg.get("train_frames", 80))
     return {"source": source, "rooms": rooms, "split_frames": split,
             "split_trained": source in ("synthetic", "mixed")}
-
-
-def trained_rooms(model: DepthModel) -> range:
-    """The randomised rooms in the model's last stage's training data (earlier stages are
-    not read: for the shipped gr_jax_base every stage's rooms lie within its last's)."""
-    return training_setup(model)["rooms"]
 
 
 def split_training_frames(model: DepthModel, names: list[str], per_room: int = 16) -> tuple:

@@ -111,17 +111,22 @@ class Bridge:
         return float(scale), T[:3, :3].copy(), T[:3, 3].copy()
 
 
+def depth_at(uv: np.ndarray, depth: np.ndarray, size_wh: tuple[int, int]) -> np.ndarray:
+    """[N] float64: depth [h, w] (any h, w) at the pixel holding each of the points uv [N, 2] of
+    a size_wh camera (pixel centres at integers in both images)."""
+    d = np.asarray(depth, np.float64)
+    h, w = d.shape
+    u = np.clip(np.floor((uv[:, 0] + 0.5) * (w / size_wh[0])), 0, w - 1).astype(np.int64)
+    v = np.clip(np.floor((uv[:, 1] + 0.5) * (h / size_wh[1])), 0, h - 1).astype(np.int64)
+    return d[v, u]
+
+
 def depth_ratio(z: np.ndarray, uv: np.ndarray, depth: np.ndarray,
                 size_wh: tuple[int, int]) -> float:
     """Median of z [N] (map depths of points seen at pixels uv [N, 2] of a size_wh camera) over
-    depth [h, w] (metres, any h, w) at the pixel holding each point: the map's units per
-    metre; nan with fewer than 10 points where both are positive and finite."""
-    d = np.asarray(depth, np.float64)
-    h, w = d.shape
-    # pixel centres at integers in both images
-    u = np.clip(np.floor((uv[:, 0] + 0.5) * (w / size_wh[0])), 0, w - 1).astype(np.int64)
-    v = np.clip(np.floor((uv[:, 1] + 0.5) * (h / size_wh[1])), 0, h - 1).astype(np.int64)
-    d = d[v, u]
+    depth [h, w] (metres, any h, w) at the pixel holding each point (`depth_at`): the map's
+    units per metre; nan with fewer than 10 points where both are positive and finite."""
+    d = depth_at(uv, depth, size_wh)
     ok = (z > 0) & np.isfinite(d) & (d > 0)
     return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
 

@@ -16,19 +16,21 @@ def _model(cfg: dict | None):
 
 def test_trained_rooms_follow_the_manifest():
     mixed = _model({"train_data": "mixed", "train_first": 1600, "train_sequences": 1600})
-    assert fc.trained_rooms(mixed) == range(1600, 3200)
-    assert 0 not in fc.trained_rooms(mixed) and 3199 in fc.trained_rooms(mixed)
+    rooms = fc.training_setup(mixed)["rooms"]
+    assert rooms == range(1600, 3200)
+    assert 0 not in rooms and 3199 in rooms
     # the split rooms alone, or no training record: no randomised room was seen
-    assert len(fc.trained_rooms(_model({"train_data": "synthetic", "train_sequences": 0}))) == 0
-    assert len(fc.trained_rooms(_model(None))) == 0
+    split_only = _model({"train_data": "synthetic", "train_sequences": 0})
+    assert len(fc.training_setup(split_only)["rooms"]) == 0
+    assert len(fc.training_setup(_model(None))["rooms"]) == 0
 
 
 def test_the_shipped_base_model_saw_the_first_rooms_and_small_none():
     from gr_jax.models.depth_model import DepthModel
 
-    assert 0 in fc.trained_rooms(DepthModel.load("gr_jax_base"))
-    assert 6000 not in fc.trained_rooms(DepthModel.load("gr_jax_base"))
-    assert len(fc.trained_rooms(DepthModel.load("gr_jax_small"))) == 0
+    base = fc.training_setup(DepthModel.load("gr_jax_base"))["rooms"]
+    assert 0 in base and 6000 not in base
+    assert len(fc.training_setup(DepthModel.load("gr_jax_small"))["rooms"]) == 0
 
 
 def test_split_rooms_are_read_as_each_model_trained_on_them():
