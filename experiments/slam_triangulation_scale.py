@@ -40,10 +40,13 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
     args = p.parse_args()
     root = Config()
-    for item in args.set:
-        root = override(root, item)
+    try:  # a bad setting or sequence name: one line, exit 2
+        for item in args.set:
+            root = override(root, item)
+        _, seq = load_named(args.sequence)
+    except ValueError as e:
+        p.error(str(e))
     cfg = root.slam
-    _, seq = load_named(args.sequence)
     pairs = []
     plain = lm.triangulate_pair
 

@@ -87,7 +87,10 @@ def main() -> None:
     p.add_argument("--unseen", type=int, default=6000,
                    help="first randomised room of the second set (gr_jax_base saw 0-1599)")
     args = p.parse_args()
-    model = DepthModel.load(args.model)
+    try:
+        model = DepthModel.load(args.model)
+    except FileNotFoundError as e:  # an unknown model: one line, exit 2
+        p.error(str(e))
     split_rooms = synthetic.list_sequences("train")[::6]
     setup = training_setup(model)
     seen = setup["rooms"]
