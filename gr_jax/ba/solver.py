@@ -79,16 +79,18 @@ def _finish(problem, config, valid, T_wc, points, trace, it, cost0, cost, reason
     return problem.replace(T_wc=T_wc, points=points), info
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def observation_chi2(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG
-                     ) -> tuple[jax.Array, jax.Array]:
-    """(chi2 [O], z [O]): whitened squared error (information x px^2, depth row included) and
-    camera-frame depth of every observation at the current estimate, for outlier culling."""
+@functools.partial(jax.jit, static_argnames=("config", "pixels_only"))
+def observation_chi2(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG,
+                     pixels_only: bool = False) -> tuple[jax.Array, jax.Array]:
+    """(chi2 [O], z [O]): whitened squared error (information x px^2, the depth row included
+    unless pixels_only) and camera-frame depth of every observation at the current estimate,
+    for outlier culling."""
     args = _gather(problem, problem.T_wc, problem.points, config)
     r = res.residuals(*args)
     z = jnp.einsum("oij,oj->oi", args[0], args[2])[:, 2] + args[1][:, 2]
     info = information(problem, problem.obs_mask, config)
-    return jnp.sum(info * r * r, -1), z
+    e = info * r * r
+    return jnp.sum(e[:, :2] if pixels_only else e, -1), z
 
 
 @functools.partial(jax.jit, static_argnames=("config",))

@@ -243,7 +243,42 @@ class SlamConfig:
     # ATE did not follow (geometric mean of four rooms 0.618 -> 0.675 m; val/fast:150 with
     # keyframe_max_rotation_deg 10: 0.147 -> 0.248 m), so "depth" stays the default
     # (experiments/results/slam_bridge_cnn_s19.md)
-    bridge_model: str = "gr_jax_base"  # the depth network of bridge_scale "cnn"
+    bridge_model: str = "gr_jax_base"  # the depth network of bridge_scale "cnn" and scale_prior_*
+    # a scale anchor for monocular maps from the depth network bridge_model (images only: the
+    # network reads each new keyframe's image, about 9 ms at 320x240). A map keeps each
+    # keyframe's ratio of map depth to network depth over its tied points (map units per
+    # network metre, taken as the keyframe arrives); their median over the latest
+    # scale_prior_window keyframes (0: all) is the map's prior scale s. No effect with depth
+    # input (pRGBD); 0: off (each of the two uses).
+    # scale_prior_gate > 1: a new triangulated point more than this factor off s x the
+    # network's depth in either keyframe is dropped. Points triangulated across short
+    # baselines come out too near (room_016: 0.45-0.6x the map's scale at baselines of
+    # 0.01-0.03 of the scene depth, experiments/results/slam_triangulation_s20.md) and, where
+    # the map runs thin, step its scale. 1.6 with a window of 10 on the 22-sequence panel
+    # (experiments/results/slam_scale_prior_s21.md): whole-run geometric-mean ATE 0.0765 ->
+    # 0.0618 m, runs with a scale jump 6 -> 2, val/fast 0.260 -> 0.072, room_044 0.495 ->
+    # 0.387, room_016 0.240 -> 0.169; val/degenerate_static 0.015 -> 0.068 (the map from its
+    # static start, which the default replaced, survives). With all keyframes as the window
+    # (0.0691) the network's wander along a run (val/mav: its depth over true 0.60 -> 1.37
+    # over 400 frames, the map's 0.56-0.63) made the gate refuse right points; at 1.4 (all keyframes) 0.0752, room_014
+    # losing 8 % of its frames.
+    scale_prior_gate: float = 1.6
+    scale_prior_window: int = 10
+    # the gate drops nothing of a keyframe pair where it would drop more than this fraction of
+    # the pair's points (1: no such stand-down): the map's scale, or the network's, has moved
+    # there, and a gate that refuses every new point starves the map (room_016 with a window
+    # of all keyframes: 85-100 % refused after its scale stepped, the map lost). With the
+    # window of 10, 0.5 did worse on the panel (0.0693 against 0.0618; val/fast 0.290)
+    scale_prior_gate_max_drop: float = 1.0
+    # the gate judges only keyframe pairs whose baseline is under this fraction of the larger
+    # of their median scene depths (0: every pair). 0.08, where the too-near bias ends, gave
+    # 0.0773 (all keyframes as the window, stand-down 0.5) against 0.0733 judging every pair
+    scale_prior_gate_max_baseline: float = 0.0
+    # scale_prior_baseline > 0: local BA holds each monocular keyframe observation weakly to
+    # s x the network's depth at it, through the virtual right point of pRGBD with bf = fx *
+    # scale_prior_baseline * s (network metres); its outlier test stays the pixels' 2-dof
+    # one. 0.01 alone on val/fast: 0.260 -> 0.280 m, the scale still stepping
+    scale_prior_baseline: float = 0.0
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0
@@ -322,6 +357,18 @@ class SlamConfig:
             raise ValueError(f"SlamConfig: depth_baseline >= 0 and 0 < depth_min < depth_max "
                              f"expected, got {self.depth_baseline}, {self.depth_min}, "
                              f"{self.depth_max}")
+        if not (self.scale_prior_baseline >= 0 and
+                (self.scale_prior_gate == 0 or self.scale_prior_gate > 1) and
+                0 <= self.scale_prior_gate_max_drop <= 1 and
+                self.scale_prior_gate_max_baseline >= 0 and self.scale_prior_window >= 0):
+            raise ValueError(f"SlamConfig: scale_prior_baseline >= 0, scale_prior_gate 0 (off) "
+                             f"or > 1, scale_prior_gate_max_drop in [0, 1], "
+                             f"scale_prior_gate_max_baseline >= 0 and scale_prior_window >= 0 "
+                             f"expected, got "
+                             f"{self.scale_prior_baseline}, {self.scale_prior_gate}, "
+                             f"{self.scale_prior_gate_max_drop}, "
+                             f"{self.scale_prior_gate_max_baseline}, "
+                             f"{self.scale_prior_window}")
         if self.min_tracked < 6:
             raise ValueError("SlamConfig.min_tracked: a pose needs >= 6 points")
         if not self.lost_min_ratio >= 0:

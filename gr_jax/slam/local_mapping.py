@@ -71,8 +71,7 @@ class BundleAdjuster:
             pi.append(j[hit])
             uv.append(kf.features.uv[f[hit]])
             octave.append(kf.features.octave[f[hit]])
-            # pRGBD: the keyframe's depth at its features (0: none)
-            depth.append(np.zeros(int(hit.sum())) if kf.depth is None else kf.depth[f[hit]])
+            depth.append(self._observed_depth(mp, kf)[f[hit]])
         ci, pi = np.concatenate(ci), np.concatenate(pi)
         if ci.size == 0:
             return {}
@@ -81,8 +80,12 @@ class BundleAdjuster:
         uv = np.concatenate(uv)[order]
         w = self.cfg.scale_factor ** (-2.0 * np.concatenate(octave)[order])
         depth = np.concatenate(depth)[order]
-        use_depth = self.cfg.depth_baseline > 0 and bool((depth > 0).any())
-        bf = float(self.K[0, 0] * self.cfg.depth_baseline)
+        # with a scale prior's depths (no pRGBD depth in the map), bf in map units
+        s = mp.prior_scale(self.cfg.scale_prior_window)
+        prior = s is not None and all(mp.keyframes[k].depth is None for k in cams)
+        base = self.cfg.scale_prior_baseline * s if prior else self.cfg.depth_baseline
+        use_depth = base > 0 and bool((depth > 0).any())
+        bf = float(self.K[0, 0] * base)
         obs_p, obs_k = pts[pi], np.asarray(cams)[ci]
         origin = mp.keyframes[free[0]].T_wc[:3, 3].copy()  # keep float32 digits near the window
         T = np.stack([mp.keyframes[k].T_wc for k in cams]).copy()
@@ -100,7 +103,8 @@ class BundleAdjuster:
             out, info = solve(prob, self.ba)
             T_new = np.asarray(out.T_wc, np.float64)[: len(cams)]  # numpy slices: no jit
             X_new = np.asarray(out.points, np.float64)[: len(pts)]
-            chi2, z = (np.asarray(a)[: len(ci)] for a in observation_chi2(out, self.ba))
+            chi2, z = (np.asarray(a)[: len(ci)]
+                       for a in observation_chi2(out, self.ba, prior and use_depth))
         if not (np.all(np.isfinite(T_new)) and np.all(np.isfinite(X_new))):
             return {}
         for i, k in enumerate(cams):
@@ -109,9 +113,11 @@ class BundleAdjuster:
                 mp.keyframes[k].T_wc = T_new[i]
         mp.xyz[pts] = X_new + origin
         # an observation with depth has three rows: the 3-dof quantile at the configured one's
-        # level (ORB-SLAM's 7.815 for stereo at the default 5.991)
+        # level (ORB-SLAM's 7.815 for stereo at the default 5.991); with a scale prior's depth
+        # (a weak prior, not a measurement) the pixels' 2-dof test, its row left out
         thr = np.where(depth > 0, self.cfg.chi2_threshold * CHI2_3DOF / CHI2_2DOF,
-                       self.cfg.chi2_threshold) if use_depth else self.cfg.chi2_threshold
+                       self.cfg.chi2_threshold) if use_depth and not prior else \
+            self.cfg.chi2_threshold
         bad = (chi2 > thr) | (z <= 0)
         for p, k in zip(obs_p[bad].tolist(), obs_k[bad].tolist(), strict=True):
             mp.erase_observation(p, k)
@@ -119,6 +125,27 @@ class BundleAdjuster:
         self.last["outliers"] = int(bad.sum())
         return self.last
 
+    def _observed_depth(self, mp: Map, kf: KeyFrame) -> np.ndarray:
+        """[N] depth in map units held to at kf's features (0: none): pRGBD's depth, else the
+        scale prior's, its network depth times the map's prior scale (scale_prior_baseline)."""
+        if kf.depth is not None:
+            return kf.depth
+        s = mp.prior_scale(self.cfg.scale_prior_window)
+        if kf.prior_depth is None or s is None or not self.cfg.scale_prior_baseline > 0:
+            return np.zeros(len(kf.features))
+        return kf.prior_depth * s
+
+
+def prior_ratio(mp: Map, kf: KeyFrame) -> float:
+    """Median of map depth over the network's (kf.prior_depth) at kf's tied points: map units
+    per network metre; nan without a prior depth or with fewer than 10 such points."""
+    if kf.prior_depth is None:
+        return float("nan")
+    f, pid = mp.keyframe_points(kf)
+    z = (mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2]
+    d = kf.prior_depth[f]
+    ok = (z > 0) & (d > 0)
+    return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
 
 
 def fundamental(T1_wc: np.ndarray, T2_wc: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -186,6 +213,21 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
             if med > 0:
                 good &= (X - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2] >= \
                     cfg.triangulation_min_depth_ratio * med
+    s = mp.prior_scale(cfg.scale_prior_window)
+    if cfg.scale_prior_gate > 1 and s is not None and \
+            (cfg.scale_prior_gate_max_baseline == 0 or
+             baseline_ratio(mp, kf1, kf2) < cfg.scale_prior_gate_max_baseline):
+        agree = np.ones_like(good)
+        for kf, i in ((kf1, i1), (kf2, i2)):  # far off the network's depth: see SlamConfig
+            if kf.prior_depth is not None:
+                d = kf.prior_depth[i] * s
+                z = (X - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2]
+                g = cfg.scale_prior_gate
+                agree &= (d <= 0) | ((z * g >= d) & (z <= d * g))
+        # most of the pair's points off: the map's scale or the network's has moved there, and
+        # dropping them all would starve the map (see SlamConfig.scale_prior_gate_max_drop)
+        if (good & ~agree).sum() <= cfg.scale_prior_gate_max_drop * good.sum():
+            good &= agree
     wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
     low = good & ~wide
     good &= wide
@@ -195,6 +237,14 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
     for pid, f in zip(ids, i2[good], strict=True):
         mp.add_observation(int(pid), kf2, int(f))
     return int(good.sum()), low
+
+
+def baseline_ratio(mp: Map, kf1: KeyFrame, kf2: KeyFrame) -> float:
+    """The distance between the two keyframes over the larger of their median scene depths
+    (inf where neither has points)."""
+    depth = max(median_depth(mp, kf1), median_depth(mp, kf2))
+    base = float(np.linalg.norm(kf1.T_wc[:3, 3] - kf2.T_wc[:3, 3]))
+    return base / depth if depth > 0 else np.inf
 
 
 def median_depth(mp: Map, kf: KeyFrame) -> float:
@@ -291,6 +341,9 @@ class LocalMapper:
         cfg = self.cfg
         t0 = time.perf_counter()
         mp.update_descriptors(mp.keyframe_points(kf)[1])
+        r = prior_ratio(mp, kf)  # the map's scale as kf arrived, before its new points
+        if np.isfinite(r):
+            mp.prior_ratios.append(r)
         culled = self._cull(mp, kf)
         before = mp.size
         from_tracks, keep = (0, np.zeros(len(kf.features), bool)) if origin is None else \

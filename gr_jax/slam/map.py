@@ -18,7 +18,9 @@ from gr_jax.slam.frontend import Features
 @dataclasses.dataclass
 class KeyFrame:
     """A keyframe: pose T_wc [4, 4] float64, its features and point_ids [N] (-1: none);
-    depth [N] metres at the features (0: none) when the SLAM is given depth (pRGBD)."""
+    depth [N] metres at the features (0: none) when the SLAM is given depth (pRGBD);
+    prior_depth [N] the depth network's metres at the features (0: none), monocular keyframes
+    with a scale prior (SlamConfig.scale_prior_*)."""
 
     id: int
     frame_index: int
@@ -27,6 +29,7 @@ class KeyFrame:
     features: Features
     point_ids: np.ndarray
     depth: np.ndarray | None = None
+    prior_depth: np.ndarray | None = None
 
 
 class Map:
@@ -48,6 +51,14 @@ class Map:
         self.keyframes: dict[int, KeyFrame] = {}
         self._next_kf = 0
         self.recent: list[int] = []  # points on probation (local mapping's culling test)
+        # per keyframe with a prior depth: its map units per network metre (scale_prior_*)
+        self.prior_ratios: list[float] = []
+
+    def prior_scale(self, latest: int = 0) -> float | None:
+        """The median of prior_ratios, of the latest `latest` of them (0: all): map units per
+        network metre (None before any)."""
+        r = self.prior_ratios[-latest:] if latest > 0 else self.prior_ratios
+        return float(np.median(r)) if r else None
 
     def _grow(self, need: int) -> None:
         cap = len(self.valid)

@@ -21,12 +21,12 @@ from gr_jax.flow.base import FlowEstimator
 from gr_jax.geometry.camera import Intrinsics
 from gr_jax.geometry.poses_np import orthonormalize, rotation_angle
 from gr_jax.slam import tracking as trk
-from gr_jax.slam.bridge import Bridge, as_rgb, depth_ratio, flow_rotation, network_depth
+from gr_jax.slam.bridge import Bridge, as_rgb, depth_at, depth_ratio, flow_rotation, network_depth
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
-from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper
+from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper, prior_ratio
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.mapping_thread import MappingThread
 from gr_jax.slam.relocalization import align_candidates, candidate_keyframes, relocalize
@@ -81,12 +81,15 @@ class Slam:
                  depth_prior: Callable[[np.ndarray], np.ndarray] | None = None):
         self.cfg = cfg or SlamConfig()
         # image [H, W, 3] float RGB in [0, 1] -> depth [h, w] metres, any h, w: the depth
-        # network that scales a map placed after a loss (bridge_scale "cnn"); built from
-        # cfg.bridge_model when needed and not given
+        # network that scales a map placed after a loss (bridge_scale "cnn") and gives
+        # monocular keyframes their prior depth (scale_prior_*); built from cfg.bridge_model
+        # when needed and not given
         self._depth_prior = depth_prior
-        if self.cfg.bridge_scale == "cnn" and depth_prior is None:
+        self._scale_prior = self.cfg.scale_prior_baseline > 0 or self.cfg.scale_prior_gate > 1
+        if (self.cfg.bridge_scale == "cnn" or self._scale_prior) and depth_prior is None:
             self._depth_prior = network_depth(self.cfg.bridge_model)
-        self._image: np.ndarray | None = None  # this and the last frame's input (bridge "cnn")
+        # this and the last frame's input (bridge "cnn", scale_prior_*)
+        self._image: np.ndarray | None = None
         self._prev_image: np.ndarray | None = None
         self.intrinsics = intrinsics
         self.width, self.height = int(intrinsics.width), int(intrinsics.height)
@@ -283,7 +286,8 @@ class Slam:
             raise ValueError(f"timestamp {timestamp!r}: expected finite and after "
                              f"{self._last_t:.6f}")
         gray = to_gray(image, (self.width, self.height))
-        if self._depth_prior is not None and self.cfg.bridge_scale == "cnn":
+        if self._depth_prior is not None and (self.cfg.bridge_scale == "cnn" or
+                                              self._scale_prior):
             self._image = np.array(image, copy=True)  # the caller may reuse its buffer
         if self.cfg.final_alignment and np.shares_memory(gray, np.asarray(image)):
             gray = gray.copy()  # kept for the end of the run: not the caller's buffer
@@ -423,6 +427,10 @@ class Slam:
         mp.xyz[ids] *= s
         kf1.T_wc[:3, 3] *= s
         mp.update_descriptors(ids)
+        kf1.prior_depth = self._keyframe_prior(kf1)
+        r = prior_ratio(mp, kf1)  # the map's first prior scale (scale_prior_*)
+        if np.isfinite(r):
+            mp.prior_ratios.append(r)
         self.map = mp
         init.tried = 0
         frame.point_ids = kf1.point_ids.copy()
@@ -801,7 +809,9 @@ class Slam:
         kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
                                    frame.point_ids, depth=None if self._depth is None else
                                    self._feature_depth(frame.features, self._depth))
-        if kf.depth is not None:
+        if kf.depth is None:
+            kf.prior_depth = self._keyframe_prior(kf)
+        else:
             n = len(kf.features)
             self._points_from_depth(kf, None if origin is None else origin[:n, 0] >= 0)
             frame.point_ids = kf.point_ids.copy()
@@ -823,6 +833,16 @@ class Slam:
         self._last_kf_index = frame.index
         if self._worker is None:
             self._try_align(frame)
+
+    def _keyframe_prior(self, kf: KeyFrame) -> np.ndarray | None:
+        """The depth network's metres at kf's features from this frame's image (0 outside
+        [depth_min, depth_max]); None without a scale prior (scale_prior_*)."""
+        if not self._scale_prior or self._image is None or self._depth_prior is None:
+            return None
+        d = depth_at(kf.features.uv, self._depth_prior(as_rgb(self._image)),
+                     (self.width, self.height))
+        return np.where(np.isfinite(d) & (d >= self.cfg.depth_min) & (d <= self.cfg.depth_max),
+                        d, 0.0)
 
     # -- map alignment -----------------------------------------------------------------------
     def _try_align(self, frame: Frame) -> bool:
@@ -895,6 +915,7 @@ class Slam:
             kf.T_wc = move(kf.T_wc)
         n = self.map.size
         self.map.xyz[:n] = scale * self.map.xyz[:n] @ R.T + t
+        self.map.prior_ratios = [scale * r for r in self.map.prior_ratios]
         for i, (ts, st, kf_id, T_rc) in enumerate(self._frames):
             if mine(i):
                 T_rc = T_rc.copy()

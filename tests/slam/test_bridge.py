@@ -181,7 +181,8 @@ def test_network_ratio_samples_the_prior_at_any_resolution():
     intr = Intrinsics(250.0, 250.0, 160.0, 120.0, 320, 240)
     depth = np.full((120, 160), 2.0, np.float32)
     depth[:, 80:] = 4.0  # right half of the image 4 m away
-    slam = Slam(intr, SlamConfig(bridge_scale="cnn"), depth_prior=lambda im: depth)
+    slam = Slam(intr, SlamConfig(bridge_scale="cnn", scale_prior_gate=0.0),
+                depth_prior=lambda im: depth)
     image = np.zeros((240, 320), np.uint8)
     # 20 points in the left half of the prior (camera u 100-157.5: its columns 50-78), where
     # pixels not rescaled would read the right half's 4 m; 5 in its right half
@@ -212,7 +213,7 @@ def test_cnn_scale_places_a_new_map_at_the_first_maps_scale(handheld_clip, handh
 
         slam = Slam(handheld_clip.intrinsics, SlamConfig(
             reinit_after_lost=5, reinit_max_keyframes=0, align_maps=0, bridge_max_frames=30,
-            bridge_scale="cnn"), depth_prior=prior)
+            bridge_scale="cnn", scale_prior_gate=0.0), depth_prior=prior)
         for i in range(60):
             img = np.zeros_like(handheld_gray[i]) if 30 <= i < 38 else handheld_gray[i]
             slam.track(img, handheld_clip.timestamps[i])

@@ -8,9 +8,11 @@ from gr_jax.slam.frontend import Features
 from gr_jax.slam.local_mapping import (
     BundleAdjuster,
     LocalMapper,
+    baseline_ratio,
     epipolar_sq,
     fundamental,
     fuse_points,
+    prior_ratio,
     triangulate_pair,
 )
 from gr_jax.slam.map import Map
@@ -318,3 +320,128 @@ def test_triangulation_settings_are_checked():
         SlamConfig(triangulation_order="widest")
     with pytest.raises(ValueError, match="triangulation_min_baseline_ratio: expected"):
         SlamConfig(triangulation_min_baseline_ratio=-0.1)
+
+
+def _depth_in(T, X):
+    return ((X - T[:3, 3]) @ T[:3, :3])[:, 2]
+
+
+def test_prior_ratio_is_the_median_map_units_per_network_metre():
+    X = _scene(40)
+    mp = Map()
+    T = _pose(0.0)
+    kf = mp.add_keyframe(0, 0.0, T, _observe(T, X, np.zeros((40, 32), np.uint8)),
+                         np.full(40, -1))
+    mp.add_points(X[:30], kf, np.arange(30))
+    assert np.isnan(prior_ratio(mp, kf))  # no prior depth
+    kf.prior_depth = _depth_in(T, X) / 2.5  # the network reads 2.5 map units a metre
+    kf.prior_depth[:5] = 0.0  # none there
+    kf.prior_depth[5:10] *= 100.0  # gross readings: the median ignores them
+    assert prior_ratio(mp, kf) == pytest.approx(2.5, rel=1e-9)
+    kf.prior_depth[10:] = 0.0
+    assert np.isnan(prior_ratio(mp, kf))  # 5 usable points: fewer than 10
+    assert mp.prior_scale() is None
+    mp.prior_ratios = [1.0, 4.0, 2.0, 8.0]
+    assert mp.prior_scale() == 3.0 and mp.prior_scale(3) == 4.0 and mp.prior_scale(1) == 8.0
+
+
+def test_the_gate_drops_new_points_far_off_the_networks_depth():
+    """scale_prior_gate: a new point whose depth is more than the gate's factor off the prior's
+    (network depth x the map's prior scale) in either keyframe is not made; points with no
+    prior reading, and those that agree, are; without a prior scale, on a pair wider than
+    scale_prior_gate_max_baseline, or where most points are off, the gate does nothing."""
+    X = _scene(300, seed=3)
+    old = _scene(60, seed=9)  # points the keyframes already map (median depth about 4.5 m)
+    rng = np.random.default_rng(2)
+    desc = rng.integers(0, 256, (len(X) + len(old), 32), dtype=np.uint8)
+    T1, T2 = _pose(0.0), _pose(0.3, 0.04)  # baseline / depth about 0.067
+    both = np.concatenate([X, old])
+
+    def made(gate, scale=True, all_off=False, max_drop=0.5, max_baseline=0.08):
+        mp = Map()
+        ids = np.r_[np.full(len(X), -1), np.arange(len(old))]
+        kf1 = mp.add_keyframe(0, 0.0, T1, _observe(T1, both, desc), np.full(len(both), -1))
+        kf2 = mp.add_keyframe(1, 0.1, T2, _observe(T2, both, desc), np.full(len(both), -1))
+        f_old = np.arange(len(X), len(both))
+        for pid, f in zip(mp.add_points(old, kf1, f_old), f_old, strict=True):
+            mp.add_observation(int(pid), kf2, int(f))
+        assert np.array_equal(kf1.point_ids, ids)
+        for kf in (kf1, kf2):
+            # right up to the factor 0.5 (2 map units a network metre), +-10 % per point
+            kf.prior_depth = 0.5 * _depth_in(kf.T_wc, both) * rng.uniform(0.9, 1.1, len(both))
+        kf1.prior_depth[:40] *= 0.5  # the network says twice as near in one keyframe
+        kf2.prior_depth[40:80] *= 2.0  # twice as deep in the other
+        kf1.prior_depth[80:100] = 0.0  # no reading in either
+        kf2.prior_depth[80:100] = 0.0
+        if all_off:  # the network reads every point of kf1 twice as near
+            kf1.prior_depth *= 0.5
+        if scale:
+            mp.prior_ratios = [2.0]
+        triangulate_pair(mp, kf1, kf2, K, SlamConfig(
+            scale_prior_gate=gate, scale_prior_gate_max_drop=max_drop,
+            scale_prior_gate_max_baseline=max_baseline))
+        return {mp.obs[i][kf1.id] for i in mp.all_points()[0]} - set(f_old.tolist())
+
+    everything = made(0.0)
+    assert len(everything) > 280
+    gated = made(1.6)
+    assert not gated & set(range(80))
+    assert set(range(80, 300)) - gated == set(range(80, 300)) - everything
+    assert made(1.6, scale=False) == everything
+    assert made(1.6, max_baseline=0.06) == everything  # a pair wider than that: not judged
+    # off at most points of the pair: the gate stands down, unless told to drop any share
+    assert made(1.6, all_off=True) == everything
+    assert made(1.6, all_off=True, max_drop=1.0) == set(range(80, 100)) & everything
+
+
+def test_baseline_ratio_takes_the_deeper_keyframes_median():
+    X = _scene(200)
+    mp = Map()
+    T1, T2 = _pose(0.0), _pose(0.45)
+    desc = np.zeros((len(X), 32), np.uint8)
+    kf1 = mp.add_keyframe(0, 0.0, T1, _observe(T1, X, desc), np.full(len(X), -1))
+    kf2 = mp.add_keyframe(1, 0.1, T2, _observe(T2, X, desc), np.full(len(X), -1))
+    assert baseline_ratio(mp, kf1, kf2) == np.inf  # no points: no depth to judge by
+    mp.add_points(X, kf1, np.arange(len(X)))
+    assert baseline_ratio(mp, kf1, kf2) == pytest.approx(0.45 / np.median(X[:, 2]), rel=1e-9)
+
+
+def test_local_ba_holds_loose_depths_to_the_prior():
+    """scale_prior_baseline: over a 2 cm baseline the pixels leave the depth of points 3-6 m
+    away loose; the prior (network depth right up to a factor, 10 % noise a point) brings a
+    20 % error in the free keyframe's points most of the way back, and without it they stay."""
+    X = _scene(300)
+    rng = np.random.default_rng(4)
+    desc = rng.integers(0, 256, (len(X), 32), dtype=np.uint8)
+    poses = [_pose(0.01 * i) for i in range(3)]
+
+    def error(baseline):
+        r = np.random.default_rng(5)
+        mp = Map()
+        kfs = [mp.add_keyframe(i, 0.1 * i, T, _observe(T, X, desc, 0.3, r),
+                               np.full(len(X), -1)) for i, T in enumerate(poses)]
+        for kf in kfs:
+            kf.prior_depth = _depth_in(kf.T_wc, X) / 3.0 * (1 + 0.1 * r.standard_normal(len(X)))
+        mp.prior_ratios = [3.0]
+        P = X.copy()
+        P[:, 2] *= 1.2  # every point 20 % too deep
+        ids = mp.add_points(P, kfs[0], np.arange(len(X)))
+        for kf in kfs[1:]:
+            for pid, f in zip(ids, range(len(X)), strict=True):
+                mp.add_observation(int(pid), kf, f)
+        cfg = SlamConfig(scale_prior_baseline=baseline)
+        BundleAdjuster(K, cfg)(mp, [2], [0, 1])
+        assert all(2 in mp.obs[int(p)] for p in ids)  # the 2-dof test: nothing culled
+        return float(np.median(np.abs(mp.xyz[ids, 2] / X[:, 2] - 1)))
+
+    off, on = error(0.0), error(0.05)
+    assert off > 0.15 and on < 0.5 * off, (off, on)
+
+
+def test_settings_are_checked():
+    for bad in (dict(scale_prior_gate=1.0), dict(scale_prior_gate=0.5),
+                dict(scale_prior_baseline=-0.01), dict(scale_prior_baseline=float("nan")),
+                dict(scale_prior_gate_max_drop=1.5), dict(scale_prior_gate_max_drop=-0.1),
+                dict(scale_prior_gate_max_baseline=-0.1), dict(scale_prior_window=-1)):
+        with pytest.raises(ValueError, match="scale_prior_baseline >= 0, scale_prior_gate"):
+            SlamConfig(**bad)

@@ -1,0 +1,47 @@
+"""The monocular scale prior (slam.scale_prior_*) in the system: keyframes' prior depth read
+from their images, the map's prior scale, and its move with the map (the kernels' tests are in
+test_local_mapping.py)."""
+
+import numpy as np
+
+from gr_jax.eval.trajectory import ate
+from gr_jax.slam import Slam, SlamConfig
+from gr_jax.slam.system import TrackingState
+
+
+def test_a_similarity_moves_the_prior_scale_with_the_map():
+    from gr_jax.geometry.camera import Intrinsics
+    slam = Slam(Intrinsics(250.0, 250.0, 160.0, 120.0, 320, 240), SlamConfig())
+    slam.map.prior_ratios = [1.0, 3.0]
+    slam._apply_sim3(2.0, np.eye(3), np.zeros(3), None)
+    assert slam.map.prior_ratios == [2.0, 6.0]
+
+
+def test_the_slam_scales_keyframes_prior_to_its_map(handheld_clip, handheld_gray):
+    """With a prior that is true depth x 1.7, every keyframe but the first (the initialiser's
+    reference, whose image is gone) gets a prior depth read from its own image, and the map's
+    prior scale is its units per network metre: 1 / (1.7 x the Sim3 scale that takes the
+    estimate to the truth), to the map's depth error and drift."""
+    depth = {handheld_gray[i].tobytes(): 1.7 * np.asarray(handheld_clip[i].depth)
+             for i in range(len(handheld_gray))}
+
+    def prior(image):
+        return depth[np.round(image[..., 0] * 255).astype(np.uint8).tobytes()]
+
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(scale_prior_gate=1.6), depth_prior=prior)
+    for i in range(60):
+        slam.track(handheld_gray[i], handheld_clip.timestamps[i])
+    kfs = sorted(slam.map.keyframes.values(), key=lambda k: k.frame_index)
+    assert len(kfs) >= 4 and kfs[0].prior_depth is None
+    for kf in kfs[1:]:
+        z = depth[handheld_gray[kf.frame_index].tobytes()]
+        uv = np.floor(kf.features.uv.astype(np.float64) + 0.5).astype(int)  # the pixel holding it
+        want = z[uv[:, 1], uv[:, 0]]
+        want = np.where((want >= 0.1) & (want <= 10.0), want, 0.0)  # slam.depth_min / max
+        np.testing.assert_allclose(kf.prior_depth, want, rtol=1e-6)
+    assert len(slam.map.prior_ratios) == len(kfs) - 1
+    _, T, st = slam.trajectory()
+    ok = st == TrackingState.OK
+    assert ok.mean() > 0.9
+    s = ate(T[ok], np.asarray(handheld_clip.gt_poses)[ok])["scale"]
+    assert abs(np.log(slam.map.prior_scale() * 1.7 * s)) < 0.1, (slam.map.prior_scale(), s)
