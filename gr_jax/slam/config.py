@@ -245,9 +245,10 @@ class SlamConfig:
     # (experiments/results/slam_bridge_cnn_s19.md)
     bridge_model: str = "gr_jax_base"  # the depth network of bridge_scale "cnn" and scale_prior_*
     # a scale anchor for monocular maps from the depth network bridge_model (images only: the
-    # network reads each new keyframe's image, about 9 ms at 320x240). A map keeps each
-    # keyframe's ratio of map depth to network depth over its tied points (map units per
-    # network metre, taken as the keyframe arrives); their median over the latest
+    # network reads each new keyframe's image: one forward pass, 8.3-10.2 ms for gr_jax_base
+    # in bench_depth_model.py). A map keeps each keyframe's ratio of map depth to network
+    # depth over its tied points (map units per network metre, taken as the keyframe
+    # arrives); their median over the latest
     # scale_prior_window keyframes (0: all) is the map's prior scale s. No effect with depth
     # input (pRGBD); 0: off (each of the two uses).
     # scale_prior_gate > 1: a new triangulated point more than this factor off s x the
@@ -258,17 +259,18 @@ class SlamConfig:
     # (experiments/results/slam_scale_prior_s21.md): whole-run geometric-mean ATE 0.0765 ->
     # 0.0618 m, runs with a scale jump 6 -> 2, val/fast 0.260 -> 0.072, room_044 0.495 ->
     # 0.387, room_016 0.240 -> 0.169; val/degenerate_static 0.015 -> 0.068 (the map from its
-    # static start, which the default replaced, survives). With all keyframes as the window
+    # static start, which the old default replaced, survives). With all keyframes as the window
     # (0.0691) the network's wander along a run (val/mav: its depth over true 0.60 -> 1.37
-    # over 400 frames, the map's 0.56-0.63) made the gate refuse right points; at 1.4 (all keyframes) 0.0752, room_014
-    # losing 8 % of its frames.
+    # over 400 frames, the map's 0.56-0.63) made the gate refuse right points; at 1.4 (all
+    # keyframes) 0.0752, room_014 tracking 0.923 of its frames.
     scale_prior_gate: float = 1.6
     scale_prior_window: int = 10
     # the gate drops nothing of a keyframe pair where it would drop more than this fraction of
-    # the pair's points (1: no such stand-down): the map's scale, or the network's, has moved
-    # there, and a gate that refuses every new point starves the map (room_016 with a window
-    # of all keyframes: 85-100 % refused after its scale stepped, the map lost). With the
-    # window of 10, 0.5 did worse on the panel (0.0693 against 0.0618; val/fast 0.290)
+    # the pair's points that pass the parallax test (1: no such stand-down): the map's scale,
+    # or the network's, has moved there, and a gate that refuses every new point starves the
+    # map (room_016 with a window of all keyframes: 85-100 % refused after its scale stepped,
+    # the map lost). With the window of 10, 0.5 did worse on the panel (0.0693 against
+    # 0.0618; val/fast 0.290)
     scale_prior_gate_max_drop: float = 1.0
     # the gate judges only keyframe pairs whose baseline is under this fraction of the larger
     # of their median scene depths (0: every pair). 0.08, where the too-near bias ends, gave
@@ -359,10 +361,10 @@ class SlamConfig:
                              f"{self.depth_max}")
         if not (self.scale_prior_baseline >= 0 and
                 (self.scale_prior_gate == 0 or self.scale_prior_gate > 1) and
-                0 <= self.scale_prior_gate_max_drop <= 1 and
+                0 < self.scale_prior_gate_max_drop <= 1 and
                 self.scale_prior_gate_max_baseline >= 0 and self.scale_prior_window >= 0):
             raise ValueError(f"SlamConfig: scale_prior_baseline >= 0, scale_prior_gate 0 (off) "
-                             f"or > 1, scale_prior_gate_max_drop in [0, 1], "
+                             f"or > 1, scale_prior_gate_max_drop in (0, 1], "
                              f"scale_prior_gate_max_baseline >= 0 and scale_prior_window >= 0 "
                              f"expected, got "
                              f"{self.scale_prior_baseline}, {self.scale_prior_gate}, "

@@ -59,6 +59,10 @@ class BundleAdjuster:
             free = [k for k in free if k not in old]
             fixed = fixed + old
         cams = list(free) + fixed
+        # a scale prior's depths where the window has no pRGBD depth (bf then in map units)
+        s = mp.prior_scale(self.cfg.scale_prior_window)
+        prior = s is not None and self.cfg.scale_prior_baseline > 0 and \
+            all(mp.keyframes[k].depth is None for k in cams)
         # the window's observations, read from the keyframes' point ids (the map keeps them
         # equal to mp.obs), ordered by point, then camera
         ci, pi, uv, octave, depth = [], [], [], [], []
@@ -71,7 +75,7 @@ class BundleAdjuster:
             pi.append(j[hit])
             uv.append(kf.features.uv[f[hit]])
             octave.append(kf.features.octave[f[hit]])
-            depth.append(self._observed_depth(mp, kf)[f[hit]])
+            depth.append(self._observed_depth(mp, kf, prior)[f[hit]])
         ci, pi = np.concatenate(ci), np.concatenate(pi)
         if ci.size == 0:
             return {}
@@ -80,9 +84,6 @@ class BundleAdjuster:
         uv = np.concatenate(uv)[order]
         w = self.cfg.scale_factor ** (-2.0 * np.concatenate(octave)[order])
         depth = np.concatenate(depth)[order]
-        # with a scale prior's depths (no pRGBD depth in the map), bf in map units
-        s = mp.prior_scale(self.cfg.scale_prior_window)
-        prior = s is not None and all(mp.keyframes[k].depth is None for k in cams)
         base = self.cfg.scale_prior_baseline * s if prior else self.cfg.depth_baseline
         use_depth = base > 0 and bool((depth > 0).any())
         bf = float(self.K[0, 0] * base)
@@ -125,15 +126,15 @@ class BundleAdjuster:
         self.last["outliers"] = int(bad.sum())
         return self.last
 
-    def _observed_depth(self, mp: Map, kf: KeyFrame) -> np.ndarray:
-        """[N] depth in map units held to at kf's features (0: none): pRGBD's depth, else the
-        scale prior's, its network depth times the map's prior scale (scale_prior_baseline)."""
+    def _observed_depth(self, mp: Map, kf: KeyFrame, prior: bool) -> np.ndarray:
+        """[N] depth in map units held to at kf's features (0: none): pRGBD's depth, else with
+        prior (a window without pRGBD depth, scale_prior_baseline > 0) the scale prior's, the
+        network's depth times the map's prior scale."""
         if kf.depth is not None:
             return kf.depth
-        s = mp.prior_scale(self.cfg.scale_prior_window)
-        if kf.prior_depth is None or s is None or not self.cfg.scale_prior_baseline > 0:
+        if not prior or kf.prior_depth is None:
             return np.zeros(len(kf.features))
-        return kf.prior_depth * s
+        return kf.prior_depth * mp.prior_scale(self.cfg.scale_prior_window)
 
 
 def prior_ratio(mp: Map, kf: KeyFrame) -> float:
@@ -225,8 +226,10 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
                 g = cfg.scale_prior_gate
                 agree &= (d <= 0) | ((z * g >= d) & (z <= d * g))
         # most of the pair's points off: the map's scale or the network's has moved there, and
-        # dropping them all would starve the map (see SlamConfig.scale_prior_gate_max_drop)
-        if (good & ~agree).sum() <= cfg.scale_prior_gate_max_drop * good.sum():
+        # dropping them all would starve the map (see SlamConfig.scale_prior_gate_max_drop);
+        # counted over the points the parallax test keeps
+        kept = good & (cos < np.cos(np.radians(cfg.min_parallax_deg)))
+        if (kept & ~agree).sum() <= cfg.scale_prior_gate_max_drop * kept.sum():
             good &= agree
     wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
     low = good & ~wide

@@ -85,7 +85,8 @@ class Slam:
         # monocular keyframes their prior depth (scale_prior_*); built from cfg.bridge_model
         # when needed and not given
         self._depth_prior = depth_prior
-        self._scale_prior = self.cfg.scale_prior_baseline > 0 or self.cfg.scale_prior_gate > 1
+        self._scale_prior = self.cfg.mode == "mono" and (self.cfg.scale_prior_baseline > 0 or
+                                                         self.cfg.scale_prior_gate > 1)
         if (self.cfg.bridge_scale == "cnn" or self._scale_prior) and depth_prior is None:
             self._depth_prior = network_depth(self.cfg.bridge_model)
         # this and the last frame's input (bridge "cnn", scale_prior_*)

@@ -441,7 +441,7 @@ def test_local_ba_holds_loose_depths_to_the_prior():
 def test_settings_are_checked():
     for bad in (dict(scale_prior_gate=1.0), dict(scale_prior_gate=0.5),
                 dict(scale_prior_baseline=-0.01), dict(scale_prior_baseline=float("nan")),
-                dict(scale_prior_gate_max_drop=1.5), dict(scale_prior_gate_max_drop=-0.1),
+                dict(scale_prior_gate_max_drop=1.5), dict(scale_prior_gate_max_drop=0.0),
                 dict(scale_prior_gate_max_baseline=-0.1), dict(scale_prior_window=-1)):
         with pytest.raises(ValueError, match="scale_prior_baseline >= 0, scale_prior_gate"):
             SlamConfig(**bad)

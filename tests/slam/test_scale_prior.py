@@ -45,3 +45,18 @@ def test_the_slam_scales_keyframes_prior_to_its_map(handheld_clip, handheld_gray
     assert ok.mean() > 0.9
     s = ate(T[ok], np.asarray(handheld_clip.gt_poses)[ok])["scale"]
     assert abs(np.log(slam.map.prior_scale() * 1.7 * s)) < 0.1, (slam.map.prior_scale(), s)
+
+
+def test_prgbd_asks_no_network_for_a_prior(handheld_clip, handheld_gray):
+    """With depth input the depth fixes the scale: a pRGBD Slam reads no prior depth (the
+    network is never called) and its map keeps no prior ratios."""
+    def prior(image):
+        raise AssertionError("the scale prior's network was asked in pRGBD")
+
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(mode="prgbd"), depth_prior=prior)
+    for i in range(20):
+        slam.track(handheld_gray[i], handheld_clip.timestamps[i],
+                   depth=np.asarray(handheld_clip[i].depth))
+    assert len(slam.map.keyframes) >= 2
+    assert all(kf.prior_depth is None for kf in slam.map.keyframes.values())
+    assert slam.map.prior_ratios == []
