@@ -257,7 +257,7 @@ class SlamConfig:
     # 0.01-0.03 of the scene depth, experiments/results/slam_triangulation_s20.md) and, where
     # the map runs thin, step its scale. 1.6 with a window of 10 on the 22-sequence panel
     # (experiments/results/slam_scale_prior_s21.md): whole-run geometric-mean ATE 0.0765 ->
-    # 0.0618 m, runs with a scale jump 6 -> 2, val/fast 0.260 -> 0.072, room_044 0.495 ->
+    # 0.0618 m (0.0875 -> 0.0707 with --dither 1), val/fast 0.260 -> 0.072, room_044 0.495 ->
     # 0.387, room_016 0.240 -> 0.169; val/degenerate_static 0.015 -> 0.068 (the map from its
     # static start, which the old default replaced, survives). With all keyframes as the window
     # (0.0691) the network's wander along a run (val/mav: its depth over true 0.60 -> 1.37
