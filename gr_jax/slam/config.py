@@ -245,10 +245,10 @@ class SlamConfig:
     # (experiments/results/slam_bridge_cnn_s19.md)
     bridge_model: str = "gr_jax_base"  # the depth network of bridge_scale "cnn" and scale_prior_*
     # a scale anchor for monocular maps from the depth network bridge_model (images only: the
-    # network reads each new keyframe's image: one forward pass, 8.3-10.2 ms for gr_jax_base
-    # in bench_depth_model.py). A map keeps each keyframe's ratio of map depth to network
-    # depth over its tied points (map units per network metre, taken as the keyframe
-    # arrives); their median over the latest
+    # network reads each new keyframe's image: 2.9 s over val/fast's 63 keyframes, the first
+    # call's compile included, experiments/slam_profile.py). A map keeps each keyframe's
+    # ratio of map depth to network depth over its tied points (map units per network metre,
+    # taken as the keyframe arrives); their median over the latest
     # scale_prior_window keyframes (0: all) is the map's prior scale s. No effect with depth
     # input (pRGBD); 0: off (each of the two uses).
     # scale_prior_gate > 1: a new triangulated point more than this factor off s x the
@@ -270,7 +270,8 @@ class SlamConfig:
     # or the network's, has moved there, and a gate that refuses every new point starves the
     # map (room_016 with a window of all keyframes: 85-100 % refused after its scale stepped,
     # the map lost). With the window of 10, 0.5 did worse on the panel (0.0693 against
-    # 0.0618; val/fast 0.290)
+    # 0.0618; val/fast 0.290; measured when the share counted the points the parallax test
+    # drops too)
     scale_prior_gate_max_drop: float = 1.0
     # the gate judges only keyframe pairs whose baseline is under this fraction of the larger
     # of their median scene depths (0: every pair). 0.08, where the too-near bias ends, gave
@@ -279,7 +280,8 @@ class SlamConfig:
     # scale_prior_baseline > 0: local BA holds each monocular keyframe observation weakly to
     # s x the network's depth at it, through the virtual right point of pRGBD with bf = fx *
     # scale_prior_baseline * s (network metres); its outlier test stays the pixels' 2-dof
-    # one. 0.01 alone on val/fast: 0.260 -> 0.280 m, the scale still stepping
+    # one. 0.01 alone (no gate) on val/fast: 0.260 -> 0.946 m, the scale still stepping at
+    # frame 88 (experiments/results/slam_panel_s21/ba_prior001_gate0_val_fast.jsonl)
     scale_prior_baseline: float = 0.0
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
