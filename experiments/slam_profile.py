@@ -12,14 +12,12 @@ mapping). The first call of the depth network compiles it (about a second), coun
 
 from __future__ import annotations
 
-import argparse
 import collections
 import os
 import time
 
-from gr_jax.config import Config
-from gr_jax.config_tree import override
-from gr_jax.data.synthetic.variants import load_named
+from _slam_cli import sequence_parser, settings_and_sequence  # experiments/ beside this script
+
 from gr_jax.slam import Slam
 from gr_jax.slam import system as slam_system
 from gr_jax.slam.frontend import to_gray
@@ -29,18 +27,9 @@ STEPS = ("_initialize", "_track", "_insert_keyframe", "_keyframe_prior", "_reloc
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("sequence")
-    p.add_argument("--frames", type=int, default=None, help="frames to run (default: all)")
-    p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
+    p = sequence_parser(__doc__.split("\n")[0])
     args = p.parse_args()
-    root = Config()
-    try:  # a bad setting or sequence name: one line, exit 2
-        for item in args.set:
-            root = override(root, item)
-        _, seq = load_named(args.sequence)
-    except ValueError as e:
-        p.error(str(e))
+    root, seq = settings_and_sequence(p, args)
     seconds, calls = collections.Counter(), collections.Counter()
     originals = {name: getattr(slam_system.Slam, name) for name in STEPS}
 

@@ -17,38 +17,24 @@ Settings after --set apply to the run (the gate's own included, except scale_pri
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
+from _slam_cli import sequence_parser, settings_and_sequence  # experiments/ beside this script
 
 import gr_jax.slam.local_mapping as lm
-from gr_jax.config import Config
-from gr_jax.config_tree import override
-from gr_jax.data.synthetic.variants import load_named
 from gr_jax.slam import Slam
 from gr_jax.slam.bridge import depth_at
 from gr_jax.slam.frontend import to_gray
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("sequence")
-    p.add_argument("--frames", type=int, default=None, help="frames to run (default: all)")
+    p = sequence_parser(__doc__.split("\n")[0])
     p.add_argument("--gate", type=float, default=1.6, help="the gate factor judged (> 1)")
     p.add_argument("--window", type=int, default=50, help="frames a row")
-    p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
     args = p.parse_args()
     if not args.gate > 1 or args.window < 1:
         p.error("--gate > 1 and --window >= 1 expected")
-    root = Config()
-    try:  # a bad setting or sequence name: one line, exit 2
-        for item in args.set:
-            root = override(root, item)
-        # prior depths are read, and no point is ever that far off
-        root = override(root, "slam.scale_prior_gate=1e30")
-        _, seq = load_named(args.sequence)
-    except ValueError as e:
-        p.error(str(e))
+    # prior depths are read, and no point is ever that far off
+    root, seq = settings_and_sequence(p, args, after=("slam.scale_prior_gate=1e30",))
     cfg = root.slam
     size = (seq.intrinsics.width, seq.intrinsics.height)
     rows = []

@@ -18,11 +18,9 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from _slam_cli import sequence_parser, settings_and_sequence  # experiments/ beside this script
 
 import gr_jax.slam.local_mapping as lm
-from gr_jax.config import Config
-from gr_jax.config_tree import override
-from gr_jax.data.synthetic.variants import load_named
 from gr_jax.slam import Slam
 from gr_jax.slam.bridge import depth_at
 from gr_jax.slam.frontend import to_gray
@@ -31,21 +29,12 @@ BINS = (0.0, 0.02, 0.03, 0.05, 0.08, 0.12, np.inf)
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("sequence")
-    p.add_argument("--frames", type=int, default=None)
+    p = sequence_parser(__doc__, frames_help=None,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--from", dest="start", type=int, default=0,
                    help="print and count pairs whose new keyframe is at this frame or later")
-    p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
     args = p.parse_args()
-    root = Config()
-    try:  # a bad setting or sequence name: one line, exit 2
-        for item in args.set:
-            root = override(root, item)
-        _, seq = load_named(args.sequence)
-    except ValueError as e:
-        p.error(str(e))
+    root, seq = settings_and_sequence(p, args)
     cfg = root.slam
     pairs = []
     plain = lm.triangulate_pair
