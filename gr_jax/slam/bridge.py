@@ -126,7 +126,12 @@ def depth_ratio(z: np.ndarray, uv: np.ndarray, depth: np.ndarray,
     """Median of z [N] (map depths of points seen at pixels uv [N, 2] of a size_wh camera) over
     depth [h, w] (metres, any h, w) at the pixel holding each point (`depth_at`): the map's
     units per metre; nan with fewer than 10 points where both are positive and finite."""
-    d = depth_at(uv, depth, size_wh)
+    return median_ratio(z, depth_at(uv, depth, size_wh))
+
+
+def median_ratio(z: np.ndarray, d: np.ndarray) -> float:
+    """Median of z [N] over d [N] where both are positive (and d finite); nan with fewer than
+    10 such points."""
     ok = (z > 0) & np.isfinite(d) & (d > 0)
     return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
 

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from gr_jax.ba import BAConfig, make_problem, observation_chi2, problem_sizes, solve
+from gr_jax.slam.bridge import median_ratio
 from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.matching import best_per_row, candidate_pairs, hamming_pairs
@@ -143,10 +144,7 @@ def prior_ratio(mp: Map, kf: KeyFrame) -> float:
     if kf.prior_depth is None:
         return float("nan")
     f, pid = mp.keyframe_points(kf)
-    z = (mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2]
-    d = kf.prior_depth[f]
-    ok = (z > 0) & (d > 0)
-    return float(np.median(z[ok] / d[ok])) if ok.sum() >= 10 else float("nan")
+    return median_ratio((mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2], kf.prior_depth[f])
 
 
 def fundamental(T1_wc: np.ndarray, T2_wc: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -214,6 +212,7 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
             if med > 0:
                 good &= (X - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2] >= \
                     cfg.triangulation_min_depth_ratio * med
+    wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
     s = mp.prior_scale(cfg.scale_prior_window)
     if cfg.scale_prior_gate > 1 and s is not None and \
             (cfg.scale_prior_gate_max_baseline == 0 or
@@ -228,10 +227,9 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
         # most of the pair's points off: the map's scale or the network's has moved there, and
         # dropping them all would starve the map (see SlamConfig.scale_prior_gate_max_drop);
         # counted over the points the parallax test keeps
-        kept = good & (cos < np.cos(np.radians(cfg.min_parallax_deg)))
+        kept = good & wide
         if (kept & ~agree).sum() <= cfg.scale_prior_gate_max_drop * kept.sum():
             good &= agree
-    wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
     low = good & ~wide
     good &= wide
     if not good.any():

@@ -356,7 +356,10 @@ class Slam:
         """[N] depth at the features' nearest pixels, 0 where none (non-finite, outside
         [depth_min, depth_max])."""
         r = np.clip(np.rint(features.uv).astype(int), 0, [self.width - 1, self.height - 1])
-        z = depth[r[:, 1], r[:, 0]]
+        return self._in_depth_range(depth[r[:, 1], r[:, 0]])
+
+    def _in_depth_range(self, z: np.ndarray) -> np.ndarray:
+        """z [N], 0 where non-finite or outside [depth_min, depth_max]."""
         ok = np.isfinite(z) & (z >= self.cfg.depth_min) & (z <= self.cfg.depth_max)
         return np.where(ok, z, 0.0)
 
@@ -840,10 +843,8 @@ class Slam:
         [depth_min, depth_max]); None without a scale prior (scale_prior_*)."""
         if not self._scale_prior or self._image is None or self._depth_prior is None:
             return None
-        d = depth_at(kf.features.uv, self._depth_prior(as_rgb(self._image)),
-                     (self.width, self.height))
-        return np.where(np.isfinite(d) & (d >= self.cfg.depth_min) & (d <= self.cfg.depth_max),
-                        d, 0.0)
+        depth = self._depth_prior(as_rgb(self._image))
+        return self._in_depth_range(depth_at(kf.features.uv, depth, (self.width, self.height)))
 
     # -- map alignment -----------------------------------------------------------------------
     def _try_align(self, frame: Frame) -> bool:
