@@ -68,12 +68,30 @@ def best_per_row(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, M: int, t
 
 def match_brute_force(a: np.ndarray, b: np.ndarray, threshold: int, ratio: float = 0.8
                       ) -> np.ndarray:
-    """[A] index into b of each descriptor of a (-1 none): ratio test, one-to-one."""
+    """[A] index into b of each descriptor of a (-1 none): ratio test, one-to-one.
+
+    The same rule as `best_per_row` over every pair (a row's best is its lowest cost, the
+    lowest column among ties; its second best the next lowest cost), read off the [A, B]
+    distance matrix by a partial sort per row instead of a sort of all A x B pairs."""
     A, B = len(a), len(b)
     if A == 0 or B == 0:
         return np.full(A, -1, np.int64)
-    rows, cols = np.divmod(np.arange(A * B), B)
-    return best_per_row(rows, cols, hamming_matrix(a, b).ravel(), A, threshold, ratio)
+    d = hamming_matrix(a, b)
+    best_col = d.argmin(1)
+    best = d[np.arange(A), best_col]
+    if B > 1:
+        second = np.partition(d, 1, axis=1)[:, 1]
+        ok = (best <= threshold) & (best < ratio * second)
+    else:
+        ok = best <= threshold
+    br = np.flatnonzero(ok)
+    bc, bd = best_col[br], best[br]
+    by_cost = np.argsort(bd, kind="stable")
+    _, keep = np.unique(bc[by_cost], return_index=True)
+    win = by_cost[keep]
+    out = np.full(A, -1, np.int64)
+    out[br[win]] = bc[win]
+    return out
 
 
 def search_window(pred_uv: np.ndarray, pred_desc: np.ndarray, radius: np.ndarray,

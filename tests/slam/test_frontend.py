@@ -85,3 +85,24 @@ def test_search_window_respects_radius_and_uniqueness():
     assert got.tolist() == [0, 1, -1]
     taken = np.array([True, False, False, False])
     assert search_window(pred[:1], desc[:1], np.full(1, 3.0), uv, desc, 256, 1.0, taken)[0] == 2
+
+
+def test_brute_force_matching_follows_the_pairwise_rule():
+    """match_brute_force reads the same rule off the distance matrix as best_per_row over all
+    pairs (ratio test, lowest column among ties, one-to-one by lowest cost), near-duplicate
+    descriptors and ties included."""
+    from gr_jax.slam.matching import best_per_row
+
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        A, B = rng.integers(1, 40, 2)
+        base = rng.integers(0, 256, (max(A, B), 32), dtype=np.uint8)
+        a = base[rng.integers(0, len(base), A)].copy()
+        b = base[rng.integers(0, len(base), B)]
+        a ^= ((rng.random(a.shape) < 0.03).astype(np.uint8) << rng.integers(0, 8, a.shape)
+              .astype(np.uint8))
+        rows, cols = np.divmod(np.arange(A * B), B)
+        cost = hamming_matrix(a, b).ravel()
+        for threshold, ratio in [(50, 0.75), (256, 1.0), (100, 1.0 + 1e-6)]:
+            want = best_per_row(rows, cols, cost, A, threshold, ratio)
+            np.testing.assert_array_equal(match_brute_force(a, b, threshold, ratio), want)
