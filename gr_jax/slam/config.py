@@ -277,6 +277,11 @@ class SlamConfig:
     # of their median scene depths (0: every pair). 0.08, where the too-near bias ends, gave
     # 0.0773 (all keyframes as the window, stand-down 0.5) against 0.0733 judging every pair
     scale_prior_gate_max_baseline: float = 0.0
+    # a flow track whose point the gate refuses is followed on to a later keyframe, as one short
+    # of parallax is, and triangulated again across the wider baseline (false: dropped).
+    # On the panel: whole-run geometric-mean ATE 0.0618 -> 0.0631 m (room_014@mav28 0.043 ->
+    # 0.097, room_016 0.169 -> 0.190; experiments/results/slam_panel_s22/keep_tracks.jsonl)
+    scale_prior_gate_keep_tracks: bool = False
     # scale_prior_baseline > 0: local BA holds each monocular keyframe observation weakly to
     # s x the network's depth at it, through the virtual right point of pRGBD with bf = fx *
     # scale_prior_baseline * s (network metres); its outlier test stays the pixels' 2-dof

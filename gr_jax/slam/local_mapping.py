@@ -189,7 +189,8 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
     """Triangulate feature pairs (i1 [P] of kf1, i2 [P] of kf2) and add the points that pass
     ORB-SLAM's checks: in front of both cameras, reprojection chi2 (2 dof) at the features'
     levels, parallax >= min_parallax_deg and scale consistency. Returns (points added,
-    low_parallax [P]: pairs that passed everything except the parallax)."""
+    low_parallax [P]: pairs that passed everything except the parallax, and with
+    scale_prior_gate_keep_tracks those the scale gate refused too)."""
     if i1.size == 0:
         return 0, np.zeros(0, bool)
     F1, F2 = kf1.features, kf2.features
@@ -213,6 +214,7 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
                 good &= (X - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2] >= \
                     cfg.triangulation_min_depth_ratio * med
     wide = cos < np.cos(np.radians(cfg.min_parallax_deg))
+    refused = np.zeros_like(good)
     s = mp.prior_scale(cfg.scale_prior_window)
     if cfg.scale_prior_gate > 1 and s is not None and \
             (cfg.scale_prior_gate_max_baseline == 0 or
@@ -229,8 +231,11 @@ def add_checked_points(mp: Map, kf1: KeyFrame, kf2: KeyFrame, i1: np.ndarray, i2
         # counted over the points the parallax test keeps
         kept = good & wide
         if (kept & ~agree).sum() <= cfg.scale_prior_gate_max_drop * kept.sum():
+            refused = good & ~agree
             good &= agree
     low = good & ~wide
+    if cfg.scale_prior_gate_keep_tracks:
+        low |= refused
     good &= wide
     if not good.any():
         return 0, low

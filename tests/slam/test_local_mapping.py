@@ -7,6 +7,7 @@ from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import Features
 from gr_jax.slam.local_mapping import (
     BundleAdjuster,
+    add_checked_points,
     LocalMapper,
     baseline_ratio,
     epipolar_sq,
@@ -392,6 +393,41 @@ def test_the_gate_drops_new_points_far_off_the_networks_depth():
     # off at most points of the pair: the gate stands down, unless told to drop any share
     assert made(1.6, all_off=True) == everything
     assert made(1.6, all_off=True, max_drop=1.0) == set(range(80, 100)) & everything
+
+
+def test_tracks_the_gate_refuses_go_on_when_told():
+    """scale_prior_gate_keep_tracks: the pairs the gate refuses come back with the low-parallax
+    ones (to be followed on to a wider baseline); without it they are dropped."""
+    X = _scene(200, seed=4)
+    old = _scene(60, seed=9)
+    rng = np.random.default_rng(5)
+    both = np.concatenate([X, old])
+    desc = rng.integers(0, 256, (len(both), 32), dtype=np.uint8)
+    T1, T2 = _pose(0.0), _pose(0.3, 0.04)
+
+    def run(keep):
+        mp = Map()
+        kf1 = mp.add_keyframe(0, 0.0, T1, _observe(T1, both, desc), np.full(len(both), -1))
+        kf2 = mp.add_keyframe(1, 0.1, T2, _observe(T2, both, desc), np.full(len(both), -1))
+        f_old = np.arange(len(X), len(both))
+        for pid, f in zip(mp.add_points(old, kf1, f_old), f_old, strict=True):
+            mp.add_observation(int(pid), kf2, int(f))
+        for kf in (kf1, kf2):
+            kf.prior_depth = 0.5 * _depth_in(kf.T_wc, both)
+        kf1.prior_depth[:50] *= 0.5  # off by 2x: refused
+        mp.prior_ratios = [2.0]
+        i = np.arange(len(X))
+        n, low = add_checked_points(mp, kf1, kf2, i, i, K, SlamConfig(
+            scale_prior_gate=1.6, scale_prior_gate_keep_tracks=keep))
+        made = {mp.obs[p][kf1.id] for p in mp.all_points()[0]} - set(f_old.tolist())
+        return n, set(np.flatnonzero(low).tolist()), made
+
+    n0, low0, made0 = run(False)
+    n1, low1, made1 = run(True)
+    assert n0 == n1 and made0 == made1 and not made0 & set(range(50)) and n0 > 100
+    refused = set(range(50)) - low0
+    assert len(refused) > 40  # these passed every other test (see the gate's test)
+    assert low1 == low0 | refused
 
 
 def test_baseline_ratio_takes_the_deeper_keyframes_median():
