@@ -280,7 +280,8 @@ class SlamConfig:
     # a flow track whose point the gate refuses is followed on to a later keyframe, as one short
     # of parallax is, and triangulated again across the wider baseline (false: dropped).
     # On the panel: whole-run geometric-mean ATE 0.0618 -> 0.0631 m (room_014@mav28 0.043 ->
-    # 0.097, room_016 0.169 -> 0.190; experiments/results/slam_panel_s22/keep_tracks.jsonl)
+    # 0.097, room_016 0.169 -> 0.190; better: room_008@mav35 0.580 -> 0.338, three maps ->
+    # one; experiments/results/slam_panel_s22/keep_tracks.jsonl)
     scale_prior_gate_keep_tracks: bool = False
     # scale_prior_baseline > 0: local BA holds each monocular keyframe observation weakly to
     # s x the network's depth at it, through the virtual right point of pRGBD with bf = fx *

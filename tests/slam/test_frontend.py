@@ -103,6 +103,10 @@ def test_brute_force_matching_follows_the_pairwise_rule():
               .astype(np.uint8))
         rows, cols = np.divmod(np.arange(A * B), B)
         cost = hamming_matrix(a, b).ravel()
-        for threshold, ratio in [(50, 0.75), (256, 1.0), (100, 1.0 + 1e-6)]:
+        at = int(np.median(cost))  # a threshold some pairs' cost sits on exactly
+        for threshold, ratio in [(50, 0.75), (256, 1.0), (100, 1.0 + 1e-6), (at, 1.0 + 1e-6)]:
             want = best_per_row(rows, cols, cost, A, threshold, ratio)
             np.testing.assert_array_equal(match_brute_force(a, b, threshold, ratio), want)
+    none = np.zeros((0, 32), np.uint8)
+    assert match_brute_force(none, b, 50).shape == (0,)
+    np.testing.assert_array_equal(match_brute_force(b, none, 50), np.full(len(b), -1))

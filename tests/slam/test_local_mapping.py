@@ -396,9 +396,12 @@ def test_the_gate_drops_new_points_far_off_the_networks_depth():
 
 
 def test_tracks_the_gate_refuses_go_on_when_told():
-    """scale_prior_gate_keep_tracks: the pairs the gate refuses come back with the low-parallax
-    ones (to be followed on to a wider baseline); without it they are dropped."""
+    """scale_prior_gate_keep_tracks: the pairs the gate refuses, short of parallax or not, come
+    back with the low-parallax ones (to be followed on to a wider baseline); without it they
+    are dropped."""
     X = _scene(200, seed=4)
+    X[:25] *= 6.0  # far: under min_parallax_deg across the 0.3 baseline (refused below)
+    X[100:125] *= 6.0  # far too, and agreeing with the network: low parallax only
     old = _scene(60, seed=9)
     rng = np.random.default_rng(5)
     both = np.concatenate([X, old])
@@ -425,9 +428,8 @@ def test_tracks_the_gate_refuses_go_on_when_told():
     n0, low0, made0 = run(False)
     n1, low1, made1 = run(True)
     assert n0 == n1 and made0 == made1 and not made0 & set(range(50)) and n0 > 100
-    refused = set(range(50)) - low0
-    assert len(refused) > 40  # these passed every other test (see the gate's test)
-    assert low1 == low0 | refused
+    assert set(range(100, 125)) <= low0 and not low0 & set(range(50))
+    assert low1 == low0 | set(range(50))
 
 
 def test_baseline_ratio_takes_the_deeper_keyframes_median():
