@@ -7,8 +7,8 @@ from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.frontend import Features
 from gr_jax.slam.local_mapping import (
     BundleAdjuster,
-    add_checked_points,
     LocalMapper,
+    add_checked_points,
     baseline_ratio,
     epipolar_sq,
     fundamental,
