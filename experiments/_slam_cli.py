@@ -1,6 +1,6 @@
 """The command line shared by the SLAM experiment scripts that run one synthetic sequence
-(slam_triangulation_scale.py, slam_scale_prior_probe.py, slam_profile.py): a sequence name,
---frames and --set, checked before the run."""
+(slam_triangulation_scale.py, slam_scale_prior_probe.py, slam_profile.py, slam_trace.py): a
+sequence name, --frames and --set, checked before the run."""
 
 from __future__ import annotations
 
