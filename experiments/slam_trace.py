@@ -5,14 +5,16 @@ point counts of each tracking stage it went through, and the map's keyframes and
     python experiments/slam_trace.py val/fast --from 80 --to 95 --set slam.flow_prior=false
 
 Per frame of [--from, --to]: `state` after the frame; `stages`, each tracking step it ran, in
-order, with its count (`flow`: the features tied through the flow prior, and how many of
-them, at most N_f, give the first pose; `pose ... (flow_pose)`: that pose's inliers;
-`motion`: the constant-velocity window search's matches; `reference`: the reference
-keyframe's brute-force matches; `pose`: the inliers of a pose optimisation; `local_map`: the
-inliers after local-map tracking; `relocalize`: the inliers after relocalisation); `tracked`
-(TrackResult.n_tracked); `keyframes` and valid `points` in the current map (a `+` where the
-frame made a keyframe). The run is the SLAM's own (synchronous local mapping); this only
-listens.
+the order they finished (a step's inner pose optimisation comes before it), with its count:
+`flow`, the features tied through the flow prior, and how many of them (at most N_f) give
+the first pose; `pose ... (flow_pose)`, that pose's inliers; `motion`, the constant-velocity
+window search's matches; `reference`, the reference keyframe's brute-force matches; `pose`,
+the inliers of a pose optimisation; `local_map`, the inliers after local-map tracking;
+`relocalize`, the inliers of relocalisation and the local-map tracking after it (its own
+pose steps are not listed). Then `tracked` (TrackResult.n_tracked), and `keyframes` and valid
+`points` in the current map (a `+` where the keyframe count grew). A backfill of earlier
+frames run at this frame lists its pose steps in this frame's row. The run is the SLAM's
+own, with synchronous local mapping (slam.threads is set false); this only listens.
 """
 
 from __future__ import annotations
@@ -31,9 +33,12 @@ def main() -> None:
     p.add_argument("--from", dest="lo", type=int, default=0, help="first frame to print")
     p.add_argument("--to", dest="hi", type=int, default=None, help="last frame to print")
     args = p.parse_args()
-    root, seq = settings_and_sequence(p, args)
-    n = args.frames or len(seq)
+    root, seq = settings_and_sequence(p, args, after=("slam.threads=false",))
+    n = min(args.frames or len(seq), len(seq))
     hi = n - 1 if args.hi is None else min(args.hi, n - 1)
+    if not 0 <= args.lo <= hi:
+        p.error(f"--from {args.lo} --to {args.hi}: expected 0 <= from <= to, within the "
+                f"{n} frames")
     stages: list[str] = []
     patched: list[tuple[object, str, object]] = []
 
@@ -48,15 +53,15 @@ def main() -> None:
         patched.append((owner, name, f))
         setattr(owner, name, run)
 
-    listen(trk, "track_flow", "flow",
-           lambda out, a, k: f"{int((a[1].point_ids >= 0).sum())} ({len(out)} to the pose)")
-    listen(trk, "track_motion_model", "motion", lambda out, a, k: out)
-    listen(trk, "track_reference", "reference", lambda out, a, k: out)
-    listen(slam_system, "optimize_frame", "pose",
-           lambda out, a, k: f"{out}" if k.get("pose_only") is None else f"{out} (flow_pose)")
-    listen(slam_system.Slam, "_track_local_map", "local_map", lambda out, a, k: out)
-    listen(slam_system.Slam, "_relocalize", "relocalize", lambda out, a, k: out)
     try:
+        listen(trk, "track_flow", "flow",
+               lambda out, a, k: f"{int((a[1].point_ids >= 0).sum())} ({len(out)} to the pose)")
+        listen(trk, "track_motion_model", "motion", lambda out, a, k: out)
+        listen(trk, "track_reference", "reference", lambda out, a, k: out)
+        listen(slam_system, "optimize_frame", "pose",
+               lambda out, a, k: f"{out}" if k.get("pose_only") is None else f"{out} (flow_pose)")
+        listen(slam_system.Slam, "_track_local_map", "local_map", lambda out, a, k: out)
+        listen(slam_system.Slam, "_relocalize", "relocalize", lambda out, a, k: out)
         slam = Slam(seq.intrinsics, root.slam)
         print("| frame | state | stages | tracked | keyframes | points |")
         print("| --- | --- | --- | --- | --- | --- |")
