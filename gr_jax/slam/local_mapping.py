@@ -76,7 +76,7 @@ class BundleAdjuster:
             pi.append(j[hit])
             uv.append(kf.features.uv[f[hit]])
             octave.append(kf.features.octave[f[hit]])
-            depth.append(self._observed_depth(mp, kf, prior)[f[hit]])
+            depth.append(self._observed_depth(kf, s if prior else None)[f[hit]])
         ci, pi = np.concatenate(ci), np.concatenate(pi)
         if ci.size == 0:
             return {}
@@ -127,15 +127,23 @@ class BundleAdjuster:
         self.last["outliers"] = int(bad.sum())
         return self.last
 
-    def _observed_depth(self, mp: Map, kf: KeyFrame, prior: bool) -> np.ndarray:
+    @staticmethod
+    def _observed_depth(kf: KeyFrame, prior_scale: float | None) -> np.ndarray:
         """[N] depth in map units held to at kf's features (0: none): pRGBD's depth, else with
-        prior (a window without pRGBD depth, scale_prior_baseline > 0) the scale prior's, the
-        network's depth times the map's prior scale."""
+        prior_scale (a window without pRGBD depth, scale_prior_baseline > 0: the map's prior
+        scale) the scale prior's, the network's depth times that scale."""
         if kf.depth is not None:
             return kf.depth
-        if not prior or kf.prior_depth is None:
+        if prior_scale is None or kf.prior_depth is None:
             return np.zeros(len(kf.features))
-        return kf.prior_depth * mp.prior_scale(self.cfg.scale_prior_window)
+        return kf.prior_depth * prior_scale
+
+
+def note_prior_ratio(mp: Map, kf: KeyFrame) -> None:
+    """Append kf's prior ratio (`prior_ratio`) to the map's, where it has one."""
+    r = prior_ratio(mp, kf)
+    if np.isfinite(r):
+        mp.prior_ratios.append(r)
 
 
 def prior_ratio(mp: Map, kf: KeyFrame) -> float:
@@ -347,9 +355,7 @@ class LocalMapper:
         cfg = self.cfg
         t0 = time.perf_counter()
         mp.update_descriptors(mp.keyframe_points(kf)[1])
-        r = prior_ratio(mp, kf)  # the map's scale as kf arrived, before its new points
-        if np.isfinite(r):
-            mp.prior_ratios.append(r)
+        note_prior_ratio(mp, kf)  # the map's scale as kf arrived, before its new points
         culled = self._cull(mp, kf)
         before = mp.size
         from_tracks, keep = (0, np.zeros(len(kf.features), bool)) if origin is None else \

@@ -58,11 +58,17 @@ def best_per_row(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, M: int, t
     second[has2] = d[start[has2] + 1]
     best = d[start]
     ok = (best <= threshold) & ((best < ratio * second) | ~has2)
-    br, bc, bd = r[start[ok]], c[start[ok]], best[ok]
-    by_cost = np.argsort(bd, kind="stable")
-    _, keep = np.unique(bc[by_cost], return_index=True)
+    return _one_to_one(r[start[ok]], c[start[ok]], best[ok], M)
+
+
+def _one_to_one(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, M: int) -> np.ndarray:
+    """[M] column of each row (-1 none) from one candidate per row (rows ascending), each
+    column kept by its lowest-cost row (the earlier row among ties)."""
+    by_cost = np.argsort(cost, kind="stable")
+    _, keep = np.unique(cols[by_cost], return_index=True)
     win = by_cost[keep]
-    out[br[win]] = bc[win]
+    out = np.full(M, -1, np.int64)
+    out[rows[win]] = cols[win]
     return out
 
 
@@ -85,13 +91,7 @@ def match_brute_force(a: np.ndarray, b: np.ndarray, threshold: int, ratio: float
     else:
         ok = best <= threshold
     br = np.flatnonzero(ok)
-    bc, bd = best_col[br], best[br]
-    by_cost = np.argsort(bd, kind="stable")
-    _, keep = np.unique(bc[by_cost], return_index=True)
-    win = by_cost[keep]
-    out = np.full(A, -1, np.int64)
-    out[br[win]] = bc[win]
-    return out
+    return _one_to_one(br, best_col[br], best[br], A)
 
 
 def search_window(pred_uv: np.ndarray, pred_desc: np.ndarray, radius: np.ndarray,

@@ -26,7 +26,7 @@ from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
-from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper, prior_ratio
+from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper, note_prior_ratio
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.mapping_thread import MappingThread
 from gr_jax.slam.relocalization import align_candidates, candidate_keyframes, relocalize
@@ -432,9 +432,7 @@ class Slam:
         kf1.T_wc[:3, 3] *= s
         mp.update_descriptors(ids)
         kf1.prior_depth = self._keyframe_prior(kf1)
-        r = prior_ratio(mp, kf1)  # the map's first prior scale (scale_prior_*)
-        if np.isfinite(r):
-            mp.prior_ratios.append(r)
+        note_prior_ratio(mp, kf1)  # the map's first prior scale (scale_prior_*)
         self.map = mp
         init.tried = 0
         frame.point_ids = kf1.point_ids.copy()
