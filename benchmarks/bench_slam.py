@@ -4,7 +4,12 @@ Every `val` and `test` sequence at 320x240 (rendered on first use): ATE RMSE aft
 alignment of the tracked frames (Umeyama on positions, evo's definition), RPE (1 frame, Sim3
 scale), tracked fraction (frames tracked OK / all frames), tracking frames/s (wall time of
 `track` less local mapping) and the mean local-mapping cost per keyframe. Kernels are
-compiled on a short `train` clip first, so the rates are steady state. `os.getloadavg()` is
+compiled on a short `train` clip first, so the rates are steady state. gr_jax is fed the RGB
+frames, as `gr-jax slam` feeds them (its scale prior's network reads colour; `--gray` feeds grey
+frames, as this benchmark did until 2026-12-25), ORB-SLAM3 their grey images. `--dither SEED`
+runs every system on the same frames with a seeded +-1 grey level added (another sample of
+runs that move by tens of percent on a one-bit change, `gr_jax.eval.perturb`); its rows are
+named `split/name[ditherSEED]`. `os.getloadavg()` is
 printed with every line: on a machine busier than one job per core the rates are upper bounds
 of the cost, not the system's speed. `--sequences` also takes the tuning variants of
 `gr_jax.data.synthetic.variants` (e.g. `train/room_005:400@mav20`, a train room flown with the
@@ -35,6 +40,7 @@ from _common import emit, parser
 
 from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.data.synthetic.variants import load_named, parse_name
+from gr_jax.eval.perturb import dithered
 from gr_jax.eval.trajectory import ate, rpe
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.bridge import as_rgb, network_depth
@@ -49,14 +55,15 @@ def _load():
     return round(os.getloadavg()[0] / os.cpu_count(), 2)
 
 
-def run_gr_jax(seq, gray, cfg: SlamConfig) -> dict:
+def run_gr_jax(seq, images, cfg: SlamConfig) -> dict:
+    """One run over `images` (RGB as `gr-jax slam` feeds them, or grey)."""
     slam = Slam(seq.intrinsics, cfg)
     if cfg.bridge_scale == "cnn":  # the depth network loaded and compiled before the timing
-        network_depth(cfg.bridge_model)(as_rgb(gray[0]))
+        network_depth(cfg.bridge_model)(as_rgb(images[0]))
     wall = 0.0
-    for i, g in enumerate(gray):
+    for i, image in enumerate(images):
         t0 = time.perf_counter()
-        slam.track(g, seq.timestamps[i])
+        slam.track(image, seq.timestamps[i])
         wall += time.perf_counter() - t0
     track_wall = wall
     t0 = time.perf_counter()
@@ -303,6 +310,11 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE",
                    help="config override for every gr_jax variant (an ablation run)")
     p.add_argument("--no-orbslam3", action="store_true", help="skip the ORB-SLAM3 peer")
+    p.add_argument("--dither", type=int, default=0, metavar="SEED",
+                   help="add seeded +-1 grey level of noise to every frame, the same for every "
+                   "system (gr_jax.eval.perturb): another sample of chaotic runs")
+    p.add_argument("--gray", action="store_true", help="feed gr_jax grey frames, not RGB "
+                   "(its scale prior's network then sees grey; ORB-SLAM3 always gets grey)")
     a = p.parse_args()
     from gr_jax.config import Config
     from gr_jax.config_tree import override
@@ -313,6 +325,8 @@ def main() -> None:
     except ValueError as e:
         p.error(f"--set: {e}")
     tag = "" if not a.set else "[" + ",".join(x.removeprefix("slam.") for x in a.set) + "]"
+    tag += "[gray]" if a.gray else ""
+
     from gr_jax.cli import enable_compilation_cache
     enable_compilation_cache()  # BA buckets compile once across runs
     if a.no_orbslam3:
@@ -328,12 +342,17 @@ def main() -> None:
         p.error(f"--sequences: {e}")
     max_frames = a.max_frames or (120 if a.quick else None)
     warm = load_sequence("train", "room_000", num_frames=60, progress=False)
-    warm_gray = [to_gray(warm[i].rgb) for i in range(len(warm))]
     for flow in (True, False):
-        run_gr_jax(warm, warm_gray, SlamConfig(flow_prior=flow))
+        run_gr_jax(warm, [warm[i].rgb for i in range(len(warm))], SlamConfig(flow_prior=flow))
     for name in names:
         name, seq = load_named(name, frames=max_frames)
-        gray = [to_gray(seq[i].rgb) for i in range(len(seq))]
+        label = name + (f"[dither{a.dither}]" if a.dither else "")  # every system's frames
+        images = [seq[i].rgb for i in range(len(seq))]
+        if a.dither:  # one step per pixel, in every channel and so in the grey image too
+            rng = np.random.default_rng(a.dither)
+            images = [dithered(im, rng) for im in images]
+        gray = [to_gray(im) for im in images]
+        images = gray if a.gray else images
         base, runs = None, {}
         if a.vocab:
             try:
@@ -345,14 +364,14 @@ def main() -> None:
                 emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
         for case in a.systems:
             cfg = dataclasses.replace(root.slam, **SYSTEMS[case])
-            runs[case] = run_gr_jax(seq, gray, cfg)
-            report(f"{name}/{case}{tag}", seq, runs[case], base)
+            runs[case] = run_gr_jax(seq, images, cfg)
+            report(f"{label}/{case}{tag}", seq, runs[case], base)
         if base is not None:
             for metric, value in base.items():
-                emit(BENCH, f"{name}/orbslam3", metric, value, "", load_per_core=_load())
+                emit(BENCH, f"{label}/orbslam3", metric, value, "", load_per_core=_load())
         for (x, y), (ex, ey, frac) in common_ates(seq, runs).items():
             for me, other, e in ((x, y, ex), (y, x, ey)):
-                case = f"{name}/{me}" + ("" if me == "orbslam3" else tag)
+                case = f"{label}/{me}" + ("" if me == "orbslam3" else tag)
                 emit(BENCH, case, f"ate_common_{other}", e, "m", load_per_core=_load())
                 emit(BENCH, case, f"common_frames_{other}", frac, "fraction",
                      load_per_core=_load())

@@ -61,6 +61,7 @@ from gr_jax.config_tree import override
 from gr_jax.data.synthetic import list_sequences
 from gr_jax.data.synthetic.scenes import STYLES
 from gr_jax.data.synthetic.variants import load_named, parse_name
+from gr_jax.eval.perturb import dithered
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.bridge import as_rgb, depth_ratio, network_depth
@@ -160,12 +161,6 @@ def scale_jumps(local: np.ndarray, maps: np.ndarray, window: int = JUMP_WINDOW,
     return out
 
 
-def dithered(gray: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """uint8 gray image with -1 / 0 / +1 grey level added per pixel (clipped)."""
-    step = rng.integers(-1, 2, gray.shape, dtype=np.int16)
-    return np.clip(gray.astype(np.int16) + step, 0, 255).astype(np.uint8)
-
-
 def placement_truth(seq, p: dict) -> dict:
     """A placement by motion (Slam.placement_points) against ground truth: the scale the same
     points give with the true depth in place of the map's guess (the lost map's map units per
@@ -179,7 +174,10 @@ def placement_truth(seq, p: dict) -> dict:
 
 
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None,
-             dither: int = 0, save: str | None = None) -> dict:
+             dither: int = 0, save: str | None = None, gray_input: bool = False) -> dict:
+    """One run. The SLAM is fed each frame as `gr-jax slam` feeds it, RGB (the scale prior's
+    network sees colour), or its grey image with gray_input (what an EuRoC camera gives,
+    and what every panel before 2026-12-25 fed)."""
     name, seq = load_named(name, exposure, style)
     slam = Slam(seq.intrinsics, cfg)
     if cfg.bridge_scale == "cnn":  # the depth network loaded and compiled before wall_s
@@ -187,8 +185,8 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     rng = np.random.default_rng(dither)
     t0 = time.perf_counter()
     for i in range(len(seq)):
-        gray = to_gray(seq[i].rgb)
-        slam.track(dithered(gray, rng) if dither else gray, seq.timestamps[i])
+        image = to_gray(seq[i].rgb) if gray_input else seq[i].rgb
+        slam.track(dithered(image, rng) if dither else image, seq.timestamps[i])
     slam.finish()
     wall = time.perf_counter() - t0
     _, T, st = slam.trajectory()
@@ -199,10 +197,11 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     n_obs = np.array([len(slam.map.obs[p]) for p in slam.map.all_points()[0]])
     out = dict(sequence=name, frames=len(seq), tracked=round(float(ok.mean()), 3),
                **({"dither": dither} if dither else {}),
+               **({"input": "gray"} if gray_input else {}),
                maps=int(maps.max()) + 1 if len(maps) else 0,
                ate_rmse=round(ate(T[ok], gt[ok])["rmse"], 4) if ok.sum() >= 3 else None,
                scale_thirds=thirds_scale(T, gt, big), keyframes=len(slam.keyframes),
-               map_points=int(n_obs.size),
+               map_points=int(n_obs.size), **({"seeded": slam.seeded} if slam.seeded else {}),
                obs_per_point=round(float(n_obs.mean()), 2) if n_obs.size else None,
                wall_s=round(wall, 1),
                mapping_s_per_kf=round(float(np.mean([s["seconds"] for s in slam.mapper.stats])),
@@ -288,12 +287,12 @@ def compare(paths: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _one(job: tuple[str, tuple, float, str | None, int]) -> dict:
-    name, overrides, exposure, style, dither, save = job
+def _one(job: tuple[str, tuple, float, str | None, int, str | None, bool]) -> dict:
+    name, overrides, exposure, style, dither, save, gray_input = job
     root = Config()
     for item in overrides:
         root = override(root, item)
-    return diagnose(name, root.slam, exposure, style, dither, save)
+    return diagnose(name, root.slam, exposure, style, dither, save, gray_input)
 
 
 def main() -> None:
@@ -311,6 +310,8 @@ def main() -> None:
     p.add_argument("--dither", type=int, default=0, metavar="SEED",
                    help="add +-1 grey level of noise (seeded) to every frame: another sample "
                         "of a chaotic run, to see how far a result moves by chance")
+    p.add_argument("--gray", action="store_true",
+                   help="feed the SLAM grey frames, not RGB (the network then sees grey)")
     p.add_argument("--save", metavar="DIR",
                    help="keep each run's poses, tracked mask and map ids as DIR/<name>.npz")
     p.add_argument("--common", nargs="+", metavar="NPZ",
@@ -334,7 +335,7 @@ def main() -> None:
             parse_name(n)
     except ValueError as e:
         p.error(str(e))
-    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither, a.save) for n in names]
+    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither, a.save, a.gray) for n in names]
     rows = []
     if a.jobs > 1:
         import multiprocessing

@@ -289,6 +289,13 @@ class SlamConfig:
     # one. 0.01 alone (no gate) on val/fast: 0.260 -> 0.946 m, the scale still stepping at
     # frame 88 (experiments/results/slam_panel_s21/ba_prior001_gate0_val_fast.jsonl)
     scale_prior_baseline: float = 0.0
+    # > 0: a monocular keyframe that ties fewer of its features than this to map points makes
+    # points of its untied ones at s x the network's depth (as pRGBD does from its depth; the
+    # ends of flow tracks excepted, which are triangulated): a camera that turns onto
+    # unmapped ground in a pure rotation, or a bare view triangulation cannot keep up with,
+    # keeps points to track (train/room_015: 800 -> 23 tied points over a 20-degree pure
+    # rotation, then lost for the last 83 of its 400 frames). 0: off
+    seed_prior_below: int = 0
     # map points handed to refinement (paper Sec. 3.2)
     refine_min_keyframes: int = 5
     refine_max_error_px: float = 1.0
@@ -367,6 +374,9 @@ class SlamConfig:
             raise ValueError(f"SlamConfig: depth_baseline >= 0 and 0 < depth_min < depth_max "
                              f"expected, got {self.depth_baseline}, {self.depth_min}, "
                              f"{self.depth_max}")
+        if self.seed_prior_below < 0:
+            raise ValueError(f"SlamConfig: seed_prior_below >= 0 (0: off) expected, got "
+                             f"{self.seed_prior_below}")
         if not (self.scale_prior_baseline >= 0 and
                 (self.scale_prior_gate == 0 or self.scale_prior_gate > 1) and
                 0 < self.scale_prior_gate_max_drop <= 1 and

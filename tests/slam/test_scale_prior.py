@@ -60,3 +60,61 @@ def test_prgbd_asks_no_network_for_a_prior(handheld_clip, handheld_gray):
     assert len(slam.map.keyframes) >= 2
     assert all(kf.prior_depth is None for kf in slam.map.keyframes.values())
     assert slam.map.prior_ratios == []
+
+
+def _seed_case(cfg, tied: int = 0, ratios=(2.0,)):
+    """A Slam with a constant prior and one keyframe of 100 features at a known pose, `tied` of
+    them tied to points; its prior depth 0 (none) at every fifth feature."""
+    from gr_jax.geometry.camera import Intrinsics
+    from gr_jax.slam.frontend import Features
+    rng = np.random.default_rng(0)
+    slam = Slam(Intrinsics(250.0, 250.0, 160.0, 120.0, 320, 240), cfg,
+                depth_prior=lambda im: np.full((240, 320), 3.0, np.float32))
+    slam.map.prior_ratios = list(ratios)
+    N = 100
+    feats = Features(rng.uniform([0, 0], [320, 240], (N, 2)).astype(np.float32),
+                     np.zeros(N, np.int32), rng.integers(0, 256, (N, 32), dtype=np.uint8))
+    T_wc = np.eye(4)
+    T_wc[:3, :3] = np.array([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])
+    T_wc[:3, 3] = [1.0, 2.0, 0.5]
+    kf = slam.map.add_keyframe(0, 0.0, T_wc, feats, np.full(N, -1, np.int64))
+    if tied:
+        slam.map.add_points(np.tile([5.0, 2.0, 0.5], (tied, 1)), kf, np.arange(tied))
+    kf.prior_depth = np.where(np.arange(N) % 5 == 0, 0.0, 1.0 + np.arange(N) / 50.0)
+    return slam, kf
+
+
+def test_a_thin_keyframe_seeds_points_at_the_scaled_prior_depth():
+    """slam.seed_prior_below: a keyframe tying fewer features than that makes a point of each
+    untied one with a prior depth (not of a flow track's end), at the map's prior scale times
+    the network's depth along its ray; they are on probation like triangulated points."""
+    slam, kf = _seed_case(SlamConfig(seed_prior_below=50), tied=10)
+    skip = np.zeros(100, bool)
+    skip[50:55] = True
+    n = slam._seed_from_prior(kf, skip)
+    want = np.flatnonzero((np.arange(100) >= 10) & (kf.prior_depth > 0) & ~skip)
+    assert n == want.size == slam.seeded
+    assert np.all(kf.point_ids[want] >= 0) and np.all(kf.point_ids[skip] < 0)
+    pid = kf.point_ids[want]
+    Xc = (slam.map.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, :3]  # world -> camera
+    np.testing.assert_allclose(Xc[:, 2], 2.0 * kf.prior_depth[want], rtol=1e-9)
+    uv = Xc[:, :2] / Xc[:, 2:] * 250.0 + [160.0, 120.0]
+    np.testing.assert_allclose(uv, kf.features.uv[want], atol=1e-3)
+    assert set(pid.tolist()) <= set(slam.map.recent)
+
+
+def test_seeding_waits_for_a_thin_keyframe_and_a_prior_scale():
+    """No points from the prior where the keyframe ties enough, where the map has no prior
+    scale yet, or with seeding off (the default)."""
+    for cfg, tied, ratios in ((SlamConfig(seed_prior_below=50), 50, (2.0,)),
+                              (SlamConfig(seed_prior_below=50), 0, ()),
+                              (SlamConfig(), 0, (2.0,))):
+        slam, kf = _seed_case(cfg, tied, ratios)
+        before = slam.map.size
+        assert slam._seed_from_prior(kf, None) == 0 and slam.map.size == before
+
+
+def test_seed_prior_below_must_not_be_negative():
+    import pytest
+    with pytest.raises(ValueError, match="seed_prior_below"):
+        SlamConfig(seed_prior_below=-1)

@@ -56,16 +56,6 @@ def test_summary_and_compare(tmp_path):
     assert table[-1].startswith("| geometric mean ATE (1 shared) | 0.1000 | 0.2000")
 
 
-def test_dither_moves_each_pixel_by_at_most_one_grey_level():
-    gray = np.array([[0, 255, 128, 7]] * 50, np.uint8)
-    a = sd.dithered(gray, np.random.default_rng(3))
-    b = sd.dithered(gray, np.random.default_rng(3))
-    assert a.dtype == np.uint8 and np.array_equal(a, b)  # seeded
-    d = a.astype(int) - gray
-    assert np.abs(d).max() == 1 and (d[:, 2:] != 0).mean() > 0.5  # ~2/3 move, unclipped
-    assert a[:, 0].min() == 0 and a[:, 1].max() == 255  # clipped, no wrap-around
-
-
 def test_scale_jumps_finds_a_step_once_and_ignores_drift_and_map_changes():
     local = np.r_[np.full(50, 0.22), np.full(50, 0.15)]
     maps = np.zeros(100, int)
