@@ -361,7 +361,7 @@ def main() -> None:
                 runs["orbslam3"] = run_orbslam3(seq, gray, a.vocab, settings)
                 base = _metrics(seq, runs["orbslam3"])
             except Exception as e:  # the peer is optional: say why it is missing
-                emit(BENCH, name, "orbslam3_error", str(e)[:200], "text")
+                emit(BENCH, label, "orbslam3_error", str(e)[:200], "text")
         for case in a.systems:
             cfg = dataclasses.replace(root.slam, **SYSTEMS[case])
             runs[case] = run_gr_jax(seq, images, cfg)

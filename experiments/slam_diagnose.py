@@ -181,7 +181,7 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     name, seq = load_named(name, exposure, style)
     slam = Slam(seq.intrinsics, cfg)
     if cfg.bridge_scale == "cnn":  # the depth network loaded and compiled before wall_s
-        network_depth(cfg.bridge_model)(as_rgb(to_gray(seq[0].rgb)))
+        network_depth(cfg.bridge_model)(as_rgb(seq[0].rgb))
     rng = np.random.default_rng(dither)
     t0 = time.perf_counter()
     for i in range(len(seq)):
@@ -197,11 +197,12 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     n_obs = np.array([len(slam.map.obs[p]) for p in slam.map.all_points()[0]])
     out = dict(sequence=name, frames=len(seq), tracked=round(float(ok.mean()), 3),
                **({"dither": dither} if dither else {}),
-               **({"input": "gray"} if gray_input else {}),
+               input="gray" if gray_input else "rgb",
                maps=int(maps.max()) + 1 if len(maps) else 0,
                ate_rmse=round(ate(T[ok], gt[ok])["rmse"], 4) if ok.sum() >= 3 else None,
                scale_thirds=thirds_scale(T, gt, big), keyframes=len(slam.keyframes),
-               map_points=int(n_obs.size), **({"seeded": slam.seeded} if slam.seeded else {}),
+               map_points=int(n_obs.size),
+               seeded=sum(st.get("seeded", 0) for st in slam.mapper.stats),
                obs_per_point=round(float(n_obs.mean()), 2) if n_obs.size else None,
                wall_s=round(wall, 1),
                mapping_s_per_kf=round(float(np.mean([s["seconds"] for s in slam.mapper.stats])),

@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from gr_jax.slam.frontend import to_uint8
+
 
 def dithered(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """uint8 image (gray, or RGB as uint8 or float in [0, 1]) with -1 / 0 / +1 grey level
     added per pixel (clipped; in RGB, the same step in every channel, so its grey value moves
-    by the same +-1)."""
-    image = np.asarray(image)
-    if image.dtype != np.uint8:
-        image = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
+    by the same +-1 where no channel clips)."""
+    image = to_uint8(image)  # as the SLAM would round it
     step = rng.integers(-1, 2, image.shape[:2], dtype=np.int16)
     if image.ndim == 3:
         step = step[..., None]

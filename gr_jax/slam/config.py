@@ -289,9 +289,9 @@ class SlamConfig:
     # one. 0.01 alone (no gate) on val/fast: 0.260 -> 0.946 m, the scale still stepping at
     # frame 88 (experiments/results/slam_panel_s21/ba_prior001_gate0_val_fast.jsonl)
     scale_prior_baseline: float = 0.0
-    # > 0: a monocular keyframe that ties fewer of its features than this to map points makes
-    # points of its untied ones at s x the network's depth (as pRGBD does from its depth; the
-    # ends of flow tracks excepted, which are triangulated): a camera that turns onto
+    # > 0: a monocular keyframe that still ties fewer of its features than this to map points
+    # after local mapping's triangulation makes points of its untied ones at s x the network's
+    # depth (as pRGBD does from its depth, but not held to it in BA): a camera that turns onto
     # unmapped ground in a pure rotation, or a bare view triangulation cannot keep up with,
     # keeps points to track (train/room_015: 800 -> 23 tied points over a 20-degree pure
     # rotation, then lost for the last 83 of its 400 frames). 0: off

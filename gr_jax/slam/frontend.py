@@ -38,6 +38,16 @@ class Features:
         return np.arange(n, len(self.uv))
 
 
+def to_uint8(image: np.ndarray) -> np.ndarray:
+    """uint8 as given, or float in [0, 1] rounded to uint8 (NaN as 0); ValueError otherwise."""
+    im = np.asarray(image)
+    if im.dtype == np.uint8:
+        return im
+    if not np.issubdtype(im.dtype, np.floating):
+        raise ValueError(f"image: expected uint8 or float in [0, 1], got {im.dtype}")
+    return np.clip(np.nan_to_num(im, nan=0.0) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
 def to_gray(image: np.ndarray, size_wh: tuple[int, int] | None = None) -> np.ndarray:
     """[H, W] or [H, W, 3] uint8 (RGB) or float in [0, 1] -> [H, W] uint8; ValueError otherwise."""
     im = np.asarray(image)
@@ -48,10 +58,7 @@ def to_gray(image: np.ndarray, size_wh: tuple[int, int] | None = None) -> np.nda
     if size_wh is not None and (im.shape[1], im.shape[0]) != tuple(size_wh):
         raise ValueError(f"image: expected {size_wh[0]}x{size_wh[1]}, got {im.shape[1]}x"
                          f"{im.shape[0]}")
-    if im.dtype != np.uint8:
-        if not np.issubdtype(im.dtype, np.floating):
-            raise ValueError(f"image: expected uint8 or float in [0, 1], got {im.dtype}")
-        im = np.clip(np.nan_to_num(im, nan=0.0) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    im = to_uint8(im)
     if im.ndim == 3:
         im = cv2.cvtColor(np.ascontiguousarray(im), cv2.COLOR_RGB2GRAY)
     return np.ascontiguousarray(im)

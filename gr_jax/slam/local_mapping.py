@@ -155,6 +155,23 @@ def prior_ratio(mp: Map, kf: KeyFrame) -> float:
     return median_ratio((mp.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, 2], kf.prior_depth[f])
 
 
+def points_from_depth(mp: Map, kf: KeyFrame, depth: np.ndarray, K: np.ndarray,
+                      skip: np.ndarray | None = None) -> int:
+    """Points for kf's untied features with depth [N] (map units along the optical axis, 0:
+    none) but those in skip [N], on probation like triangulated ones; returns how many."""
+    new = (kf.point_ids < 0) & (depth > 0)
+    if skip is not None:
+        new &= ~skip
+    f = np.flatnonzero(new)
+    if f.size == 0:
+        return 0
+    rays = np.concatenate([kf.features.uv[f], np.ones((f.size, 1))], 1)
+    Xc = rays @ np.linalg.inv(K).T * depth[f, None]
+    ids = mp.add_points(Xc @ kf.T_wc[:3, :3].T + kf.T_wc[:3, 3], kf, f)
+    mp.recent.extend(ids.tolist())
+    return int(f.size)
+
+
 def fundamental(T1_wc: np.ndarray, T2_wc: np.ndarray, K: np.ndarray) -> np.ndarray:
     """F_21 with x2^T F_21 x1 = 0 for pixels of camera 1 and camera 2 (poses T_wc)."""
     T21 = np.linalg.inv(T2_wc) @ T1_wc
@@ -364,6 +381,8 @@ class LocalMapper:
         for other in self._triangulation_partners(mp, kf):
             created += triangulate_pair(mp, kf, other, self.K, cfg)
         mp.recent.extend(range(before, mp.size))  # every new point starts on probation
+        seeded = self.seed_from_prior(mp, kf)
+        created += seeded
         fused = self.fuse_neighbors(mp, kf) if cfg.fuse_keyframes > 0 else 0
         free = [kf.id] + mp.covisible(kf.id, cfg.local_keyframes)
         # the first keyframe is the gauge of the whole map; other keyframes that see the
@@ -371,11 +390,28 @@ class LocalMapper:
         free = [k for k in free if k != min(mp.keyframes)]
         summary = self.ba(mp, free) if free else {}
         out = dict(keyframe=kf.id, culled=culled, created=created, from_tracks=from_tracks,
-                   fused=fused,
+                   seeded=seeded, fused=fused,
                    ba_rmse_px=summary.get("final_rmse_px"), ba_outliers=summary.get("outliers"),
                    seconds=time.perf_counter() - t0)
         self.stats.append(out)
         return dict(out, track_keep=keep)
+
+    def seed_from_prior(self, mp: Map, kf: KeyFrame) -> int:
+        """slam.seed_prior_below: a monocular keyframe that still ties fewer features than that
+        to points once triangulation is done (a view turned onto unmapped ground, where a pure
+        rotation gives nothing to triangulate, or one too bare for triangulation to keep up)
+        makes points of its untied features at the network's depth times the map's prior
+        scale, as pRGBD makes them from its depth. Unlike pRGBD's, local BA does not hold them
+        to that depth (but with scale_prior_baseline > 0): one keyframe's view leaves it free
+        until others see them, and probation culls those they do not. Returns how many."""
+        cfg = self.cfg
+        if cfg.seed_prior_below <= 0 or kf.prior_depth is None or kf.depth is not None or \
+                np.count_nonzero(kf.point_ids >= 0) >= cfg.seed_prior_below:
+            return 0
+        s = mp.prior_scale(cfg.scale_prior_window)
+        if s is None:
+            return 0
+        return points_from_depth(mp, kf, kf.prior_depth * s, self.K)
 
     def _triangulation_partners(self, mp: Map, kf: KeyFrame) -> list[KeyFrame]:
         """The covisible keyframes (at most triangulation_keyframes, most shared points first)

@@ -26,7 +26,12 @@ from gr_jax.slam.config import SlamConfig
 from gr_jax.slam.final_alignment import align_observations, point_depth_error
 from gr_jax.slam.frontend import OrbExtractor, to_gray
 from gr_jax.slam.initializer import Initializer
-from gr_jax.slam.local_mapping import BundleAdjuster, LocalMapper, note_prior_ratio
+from gr_jax.slam.local_mapping import (
+    BundleAdjuster,
+    LocalMapper,
+    note_prior_ratio,
+    points_from_depth,
+)
 from gr_jax.slam.map import KeyFrame, Map
 from gr_jax.slam.mapping_thread import MappingThread
 from gr_jax.slam.relocalization import align_candidates, candidate_keyframes, relocalize
@@ -88,7 +93,6 @@ class Slam:
         self._scale_prior = self.cfg.mode == "mono" and (self.cfg.scale_prior_baseline > 0 or
                                                          self.cfg.scale_prior_gate > 1 or
                                                          self.cfg.seed_prior_below > 0)
-        self.seeded = 0  # points made from the network's depth (slam.seed_prior_below)
         if (self.cfg.bridge_scale == "cnn" or self._scale_prior) and depth_prior is None:
             self._depth_prior = network_depth(self.cfg.bridge_model)
         # this and the last frame's input (bridge "cnn", scale_prior_*)
@@ -365,24 +369,11 @@ class Slam:
         ok = np.isfinite(z) & (z >= self.cfg.depth_min) & (z <= self.cfg.depth_max)
         return np.where(ok, z, 0.0)
 
-    def _points_from_depth(self, kf: KeyFrame, skip: np.ndarray | None = None,
-                           depth: np.ndarray | None = None) -> int:
+    def _points_from_depth(self, kf: KeyFrame, skip: np.ndarray | None = None) -> int:
         """Points for kf's untied features with depth (ORB-SLAM's RGB-D keyframe points), but
         those in skip [N] (ends of flow tracks, which local mapping triangulates with the
-        keyframe they started in: two observations, not one). depth [N]: map units at kf's
-        features, 0 for none (default kf.depth)."""
-        depth = kf.depth if depth is None else depth
-        new = (kf.point_ids < 0) & (depth > 0)
-        if skip is not None:
-            new &= ~skip
-        f = np.flatnonzero(new)
-        if f.size == 0:
-            return 0
-        rays = np.concatenate([kf.features.uv[f], np.ones((f.size, 1))], 1)
-        Xc = rays @ np.linalg.inv(self.K).T * depth[f, None]
-        ids = self.map.add_points(Xc @ kf.T_wc[:3, :3].T + kf.T_wc[:3, 3], kf, f)
-        self.map.recent.extend(ids.tolist())  # on probation like triangulated points
-        return int(f.size)
+        keyframe they started in: two observations, not one)."""
+        return points_from_depth(self.map, kf, kf.depth, self.K, skip)
 
     def _start_from_depth(self, frame: Frame, depth: np.ndarray,
                           T_wc: np.ndarray | None = None) -> int:
@@ -816,13 +807,11 @@ class Slam:
         kf = self.map.add_keyframe(frame.index, frame.timestamp, frame.T_wc, frame.features,
                                    frame.point_ids, depth=None if self._depth is None else
                                    self._feature_depth(frame.features, self._depth))
-        skip = None if origin is None else origin[:len(kf.features), 0] >= 0
         if kf.depth is None:
             kf.prior_depth = self._keyframe_prior(kf)
-            if self._seed_from_prior(kf, skip):
-                frame.point_ids = kf.point_ids.copy()
         else:
-            self._points_from_depth(kf, skip)
+            n = len(kf.features)
+            self._points_from_depth(kf, None if origin is None else origin[:n, 0] >= 0)
             frame.point_ids = kf.point_ids.copy()
         kept = None
         if self._worker is not None:  # its new points reach tracking through the local map
@@ -842,23 +831,6 @@ class Slam:
         self._last_kf_index = frame.index
         if self._worker is None:
             self._try_align(frame)
-
-    def _seed_from_prior(self, kf: KeyFrame, skip: np.ndarray | None) -> int:
-        """slam.seed_prior_below: a monocular keyframe tying fewer features than that to points
-        (a view turned onto unmapped ground, where a pure rotation gives nothing to
-        triangulate, or one too bare for triangulation to keep up) makes points of its untied
-        features at the network's depth times the map's prior scale, as pRGBD makes them from
-        its depth; they enter probation and local BA like any new point. Returns how many."""
-        cfg = self.cfg
-        if cfg.seed_prior_below <= 0 or kf.prior_depth is None or \
-                np.count_nonzero(kf.point_ids >= 0) >= cfg.seed_prior_below:
-            return 0
-        s = self.map.prior_scale(cfg.scale_prior_window)
-        if s is None:
-            return 0
-        n = self._points_from_depth(kf, skip, kf.prior_depth * s)
-        self.seeded += n
-        return n
 
     def _keyframe_prior(self, kf: KeyFrame) -> np.ndarray | None:
         """The depth network's metres at kf's features from this frame's image (0 outside

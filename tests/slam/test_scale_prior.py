@@ -86,15 +86,14 @@ def _seed_case(cfg, tied: int = 0, ratios=(2.0,)):
 
 def test_a_thin_keyframe_seeds_points_at_the_scaled_prior_depth():
     """slam.seed_prior_below: a keyframe tying fewer features than that makes a point of each
-    untied one with a prior depth (not of a flow track's end), at the map's prior scale times
-    the network's depth along its ray; they are on probation like triangulated points."""
+    untied one with a prior depth, at the map's prior scale times the network's depth along
+    its ray; they are on probation like triangulated points."""
     slam, kf = _seed_case(SlamConfig(seed_prior_below=50), tied=10)
-    skip = np.zeros(100, bool)
-    skip[50:55] = True
-    n = slam._seed_from_prior(kf, skip)
-    want = np.flatnonzero((np.arange(100) >= 10) & (kf.prior_depth > 0) & ~skip)
-    assert n == want.size == slam.seeded
-    assert np.all(kf.point_ids[want] >= 0) and np.all(kf.point_ids[skip] < 0)
+    n = slam.mapper.seed_from_prior(slam.map, kf)
+    want = np.flatnonzero((np.arange(100) >= 10) & (kf.prior_depth > 0))
+    assert n == want.size
+    no_depth = np.flatnonzero((np.arange(100) >= 10) & (kf.prior_depth == 0))
+    assert np.all(kf.point_ids[want] >= 0) and np.all(kf.point_ids[no_depth] < 0)
     pid = kf.point_ids[want]
     Xc = (slam.map.xyz[pid] - kf.T_wc[:3, 3]) @ kf.T_wc[:3, :3]  # world -> camera
     np.testing.assert_allclose(Xc[:, 2], 2.0 * kf.prior_depth[want], rtol=1e-9)
@@ -105,13 +104,16 @@ def test_a_thin_keyframe_seeds_points_at_the_scaled_prior_depth():
 
 def test_seeding_waits_for_a_thin_keyframe_and_a_prior_scale():
     """No points from the prior where the keyframe ties enough, where the map has no prior
-    scale yet, or with seeding off (the default)."""
-    for cfg, tied, ratios in ((SlamConfig(seed_prior_below=50), 50, (2.0,)),
-                              (SlamConfig(seed_prior_below=50), 0, ()),
-                              (SlamConfig(), 0, (2.0,))):
+    scale yet, for a keyframe with depth input (pRGBD), or with seeding off (the default)."""
+    for cfg, tied, ratios, depth in ((SlamConfig(seed_prior_below=50), 50, (2.0,), False),
+                                     (SlamConfig(seed_prior_below=50), 0, (), False),
+                                     (SlamConfig(seed_prior_below=50), 0, (2.0,), True),
+                                     (SlamConfig(), 0, (2.0,), False)):
         slam, kf = _seed_case(cfg, tied, ratios)
+        if depth:
+            kf.depth = np.ones(100)
         before = slam.map.size
-        assert slam._seed_from_prior(kf, None) == 0 and slam.map.size == before
+        assert slam.mapper.seed_from_prior(slam.map, kf) == 0 and slam.map.size == before
 
 
 def test_seed_prior_below_must_not_be_negative():
