@@ -120,3 +120,29 @@ def test_seed_prior_below_must_not_be_negative():
     import pytest
     with pytest.raises(ValueError, match="seed_prior_below"):
         SlamConfig(seed_prior_below=-1)
+
+
+def test_a_run_that_seeds_every_keyframe_keeps_its_map_consistent(handheld_clip, handheld_gray):
+    """Seeding on every keyframe (seed_prior_below above any count) with a prior that is true
+    depth x 1.7: every keyframe seeds, each seeded point is observed by the keyframe that
+    made it, and the run tracks with the accuracy of an unseeded one."""
+    depth = {handheld_gray[i].tobytes(): 1.7 * np.asarray(handheld_clip[i].depth)
+             for i in range(len(handheld_gray))}
+
+    def prior(image):
+        return depth[np.round(image[..., 0] * 255).astype(np.uint8).tobytes()]
+
+    slam = Slam(handheld_clip.intrinsics, SlamConfig(seed_prior_below=100000), depth_prior=prior)
+    for i in range(60):
+        slam.track(handheld_gray[i], handheld_clip.timestamps[i])
+    seeded = [s["seeded"] for s in slam.mapper.stats]
+    assert len(seeded) >= 3 and all(n > 0 for n in seeded), seeded
+    for kf in slam.map.keyframes.values():
+        for f in np.flatnonzero(kf.point_ids >= 0):
+            pid = kf.point_ids[f]
+            assert slam.map.valid[pid] and slam.map.obs[pid].get(kf.id) == f
+    _, T, st = slam.trajectory()
+    ok = st == TrackingState.OK
+    assert ok.mean() > 0.9
+    gt = np.asarray(handheld_clip.gt_poses)
+    assert ate(T[ok], gt[ok])["rmse"] < 0.02  # 0.0045 m seeded, 0.0047 unseeded, when written
