@@ -9,11 +9,20 @@ tracking frames/s, whole-system frames/s (tracking and local mapping, end to end
 median local-mapping seconds per keyframe, with the load per core
 at which each row was measured (above 1 the rates are upper bounds of the cost).
 A second table compares each pair of systems on the frames both tracked (their largest maps).
+
+    ../.venv/bin/python slam_table.py seed0.jsonl seed1.jsonl seed2.jsonl
+
+With several files (runs of the same sequences, e.g. `bench_slam.py --dither SEED`), one table
+instead: per sequence and system, the whole-run ATE and tracked fraction of every run and the
+median ATE (a monocular run moves by tens of percent on a one-bit change, so one run is one
+sample).
 """
 
 from __future__ import annotations
 
 import json
+import re
+import statistics
 import sys
 from collections import defaultdict
 
@@ -29,9 +38,10 @@ SYSTEMS = {"flow": "gr_jax flow", "plain": "gr_jax plain", "flow_threads": "gr_j
            "orbslam3": "ORB-SLAM3"}
 
 
-def main() -> None:
+def read_rows(path: str) -> dict[tuple[str, str], dict]:
+    """{(sequence, system): {metric: value, "load": highest load per core}} of one run."""
     rows: dict[tuple[str, str], dict] = defaultdict(dict)
-    for line in open(sys.argv[1]):
+    for line in open(path):
         if not line.startswith("{"):
             continue
         r = json.loads(line)
@@ -41,6 +51,34 @@ def main() -> None:
         rows[(seq, system)][r["metric"]] = r["value"]
         rows[(seq, system)]["load"] = max(rows[(seq, system)].get("load", 0),
                                           r.get("load_per_core", 0))
+    return rows
+
+
+def across_runs(paths: list[str]) -> None:
+    """The several-files table (see the module docstring)."""
+    runs = [read_rows(p) for p in paths]
+    cells: dict[tuple[str, str], list] = defaultdict(lambda: [None] * len(runs))
+    for k, rows in enumerate(runs):
+        for (seq, system), m in rows.items():
+            cells[(re.sub(r"\[dither\d+\]$", "", seq), system)][k] = m
+    print("| sequence | system | " + " | ".join(f"run {k + 1}: ATE (m) / tracked"
+                                               for k in range(len(runs)))
+          + " | median ATE (m) |")
+    print("| --- " * (len(runs) + 3) + "|")
+    for (seq, system), ms in cells.items():
+        ates = [m["ate_rmse"] for m in ms if m and isinstance(m.get("ate_rmse"), (int, float))]
+        median = f"{statistics.median(ates):.3f}" if ates else ""
+        print(f"| {seq} | {SYSTEMS.get(system, system)} | " + " | ".join(
+            f"{m['ate_rmse']:.3f} / {m['tracked_fraction']:.3f}"
+            if m and isinstance(m.get("ate_rmse"), (int, float)) else "" for m in ms)
+            + f" | {median} |")
+
+
+def main() -> None:
+    if len(sys.argv) > 2:
+        across_runs(sys.argv[1:])
+        return
+    rows = read_rows(sys.argv[1])
     print("| sequence | system | " + " | ".join(c[1] for c in COLUMNS) + " | load/core |")
     print("| --- " * (len(COLUMNS) + 3) + "|")
     for (seq, system), m in rows.items():

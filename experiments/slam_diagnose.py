@@ -33,8 +33,11 @@ in windows val and test do not fly, one of which, room_008@mav35, starts on a ba
 the initialisation goes wrong: experiments/results/slam_panel_s13.md). One
 sequence's ATE moves by tens of percent under any change (monocular runs are chaotic), so
 decide on the panel's geometric mean and its per-sequence spread, not on one sequence.
-`--jobs N` runs N sequences at a time (one process each; the same results as serial, but
-wall_s and mapping_s_per_kf are then taken under each other's load).
+`--more` adds eight more train rooms of two kinds, low texture and rotation, taken after the
+panel's settings were chosen (2026-12-25). `--jobs N` runs N sequences at a time (one process
+each; the same results as serial, but wall_s and mapping_s_per_kf are then taken under each
+other's load). Frames are fed as RGB, as `gr-jax slam` feeds them (the scale prior's network
+reads colour); `--gray` feeds their grey images, as every panel before 2026-12-25 did.
 `--compare A.jsonl B.jsonl ...` tabulates earlier outputs side by side.
 A run whose new map was placed by motion (slam.bridge_*) also prints `placement_scale`: per
 placement, its scale, the scale the same points give with the true depth, and the log of
@@ -78,6 +81,12 @@ PANEL = [f"val/{n}" for n in list_sequences("val")] + [
     "train/room_017:400@furnished", "train/room_005:400@furnished",
     "train/room_016:450", "train/room_034:450",
     "train/room_000:400@mav20", "train/room_014:400@mav28", "train/room_008:400@mav35"]
+# `--more`: the other low-texture and rotation rooms of train (styles and motions as
+# splits._train gives them), which no setting was chosen on before 2026-12-25: four of them
+# tracked under 95 % of their frames where the panel's 22 tracked 0.95-1.00
+# (experiments/results/slam_s23.md)
+MORE = ["train/room_022:450", "train/room_028:450", "train/room_040:450", "train/room_046:450",
+        "train/room_009:400", "train/room_015:400", "train/room_021:400", "train/room_027:400"]
 
 
 def thirds_scale(T: np.ndarray, gt: np.ndarray, big: np.ndarray) -> list:
@@ -301,6 +310,8 @@ def main() -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("sequences", nargs="*")
     p.add_argument("--panel", action="store_true", help="the tuning panel (see above)")
+    p.add_argument("--more", action="store_true",
+                   help="eight more low-texture and rotation train rooms (MORE)")
     p.add_argument("--jobs", type=int, default=1, help="sequences run at a time")
     p.add_argument("--compare", nargs="+", metavar="JSONL", help="tabulate earlier outputs")
     p.add_argument("--set", action="append", default=[], metavar="slam.KEY=VALUE")
@@ -327,7 +338,7 @@ def main() -> None:
         except (OSError, ValueError, KeyError) as e:
             p.error(f"--compare: {e}")
         return
-    names = a.sequences + (PANEL if a.panel else []) or DEFAULT
+    names = a.sequences + (PANEL if a.panel else []) + (MORE if a.more else []) or DEFAULT
     try:  # checked here, before any sequence renders or any process starts
         root = Config()
         for item in a.set:
