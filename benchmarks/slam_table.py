@@ -66,11 +66,16 @@ def across_runs(paths: list[str]) -> None:
           + " | median ATE (m) |")
     print("| --- " * (len(runs) + 3) + "|")
     for (seq, system), ms in cells.items():
-        ates = [m["ate_rmse"] for m in ms if m and isinstance(m.get("ate_rmse"), (int, float))]
-        median = f"{statistics.median(ates):.3f}" if ates else ""
+        has = [m is not None and isinstance(m.get("ate_rmse"), (int, float)) for m in ms]
+        ates = [m["ate_rmse"] for m, h in zip(ms, has, strict=True) if h]
+        ran = sum(m is not None for m in ms)
+        # a run without an ATE (too few frames tracked) is named, and the median says how many
+        # runs it is over, so a lost run does not pass for a good one
+        median = "" if not ates else f"{statistics.median(ates):.3f}" + (
+            f" ({len(ates)} of {ran} runs)" if len(ates) < ran else "")
         print(f"| {seq} | {SYSTEMS.get(system, system)} | " + " | ".join(
-            f"{m['ate_rmse']:.3f} / {m['tracked_fraction']:.3f}"
-            if m and isinstance(m.get("ate_rmse"), (int, float)) else "" for m in ms)
+            f"{m['ate_rmse']:.3f} / {m.get('tracked_fraction', float('nan')):.3f}" if h
+            else "no ATE" if m is not None else "" for m, h in zip(ms, has, strict=True))
             + f" | {median} |")
 
 

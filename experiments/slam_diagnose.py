@@ -81,10 +81,10 @@ PANEL = [f"val/{n}" for n in list_sequences("val")] + [
     "train/room_017:400@furnished", "train/room_005:400@furnished",
     "train/room_016:450", "train/room_034:450",
     "train/room_000:400@mav20", "train/room_014:400@mav28", "train/room_008:400@mav35"]
-# `--more`: the other low-texture and rotation rooms of train (styles and motions as
-# splits._train gives them), which no setting was chosen on before 2026-12-25: four of them
-# tracked under 95 % of their frames where the panel's 22 tracked 0.95-1.00
-# (experiments/results/slam_s23.md)
+# `--more`: the other four low-texture rooms of train and four of its seven other rotation
+# rooms (styles and motions as splits._train gives them; 033, 039 and 045 unused), which no
+# setting was chosen on before 2026-12-25: four of them tracked 0.675-0.820 of their frames
+# where the panel's 22 tracked 0.923-1.00 (experiments/results/slam_s23.md)
 MORE = ["train/room_022:450", "train/room_028:450", "train/room_040:450", "train/room_046:450",
         "train/room_009:400", "train/room_015:400", "train/room_021:400", "train/room_027:400"]
 

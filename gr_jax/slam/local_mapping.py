@@ -403,7 +403,10 @@ class LocalMapper:
         makes points of its untied features at the network's depth times the map's prior
         scale, as pRGBD makes them from its depth. Unlike pRGBD's, local BA does not hold them
         to that depth (but with scale_prior_baseline > 0): one keyframe's view leaves it free
-        until others see them, and probation culls those they do not. Returns how many."""
+        until others see them, and probation culls those they do not find (under a pure
+        rotation a point reprojects the same at any depth, so that checks nothing of it).
+        Later keyframes' prior ratios are then taken partly on these points, which give back
+        the scale they were seeded at. Returns how many."""
         cfg = self.cfg
         if cfg.seed_prior_below <= 0 or kf.prior_depth is None or kf.depth is not None or \
                 np.count_nonzero(kf.point_ids >= 0) >= cfg.seed_prior_below:
