@@ -326,7 +326,6 @@ def main() -> None:
         p.error(f"--set: {e}")
     tag = "" if not a.set else "[" + ",".join(x.removeprefix("slam.") for x in a.set) + "]"
     tag += "[gray]" if a.gray else ""
-
     from gr_jax.cli import enable_compilation_cache
     enable_compilation_cache()  # BA buckets compile once across runs
     if a.no_orbslam3:
