@@ -17,17 +17,23 @@ def test_a_similarity_moves_the_prior_scale_with_the_map():
     assert slam.map.prior_ratios == [2.0, 6.0]
 
 
+def _true_depth_prior(clip, gray, factor: float):
+    """({grey frame bytes: factor x its true depth}, a depth prior that looks a frame up by
+    the grey image the SLAM hands it)."""
+    depth = {gray[i].tobytes(): factor * np.asarray(clip[i].depth) for i in range(len(gray))}
+
+    def prior(image):
+        return depth[np.round(image[..., 0] * 255).astype(np.uint8).tobytes()]
+
+    return depth, prior
+
+
 def test_the_slam_scales_keyframes_prior_to_its_map(handheld_clip, handheld_gray):
     """With a prior that is true depth x 1.7, every keyframe but the first (the initialiser's
     reference, whose image is gone) gets a prior depth read from its own image, and the map's
     prior scale is its units per network metre: 1 / (1.7 x the Sim3 scale that takes the
     estimate to the truth), to the map's depth error and drift."""
-    depth = {handheld_gray[i].tobytes(): 1.7 * np.asarray(handheld_clip[i].depth)
-             for i in range(len(handheld_gray))}
-
-    def prior(image):
-        return depth[np.round(image[..., 0] * 255).astype(np.uint8).tobytes()]
-
+    depth, prior = _true_depth_prior(handheld_clip, handheld_gray, 1.7)
     slam = Slam(handheld_clip.intrinsics, SlamConfig(scale_prior_gate=1.6), depth_prior=prior)
     for i in range(60):
         slam.track(handheld_gray[i], handheld_clip.timestamps[i])
@@ -126,12 +132,7 @@ def test_a_run_that_seeds_every_keyframe_keeps_its_map_consistent(handheld_clip,
     """Seeding on every keyframe (seed_prior_below above any count) with a prior that is true
     depth x 1.7: every keyframe seeds, each seeded point is observed by the keyframe that
     made it, and the run tracks with the accuracy of an unseeded one."""
-    depth = {handheld_gray[i].tobytes(): 1.7 * np.asarray(handheld_clip[i].depth)
-             for i in range(len(handheld_gray))}
-
-    def prior(image):
-        return depth[np.round(image[..., 0] * 255).astype(np.uint8).tobytes()]
-
+    _, prior = _true_depth_prior(handheld_clip, handheld_gray, 1.7)
     slam = Slam(handheld_clip.intrinsics, SlamConfig(seed_prior_below=100000), depth_prior=prior)
     for i in range(60):
         slam.track(handheld_gray[i], handheld_clip.timestamps[i])
