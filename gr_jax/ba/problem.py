@@ -166,7 +166,7 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
         dm = np.isfinite(d) & (d > 0)
         d = np.where(dm, d, 0.0)
 
-    dt = jnp.asarray(X).dtype if dtype is None else jnp.dtype(dtype)
+    dt = jax.dtypes.canonicalize_dtype(X.dtype) if dtype is None else jnp.dtype(dtype)
     m = m & (w > 0)
     qa, qb = observation_pairs(ci, pi, m)
     Q = qa.size
