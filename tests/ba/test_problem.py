@@ -81,3 +81,30 @@ def test_non_finite_and_missing_bf_raise():
         make_problem(*_args(s), depth=s.depth)
     with pytest.raises(ValueError, match="weight"):
         make_problem(*_args(s), weight=-np.ones(s.uv.shape[0]))
+
+
+def test_a_new_point_count_in_a_bucket_compiles_nothing():
+    """Local BA builds a problem of a new point count at almost every keyframe; the padding to
+    buckets exists so that none of them compiles (jnp.asarray of an unpadded array compiles
+    an identity per shape in jax 0.10: 70 compiles in a 300-frame val/fast run)."""
+    import jax
+
+    compiles = []
+
+    def listen(event, duration, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(kwargs.get("fun_name"))
+
+    s = make_synthetic(4, 40, seed=0)
+    sizes = problem_sizes(make_problem(s.T_wc_init, s.points_init, s.cam_idx, s.pt_idx, s.uv,
+                                       s.K))  # the buckets' padding compiles once
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        for n in (37, 38, 39):  # fewer points, padded to the same buckets
+            keep = s.pt_idx < n
+            p = make_problem(s.T_wc_init, s.points_init[:n], s.cam_idx[keep], s.pt_idx[keep],
+                             s.uv[keep], s.K, min_sizes=sizes)
+            assert problem_sizes(p) == sizes
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert compiles == []
