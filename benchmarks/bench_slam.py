@@ -9,7 +9,9 @@ frames, as `gr-jax slam` feeds them (its scale prior's network reads colour; `--
 frames, as this benchmark did until 2026-12-25), ORB-SLAM3 their grey images. `--dither SEED`
 runs every system on the same frames with a seeded +-1 grey level added (another sample of
 runs that move by tens of percent on a one-bit change, `gr_jax.eval.perturb`); its rows are
-named `split/name[ditherSEED]`. `os.getloadavg()` is
+named `split/name[ditherSEED]`. `--camera SEED` gives every system the frames as a different
+camera would (`gr_jax.eval.perturb.OtherCamera`: response curve, vignetting, a wandering
+auto-exposure gain, read noise; rows `split/name[cameraSEED]`). `os.getloadavg()` is
 printed with every line: on a machine busier than one job per core the rates are upper bounds
 of the cost, not the system's speed. `--sequences` also takes the tuning variants of
 `gr_jax.data.synthetic.variants` (e.g. `train/room_005:400@mav20`, a train room flown with the
@@ -40,7 +42,7 @@ from _common import emit, parser
 
 from gr_jax.data.synthetic import list_sequences, load_sequence
 from gr_jax.data.synthetic.variants import load_named, parse_name
-from gr_jax.eval.perturb import dithered
+from gr_jax.eval.perturb import OtherCamera, dithered
 from gr_jax.eval.trajectory import ate, rpe
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.bridge import as_rgb, network_depth
@@ -313,9 +315,14 @@ def main() -> None:
     p.add_argument("--dither", type=int, default=0, metavar="SEED",
                    help="add seeded +-1 grey level of noise to every frame, the same for every "
                    "system (gr_jax.eval.perturb): another sample of chaotic runs")
+    p.add_argument("--camera", type=int, default=0, metavar="SEED",
+                   help="every system's frames as a different camera gives them, seeded "
+                   "(gr_jax.eval.perturb.OtherCamera; before the dither); 0: as rendered")
     p.add_argument("--gray", action="store_true", help="feed gr_jax grey frames, not RGB "
                    "(its scale prior's network then sees grey; ORB-SLAM3 always gets grey)")
     a = p.parse_args()
+    if a.camera < 0:
+        p.error(f"--camera: expected a seed >= 1 (0: off), got {a.camera}")
     from gr_jax.config import Config
     from gr_jax.config_tree import override
     root = Config()
@@ -345,8 +352,12 @@ def main() -> None:
         run_gr_jax(warm, [warm[i].rgb for i in range(len(warm))], SlamConfig(flow_prior=flow))
     for name in names:
         name, seq = load_named(name, frames=max_frames)
-        label = name + (f"[dither{a.dither}]" if a.dither else "")  # every system's frames
+        label = name + (f"[camera{a.camera}]" if a.camera else "") + (
+            f"[dither{a.dither}]" if a.dither else "")  # every system's frames
         images = [seq[i].rgb for i in range(len(seq))]
+        if a.camera:  # one camera per sequence, its gain wandering over the frames in order
+            shift = OtherCamera(a.camera)
+            images = [shift(im) for im in images]
         if a.dither:  # one step per pixel, in every channel and so in the grey image too
             rng = np.random.default_rng(a.dither)
             images = [dithered(im, rng) for im in images]

@@ -45,6 +45,9 @@ their ratio (the placement's scale error alone, which a run's ATE mixes with its
 `--dither SEED` adds seeded +-1 grey-level noise to every frame: the same run once more as
 chance would have it (a run moves in the last bit between CPUs, and then by tens of percent),
 so a change can be weighed against the spread of a few seeds.
+`--camera SEED` feeds the frames as a different camera would give them
+(`gr_jax.eval.perturb.OtherCamera`: a seeded response curve, vignetting, an auto-exposure gain
+that wanders frame to frame, read noise): the renders are one ideal camera, real ones are not.
 `--save DIR` keeps each run's poses, tracked mask and map ids as `DIR/<sequence>.npz`;
 `--common A.npz B.npz ...` (runs of one sequence, e.g. flow and plain) gives their ATE over the
 frames that all of them tracked in their largest maps: a run that never posed the hard frames
@@ -64,7 +67,7 @@ from gr_jax.config_tree import override
 from gr_jax.data.synthetic import list_sequences
 from gr_jax.data.synthetic.scenes import STYLES
 from gr_jax.data.synthetic.variants import load_named, parse_name
-from gr_jax.eval.perturb import dithered
+from gr_jax.eval.perturb import OtherCamera, dithered
 from gr_jax.eval.trajectory import align_trajectory, ate
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.bridge import as_rgb, depth_ratio, network_depth
@@ -183,18 +186,22 @@ def placement_truth(seq, p: dict) -> dict:
 
 
 def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | None = None,
-             dither: int = 0, save: str | None = None, gray_input: bool = False) -> dict:
+             dither: int = 0, save: str | None = None, gray_input: bool = False,
+             camera: int = 0) -> dict:
     """One run. The SLAM is fed each frame as `gr-jax slam` feeds it, RGB (the scale prior's
     network sees colour), or its grey image with gray_input (what an EuRoC camera gives,
-    and what every panel before 2026-12-25 fed)."""
+    and what every panel before 2026-12-25 fed); camera > 0: as `OtherCamera(camera)` gives
+    them (before the grey conversion and the dither)."""
     name, seq = load_named(name, exposure, style)
     slam = Slam(seq.intrinsics, cfg)
     if cfg.bridge_scale == "cnn":  # the depth network loaded and compiled before wall_s
         network_depth(cfg.bridge_model)(as_rgb(seq[0].rgb))
     rng = np.random.default_rng(dither)
+    shift = OtherCamera(camera) if camera else None
     t0 = time.perf_counter()
     for i in range(len(seq)):
-        image = to_gray(seq[i].rgb) if gray_input else seq[i].rgb
+        image = shift(seq[i].rgb) if shift else seq[i].rgb
+        image = to_gray(image) if gray_input else image
         slam.track(dithered(image, rng) if dither else image, seq.timestamps[i])
     slam.finish()
     wall = time.perf_counter() - t0
@@ -206,6 +213,7 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     n_obs = np.array([len(slam.map.obs[p]) for p in slam.map.all_points()[0]])
     out = dict(sequence=name, frames=len(seq), tracked=round(float(ok.mean()), 3),
                **({"dither": dither} if dither else {}),
+               **({"camera": camera} if camera else {}),
                input="gray" if gray_input else "rgb",
                maps=int(maps.max()) + 1 if len(maps) else 0,
                ate_rmse=round(ate(T[ok], gt[ok])["rmse"], 4) if ok.sum() >= 3 else None,
@@ -297,12 +305,12 @@ def compare(paths: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _one(job: tuple[str, tuple, float, str | None, int, str | None, bool]) -> dict:
-    name, overrides, exposure, style, dither, save, gray_input = job
+def _one(job: tuple[str, tuple, float, str | None, int, str | None, bool, int]) -> dict:
+    name, overrides, exposure, style, dither, save, gray_input, camera = job
     root = Config()
     for item in overrides:
         root = override(root, item)
-    return diagnose(name, root.slam, exposure, style, dither, save, gray_input)
+    return diagnose(name, root.slam, exposure, style, dither, save, gray_input, camera)
 
 
 def main() -> None:
@@ -322,6 +330,10 @@ def main() -> None:
     p.add_argument("--dither", type=int, default=0, metavar="SEED",
                    help="add +-1 grey level of noise (seeded) to every frame: another sample "
                         "of a chaotic run, to see how far a result moves by chance")
+    p.add_argument("--camera", type=int, default=0, metavar="SEED",
+                   help="frames as a different camera gives them (gr_jax.eval.perturb."
+                        "OtherCamera: response curve, vignetting, wandering auto-exposure, "
+                        "read noise), seeded; 0: the renders as they are")
     p.add_argument("--gray", action="store_true",
                    help="feed the SLAM grey frames, not RGB (the network then sees grey)")
     p.add_argument("--save", metavar="DIR",
@@ -347,7 +359,10 @@ def main() -> None:
             parse_name(n)
     except ValueError as e:
         p.error(str(e))
-    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither, a.save, a.gray) for n in names]
+    if a.camera < 0:
+        p.error(f"--camera: expected a seed >= 1 (0: off), got {a.camera}")
+    jobs = [(n, tuple(a.set), a.exposure, a.style, a.dither, a.save, a.gray, a.camera)
+            for n in names]
     rows = []
     if a.jobs > 1:
         import multiprocessing
