@@ -15,7 +15,8 @@ A second table compares each pair of systems on the frames both tracked (their l
 With several files (runs of the same sequences, e.g. `bench_slam.py --dither SEED`), one table
 instead: per sequence and system, the whole-run ATE and tracked fraction of every run and the
 median ATE (a monocular run moves by tens of percent on a one-bit change, so one run is one
-sample).
+sample). Dither seeds line up as samples of one row; a `--camera SEED` run is another
+condition, its rows (`name[cameraSEED]`) kept apart.
 """
 
 from __future__ import annotations

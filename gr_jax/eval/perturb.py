@@ -31,8 +31,10 @@ class OtherCamera:
     [1/gamma_max, gamma_max]), vignetting (a radial fall-off to 1 - vignette at the corners,
     vignette drawn in [0.5, 1] x `vignette`), an auto-exposure gain that wanders frame to frame
     (log gain a random walk of `gain_step` a frame, held within +-`gain_max`) and Gaussian
-    read noise of `noise` grey levels; one instance per sequence, called on its frames in
-    order. The synthetic renders are one ideal camera; real ones (TUM's Kinect, EuRoC's
+    read noise of `noise` grey levels in each channel (about 0.67 x that in the grey image of
+    an RGB frame); one instance per sequence, called on its frames in order. One generator
+    draws the gain steps and the noise, so a seed's gain path depends on the frame size.
+    The synthetic renders are one ideal camera; real ones (TUM's Kinect, EuRoC's
     global-shutter grey camera) are none of these things, and the flow's brightness
     constancy, ORB's thresholds and the depth network's input all meet it
     (`experiments/slam_diagnose.py --camera SEED`, `benchmarks/bench_slam.py --camera SEED`).

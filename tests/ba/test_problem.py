@@ -105,6 +105,8 @@ def test_a_new_point_count_in_a_bucket_compiles_nothing():
             p = make_problem(s.T_wc_init, s.points_init[:n], s.cam_idx[keep], s.pt_idx[keep],
                              s.uv[keep], s.K, min_sizes=sizes)
             assert problem_sizes(p) == sizes
+        built = list(compiles)
+        jax.jit(lambda x: x + 1)(np.zeros(13))  # a control: a new jit does report a compile
     finally:
         jax.monitoring.unregister_event_duration_listener(listen)
-    assert compiles == []
+    assert built == [] and len(compiles) == 1

@@ -50,8 +50,9 @@ def test_other_camera_darkens_the_corners_and_its_gain_wanders_within_bounds():
         g = np.exp(cam.log_gain)
         gains.append(g)
         centre = 128 * g
-        assert abs(out[20, 30] - min(centre, 255)) <= 0.5 + 1e-9  # rounding only
-        assert abs(out[0, 0] - min(128 * (1 - cam.vignette) * g, 255)) <= 0.5 + 1e-9
+        # rounding, plus float32's relative 2^-23 on values below 255
+        assert abs(out[20, 30] - min(centre, 255)) <= 0.5 + 1e-3
+        assert abs(out[0, 0] - min(128 * (1 - cam.vignette) * g, 255)) <= 0.5 + 1e-3
     assert 0.2 <= cam.vignette <= 0.4
     assert np.ptp(np.log(gains)) > 0.05 and np.abs(np.log(gains)).max() <= 0.1 + 1e-12
 
