@@ -39,6 +39,9 @@ each; the same results as serial, but wall_s and mapping_s_per_kf are then taken
 other's load). Frames are fed as RGB, as `gr-jax slam` feeds them (the scale prior's network
 reads colour); `--gray` feeds their grey images, as every panel before 2026-12-25 did.
 `--compare A.jsonl B.jsonl ...` tabulates earlier outputs side by side.
+Each line lists `map_starts` (`Slam.map_starts`): per map, the frame it started at, its first
+keyframe's frame, the points it started with and the true baseline between the two frames
+over the first one's median true depth.
 A run whose new map was placed by motion (slam.bridge_*) also prints `placement_scale`: per
 placement, its scale, the scale the same points give with the true depth, and the log of
 their ratio (the placement's scale error alone, which a run's ATE mixes with its drift).
@@ -230,6 +233,10 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     if slam.alignments:  # maps placed in an earlier one's frame: how, at which frame
         out["alignments"] = [{k: round(v, 3) if isinstance(v, float) else v
                               for k, v in a.items()} for a in slam.alignments]
+    # where each map started: its frame, its first keyframe's, its points, and the true
+    # baseline between the two over the first keyframe's median true depth
+    out["map_starts"] = [dict(st, baseline=start_baseline(seq, gt, st["reference"], st["frame"]))
+                         for st in slam.map_starts]
     if slam.placement_points:  # each placement's scale against the one true depth gives
         out["placement_scale"] = [placement_truth(seq, p) for p in slam.placement_points]
     if big.sum() >= 3 and out["maps"] > 1:
@@ -238,6 +245,15 @@ def diagnose(name: str, cfg: SlamConfig, exposure: float = 0.0, style: str | Non
     if save:
         out["saved"] = save_run(save, name, T, ok, maps, gt)
     return out
+
+
+def start_baseline(seq, gt: np.ndarray, i0: int, i1: int) -> float | None:
+    """True camera travel from frame i0 to i1 over frame i0's median true depth."""
+    z = seq[i0].depth
+    z = z[np.isfinite(z) & (z > 0)]
+    if not z.size:
+        return None
+    return round(float(np.linalg.norm(gt[i1, :3, 3] - gt[i0, :3, 3]) / np.median(z)), 4)
 
 
 def save_run(folder: str, name: str, T: np.ndarray, ok: np.ndarray, maps: np.ndarray,

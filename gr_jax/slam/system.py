@@ -134,6 +134,10 @@ class Slam:
         # one entry per new map aligned to an earlier one; "dropped": True once that map was
         # dropped as too small to keep (its frames are then LOST)
         self.alignments: list[dict] = []
+        # one entry per map started: {"frame": the frame it started at, "reference": the
+        # frame of its first keyframe (the same frame for a start from depth), "points": the
+        # points it started with}
+        self.map_starts: list[dict] = []
         # per placement by motion, what its scale was judged on, for diagnostics against true
         # depth: {"frame", "scale", "old": (frame index, z [n], uv [n, 2]) of the lost map's
         # last tracked frame, "new": the same of the new map's second keyframe}
@@ -395,6 +399,7 @@ class Slam:
         self._last_kf_index = frame.index
         self._velocity = None
         self.state = TrackingState.OK
+        self.map_starts.append(dict(frame=frame.index, reference=frame.index, points=int(n)))
         return n
 
     # -- initialisation ----------------------------------------------------------------------
@@ -431,6 +436,8 @@ class Slam:
         note_prior_ratio(mp, kf1)  # the map's first prior scale (scale_prior_*)
         self.map = mp
         init.tried = 0
+        self.map_starts.append(dict(frame=frame.index, reference=int(init.ref_index),
+                                    points=int(ids.size)))
         frame.point_ids = kf1.point_ids.copy()
         frame.T_wc = kf1.T_wc.copy()
         self._start_tracks(frame, kf1)

@@ -26,6 +26,7 @@ def test_prgbd_starts_at_the_first_frame_and_tracks_in_the_depths_scale(handheld
     slam, results = prgbd_run
     assert results[0].state == TrackingState.OK  # no two-view initialisation to wait for
     assert all(r.state == TrackingState.OK for r in results)
+    assert slam.map_starts == [dict(frame=0, reference=0, points=results[0].n_tracked)]
     _, T, _ = slam.trajectory()
     gt = np.asarray(handheld_clip.gt_poses, np.float64)
     gt = np.linalg.inv(gt[0]) @ gt  # the map starts at the first camera

@@ -27,6 +27,9 @@ def _check_run(clip, slam, results, min_tracked_after_init, max_ate_fraction, in
     ref = int(np.argmax(ok))
     assert ok[ref] and ref < first and ok[ref:first].mean() >= min_tracked_after_init
     assert np.array_equal(st[:ref], np.full(ref, TrackingState.NOT_INITIALIZED))
+    start = slam.map_starts[0]  # the run's log of map starts agrees
+    assert (start["frame"], start["reference"]) == (first, ref)
+    assert start["points"] >= slam.cfg.init_min_triangulated
     assert len(slam.keyframes) > 2 and len(slam.map_points) > 500
     gt = np.asarray(clip.gt_poses[: len(results)], np.float64)
     e = ate(T[ok], gt[ok], "sim3")
