@@ -6,7 +6,8 @@ observations.txt (`timestamp u v depth` of each frame's filtered map points, the
 `slam.refine_points`; frames posed by backfill too), trajectory.png (top view, estimate
 Sim3-aligned to ground truth when there is one) and, last, metrics.json (the trajectory
 block of `gr-jax run`; lost_frames counts every untracked frame, not_initialized_frames those
-before initialisation).
+before initialisation; map_starts, per map started, the frame and timestamp it started at, its
+first keyframe's and the points it started with).
 
 When tracking was lost and a new map started, each map has its own frame and (monocular)
 scale: maps.txt lists `timestamp map` for every tracked frame, metrics.json gives the frames of
@@ -209,6 +210,9 @@ class SlamRecorder:
         metrics = {"sequence": name or seq.name, "mode": cfg.slam.mode, "frames": n,
                    "trajectory": traj, "keyframes": len(kfs),
                    "map_points": len(slam.map_points), "alignments": slam.alignments,
+                   "map_starts": [dict(st, timestamp=float(t[st["frame"]]),
+                                       reference_timestamp=float(t[st["reference"]]))
+                                  for st in slam.map_starts],
                    "final_alignment": slam.final_summary,
                    "runtime": {"wall_s": wall, "fps": n / wall}, "config": to_dict(cfg)}
         write_metrics(out, metrics)

@@ -27,6 +27,11 @@ def test_slam_command_writes_trajectory_map_and_metrics(tmp_path, handheld_clip)
     assert (tmp_path / "trajectory.png").stat().st_size > 0
     assert m["trajectory"]["align"] == "sim3" and m["trajectory"]["scale"] > 0
     assert m["alignments"] == []  # one map: nothing aligned
+    start = m["map_starts"][0]  # where it started: two tracked frames, the reference first
+    assert len(m["map_starts"]) >= m["trajectory"]["maps"]  # a dropped map started too
+    for key in ("reference_timestamp", "timestamp"):
+        assert np.abs(rows[:, 0] - start[key]).min() < 1e-5  # the file keeps 6 decimals
+    assert start["timestamp"] > start["reference_timestamp"] and start["points"] >= 50
     obs = np.loadtxt(tmp_path / "observations.txt")
     assert obs.ndim == 2 and obs.shape[1] == 4 and np.all(obs[:, 3] > 0)
     maps = np.loadtxt(tmp_path / "maps.txt").reshape(-1, 2)
