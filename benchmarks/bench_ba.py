@@ -17,6 +17,12 @@ Cholesky) in the same process on the same component-Huber objective, written as 
 squares with residuals sign(e) sqrt(rho(e^2)) over a local chart (free camera twists about the
 initial poses, free point coordinates): the generic dense LM a JAX user would reach for first.
 Its time is the baseline only when it ends within SAME_COST of our final cost.
+
+Schur paths ("window_*" cases): a local-BA window (22 cameras sharing 4000 points, 10
+observations each, as local mapping's windows are) and a sparse map (60 cameras, 6000 points
+seen 3 times), each solved with the pair Schur complement and with the dense one
+(`make_problem(schur=...)`) in the same process, 10 iterations as local mapping runs; the
+"auto" row says which one make_problem picks there.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ SCIPY_CAPS = {(10, 1000): 90.0, (30, 5000): 360.0, (100, 20000): 45.0}
 SAME_COST = 1e-4  # scipy's time counts only if it ends within this relative cost of ours
 DENSE_CASE = (10, 200)  # jaxopt's dense LM: J is [2 O, 6 C + 3 P] = [2400, 648] here
 DENSE_MAXITER = 50
+SCHUR_CASES = {"window_22cam_4k": (22, 4000, 10), "window_60cam_6k_sparse": (60, 6000, 3)}
 
 
 def _problem(C: int, P: int):
@@ -201,6 +208,26 @@ def run_dense_peer(C: int, P: int, repeats: int) -> None:
          relative_difference=(peer_cost - cost) / cost)
 
 
+def run_schur_case(name: str, repeats: int) -> None:
+    C, P, k = SCHUR_CASES[name]
+    s = make_synthetic(C, P, obs_per_point=k, noise_px=1.0, seed=0)
+    config = BAConfig(max_iterations=10)
+    times = {}
+    for schur in ("pairs", "dense", "auto"):
+        p = make_problem(s.T_wc_init.astype(np.float32), s.points_init.astype(np.float32),
+                         s.cam_idx, s.pt_idx, s.uv.astype(np.float32),
+                         s.K.astype(np.float32), fixed_cam=s.fixed_cam, schur=schur)
+        compile_s, solve_s, (out, info) = _solve_timed(p, config, repeats)
+        times[schur] = solve_s
+        extra = dict(baseline="pairs", baseline_value=times["pairs"]) if schur != "pairs" \
+            else {}
+        emit(BENCH, f"{name}_{schur}", "solve_s", solve_s, "s", picked=p.schur,
+             cameras=C, points=P, observations=int(s.uv.shape[0]),
+             iterations=int(info.iterations), final_rmse_px=float(info.final_rmse_px),
+             compile_s=compile_s, load_per_core=round(os.getloadavg()[0] / os.cpu_count(), 2),
+             **extra)
+
+
 def run_motion(n: int, repeats: int = 20) -> None:
     rng = np.random.default_rng(1)
     T = look_at(np.array([0.3, -5.0, 0.4]), np.zeros(3))
@@ -231,10 +258,14 @@ def main() -> None:
                     help="wall-clock cap of every scipy run in seconds (default per case; "
                          "20 with --quick)")
     dense_name = f"{DENSE_CASE[0]}cam_{DENSE_CASE[1]}pts_dense"
-    ap.add_argument("--case", choices=[f"{C}cam_{P // 1000}k" for C, P in CASES] + [dense_name],
+    ap.add_argument("--case", choices=[f"{C}cam_{P // 1000}k" for C, P in CASES] + [dense_name]
+                    + list(SCHUR_CASES),
                     help="run only this BA case (and no motion-only cases)")
     args = ap.parse_args()
     cases = CASES[:1] if args.quick else CASES
+    for name in SCHUR_CASES:
+        if args.case in (None, name):
+            run_schur_case(name, repeats=2 if args.quick else 5)
     if args.case:
         cases = [(C, P) for C, P in CASES if f"{C}cam_{P // 1000}k" == args.case]
     for C, P in cases:

@@ -4,7 +4,8 @@ A `BAProblem` holds camera poses `T_wc` (camera -> world, 4x4), world points, ob
 (camera index, point index, pixel, information weight, mask), fixed-camera / fixed-point masks
 (gauge and local-window semantics belong to the caller), an optional per-observation depth prior
 (pRGBD's virtual right point, ORB-SLAM style `u_r = u - bf / d`) and the observation pairs that
-share a point, enumerated once on the host for the Schur complement. Arrays are padded to size
+share a point, enumerated once on the host for the Schur complement (none where the problem
+takes the dense Schur path: `schur`, chosen by `make_problem`). Arrays are padded to size
 buckets so `solve` compiles once per bucket; padded entries are masked and fixed.
 """
 
@@ -43,6 +44,9 @@ class BAProblem:
     depth: jax.Array | None = None  # [O] measured z-depth (virtual right point)
     depth_mask: jax.Array | None = None  # [O] bool
     bf: jax.Array | None = None  # [] focal length x baseline of the virtual stereo rig
+    # how `solve` forms the reduced camera system (static: part of the jit key): "pairs"
+    # (from pair_a / pair_b) or "dense" (schur.solve_schur_dense; the pair arrays are empty)
+    schur: str = dataclasses.field(default="pairs", metadata=dict(static=True))
 
     @property
     def has_depth(self) -> bool:
@@ -87,6 +91,29 @@ def observation_pairs(cam_idx: np.ndarray, pt_idx: np.ndarray, obs_mask: np.ndar
     return a[srt].astype(np.int32), b[srt].astype(np.int32)
 
 
+SCHURS = ("auto", "pairs", "dense")
+# the dense Schur path's [C x P] cells at most (its two [6C, 3P] matrices: 144 bytes a cell)
+DENSE_MAX_CELLS = 2 ** 21
+
+
+def dense_schur_cheaper(cameras: int, points: int, pairs: int) -> bool:
+    """Whether the dense Schur path is expected to be faster than the pair path at these
+    (padded) sizes. Relative costs measured on a 2-core x86-64 CPU (XLA CPU, float32): the
+    pair path about 137 ns a pair, the dense path about 80 ns a (camera, point) cell plus its
+    matrix product, 1 ns per cell and camera. A few cameras whose points are seen by many of
+    them (a local BA window: 24 cameras, 4096 points, 200k pairs) go dense; many cameras, or
+    points seen twice, keep the pairs. Speed only: both paths solve the same system."""
+    cells = cameras * points
+    return cells <= DENSE_MAX_CELLS and cells * (80 + cameras) < 137 * pairs
+
+
+def pair_count(pt_idx: np.ndarray, obs_mask: np.ndarray) -> int:
+    """Unordered pairs of valid observations of one point: observation_pairs' count where no
+    camera sees a point twice (two such observations give two ordered pairs there)."""
+    n = np.bincount(pt_idx[obs_mask]).astype(np.int64)
+    return int(np.sum(n * (n - 1) // 2))
+
+
 def _pad(x: np.ndarray, n: int, fill) -> np.ndarray:
     extra = n - x.shape[0]
     if extra <= 0:
@@ -114,7 +141,8 @@ def _check_finite(name: str, x: np.ndarray) -> None:
 
 def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=None,
                  fixed_cam=None, fixed_point=None, depth=None, bf=None, pad: bool = True,
-                 min_sizes: dict[str, int] | None = None, dtype=None) -> BAProblem:
+                 min_sizes: dict[str, int] | None = None, dtype=None, schur: str = "pairs"
+                 ) -> BAProblem:
     """Validate, enumerate observation pairs and pad to size buckets.
 
     T_wc: [C, 4, 4] or a batched jaxlie.SE3; points: [P, 3]; cam_idx, pt_idx: [O]; uv: [O, 2];
@@ -123,8 +151,12 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
     with bf (focal x baseline, pixels x metres) for the virtual right point term. With pad,
     each size grows to the bucket of max(size, min_sizes[key]) for the keys of
     `problem_sizes` (a caller with a fixed capacity gets a single compile). dtype defaults to
-    the dtype of `points` (float64 only with jax_enable_x64).
+    the dtype of `points` (float64 only with jax_enable_x64). schur: "pairs" (enumerated
+    here), "dense" (no pairs: `schur.solve_schur_dense`) or "auto" (`dense_schur_cheaper` at
+    the padded sizes, the pairs' bucket counted from min_sizes too; dense needs pad).
     """
+    if schur not in SCHURS:
+        raise ValueError(f"schur: expected one of {SCHURS}, got {schur!r}")
     T = _poses(T_wc)
     X = np.asarray(points)
     check_trailing("points", X, (3,))
@@ -168,12 +200,19 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
 
     dt = jax.dtypes.canonicalize_dtype(X.dtype) if dtype is None else jnp.dtype(dtype)
     m = m & (w > 0)
-    qa, qb = observation_pairs(ci, pi, m)
+    least = min_sizes or {}
+    Cb, Pb, Ob = (bucket_size(max(n, least.get(k, 0))) if pad else n for n, k in
+                  ((C, "cameras"), (P, "points"), (O, "observations")))
+    if schur == "auto":
+        q = bucket_size(max(pair_count(pi, m), least.get("pairs", 0))) if pad else 0
+        schur = "dense" if pad and dense_schur_cheaper(Cb, Pb, q) else "pairs"
+    if schur == "dense":
+        qa = qb = np.zeros(0, np.int32)
+    else:
+        qa, qb = observation_pairs(ci, pi, m)
     Q = qa.size
     if pad:
-        least = min_sizes or {}
-        Cb, Pb, Ob, Qb = (bucket_size(max(n, least.get(k, 0))) for n, k in
-                          ((C, "cameras"), (P, "points"), (O, "observations"), (Q, "pairs")))
+        Qb = 0 if schur == "dense" else bucket_size(max(Q, least.get("pairs", 0)))
         T = _pad(T, Cb, np.eye(4))
         if Km.ndim == 3:
             Km = _pad(Km, Cb, Km[0])
@@ -194,11 +233,12 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
     if depth is not None:
         extra = dict(depth=f(d), depth_mask=b(dm), bf=f(bf))
     return BAProblem(f(T), f(X), f(Km), i(ci), i(pi), f(z), f(w), b(m), b(fc), b(fp),
-                     i(qa), i(qb), b(qm), **extra)
+                     i(qa), i(qb), b(qm), **extra, schur=schur)
 
 
 def problem_sizes(problem: BAProblem) -> dict[str, int]:
-    """Padded sizes {cameras, points, observations, pairs} (the jit bucket)."""
+    """Padded sizes {cameras, points, observations, pairs} (the jit bucket, with `schur`;
+    pairs 0 on the dense path)."""
     return dict(cameras=problem.T_wc.shape[0], points=problem.points.shape[0],
                 observations=problem.uv.shape[0], pairs=problem.pair_a.shape[0])
 

@@ -4,7 +4,9 @@ H = [[U, W], [W^T, V]] with U block-diagonal per camera [C, 6, 6], V per point [
 one W block [6, 3] per observation. Eliminating points gives the reduced camera system
 S = U - W V^-1 W^T, assembled as U minus, for every ordered pair (a, b) of observations of the
 same point, Y_a W_b^T with Y_a = W_a V^-1: the a == b terms per observation, the others from
-pairs enumerated on the host (sorted by camera pair, upper block triangle only). S is
+pairs enumerated on the host (sorted by camera pair, upper block triangle only); or
+(`solve_schur_dense`, for a few cameras whose points are seen by many of them) with W and Y
+scattered into dense [6C, 3P] matrices and S = U - Y W^T as one matrix product. S is
 Jacobi-scaled and solved by dense Cholesky; points follow by back-substitution. Inactive
 blocks (fixed, or no observation) get an identity and a zero step.
 """
@@ -100,15 +102,35 @@ def solve_points_only(system: BlockSystem, lam, config: BAConfig
     return d_pt, _predicted(g, d_pt, Dp, lam)
 
 
-def solve_schur(system: BlockSystem, lam, cam_idx, pt_idx, pair_a, pair_b, pair_mask,
-                config: BAConfig) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
-    """Damped full step ((d_cam [C, 6], d_pt [P, 3]), predicted decrease) via Schur."""
-    C = system.U.shape[0]
+def _damped(system: BlockSystem, lam, config: BAConfig):
     Ud, Dc = damp(system.U, lam, system.cam_active, config)
     Vd, Dp = damp(system.V, lam, system.pt_active, config)
     g_cam = jnp.where(system.cam_active[:, None], system.g_cam, 0.0)
     g_pt = jnp.where(system.pt_active[:, None], system.g_pt, 0.0)
-    V_inv = inv3_sym(Vd)
+    return Ud, Dc, Dp, g_cam, g_pt, inv3_sym(Vd)
+
+
+def _solve_reduced(S: jax.Array, rhs: jax.Array) -> jax.Array:
+    """Jacobi-scaled dense Cholesky solve of the reduced camera system S x = rhs."""
+    diag = jnp.diagonal(S)
+    scale = 1.0 / jnp.sqrt(jnp.where(diag > 0, diag, 1.0))
+    L = jnp.linalg.cholesky(S * scale[:, None] * scale[None, :])
+    return scale * jax.scipy.linalg.cho_solve((L, True), rhs * scale)
+
+
+def _point_step(system, V_inv, g_cam, g_pt, d_cam, back, Dc, Dp, lam):
+    d_pt = -jnp.einsum("pij,pj->pi", V_inv, g_pt + back)
+    d_pt = jnp.where(system.pt_active[:, None], d_pt, 0.0)
+    d_cam = jnp.where(system.cam_active[:, None], d_cam, 0.0)
+    pred = _predicted(g_cam, d_cam, Dc, lam) + _predicted(g_pt, d_pt, Dp, lam)
+    return (d_cam, d_pt), pred
+
+
+def solve_schur(system: BlockSystem, lam, cam_idx, pt_idx, pair_a, pair_b, pair_mask,
+                config: BAConfig) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+    """Damped full step ((d_cam [C, 6], d_pt [P, 3]), predicted decrease) via Schur."""
+    C = system.U.shape[0]
+    Ud, Dc, Dp, g_cam, g_pt, V_inv = _damped(system, lam, config)
     Y = jnp.einsum("oij,ojk->oik", system.W, V_inv[pt_idx])  # [O, 6, 3]
     ca, cb = cam_idx[pair_a], cam_idx[pair_b]
     blocks = _outer_sum(Y[pair_a], system.W[pair_b])
@@ -122,15 +144,30 @@ def solve_schur(system: BlockSystem, lam, cam_idx, pt_idx, pair_a, pair_b, pair_
     S = S.at[jnp.arange(C), jnp.arange(C)].set(S_ii)
     S = jnp.swapaxes(S, 1, 2).reshape(6 * C, 6 * C)
     rhs = -g_cam + jax.ops.segment_sum(jnp.einsum("oij,oj->oi", Y, g_pt[pt_idx]), cam_idx, C)
-    rhs = rhs.reshape(-1)
-    diag = jnp.diagonal(S)
-    scale = 1.0 / jnp.sqrt(jnp.where(diag > 0, diag, 1.0))
-    L = jnp.linalg.cholesky(S * scale[:, None] * scale[None, :])
-    d_cam = (scale * jax.scipy.linalg.cho_solve((L, True), rhs * scale)).reshape(C, 6)
+    d_cam = _solve_reduced(S, rhs.reshape(-1)).reshape(C, 6)
     back = jax.ops.segment_sum(jnp.einsum("oij,oi->oj", system.W, d_cam[cam_idx]), pt_idx,
-                               Vd.shape[0])
-    d_pt = -jnp.einsum("pij,pj->pi", V_inv, g_pt + back)
-    d_pt = jnp.where(system.pt_active[:, None], d_pt, 0.0)
-    d_cam = jnp.where(system.cam_active[:, None], d_cam, 0.0)
-    pred = _predicted(g_cam, d_cam, Dc, lam) + _predicted(g_pt, d_pt, Dp, lam)
-    return (d_cam, d_pt), pred
+                               V_inv.shape[0])
+    return _point_step(system, V_inv, g_cam, g_pt, d_cam, back, Dc, Dp, lam)
+
+
+def solve_schur_dense(system: BlockSystem, lam, cam_idx, pt_idx, config: BAConfig
+                      ) -> tuple[tuple[jax.Array, jax.Array], jax.Array]:
+    """`solve_schur` without observation pairs: W and Y = W V^-1 are summed per (camera,
+    point) into dense [6C, 3P] matrices (several observations of a point in one camera add,
+    as their Hessian blocks do), S = U - Y W^T is one matrix product, and the right-hand side
+    and back-substitution are matrix-vector products. Memory and work grow with C x P (times
+    C for the product) instead of the pair count."""
+    C, P, O = system.U.shape[0], system.V.shape[0], system.W.shape[0]
+    Ud, Dc, Dp, g_cam, g_pt, V_inv = _damped(system, lam, config)
+    Y = sum(system.W[:, :, j, None] * V_inv[pt_idx][:, None, j, :] for j in range(3))
+    both = jnp.concatenate([system.W, Y], 2).transpose(0, 2, 1)  # [O, 3 + 3, 6]
+    dense = jax.ops.segment_sum(both.reshape(O, 36), cam_idx * P + pt_idx, C * P)
+    dense = dense.reshape(C, P, 6, 6).transpose(0, 3, 1, 2)  # [C, 6, P, 3 + 3]
+    Wm = dense[..., :3].reshape(6 * C, 3 * P)
+    Ym = dense[..., 3:].reshape(6 * C, 3 * P)
+    eye = jnp.eye(C, dtype=Ud.dtype)
+    S = (eye[:, None, :, None] * Ud[:, :, None, :]).reshape(6 * C, 6 * C) - Ym @ Wm.T
+    rhs = -g_cam.reshape(-1) + Ym @ g_pt.reshape(-1)
+    d_cam = _solve_reduced(S, rhs).reshape(C, 6)
+    back = (d_cam.reshape(-1) @ Wm).reshape(P, 3)
+    return _point_step(system, V_inv, g_cam, g_pt, d_cam, back, Dc, Dp, lam)

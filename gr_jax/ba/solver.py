@@ -12,7 +12,13 @@ from gr_jax.ba.config import DEFAULT_CONFIG, BAConfig
 from gr_jax.ba.lm import SolveInfo, levenberg_marquardt
 from gr_jax.ba.problem import BAProblem
 from gr_jax.ba.robust import robust_cost
-from gr_jax.ba.schur import build_system, grad_max, solve_points_only, solve_schur
+from gr_jax.ba.schur import (
+    build_system,
+    grad_max,
+    solve_points_only,
+    solve_schur,
+    solve_schur_dense,
+)
 
 
 def _gather(problem: BAProblem, T_wc, points, config: BAConfig):
@@ -95,13 +101,16 @@ def observation_chi2(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG,
 
 @functools.partial(jax.jit, static_argnames=("config",))
 def solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG) -> tuple[BAProblem, SolveInfo]:
-    """Levenberg-Marquardt over free cameras and points; fixed ones come back bit-identical."""
+    """Levenberg-Marquardt over free cameras and points; fixed ones come back bit-identical.
+    The reduced camera system is formed as `problem.schur` says (make_problem's choice)."""
     valid = valid_observations(problem, config)
     info = information(problem, valid, config)
     cost_fn, linearize = _residual_terms(problem, config, info, ~problem.fixed_cam,
                                          ~problem.fixed_point)
 
     def solve_damped(system, lam):
+        if problem.schur == "dense":
+            return solve_schur_dense(system, lam, problem.cam_idx, problem.pt_idx, config)
         return solve_schur(system, lam, problem.cam_idx, problem.pt_idx, problem.pair_a,
                            problem.pair_b, problem.pair_mask, config)
 

@@ -35,6 +35,8 @@ class BundleAdjuster:
         self.ba = BAConfig(max_iterations=cfg.local_ba_iterations)
         # start at a bucket that holds a typical local window (two compiles at most on a clip)
         self.sizes: dict[str, int] = dict(INITIAL_SIZES)
+        # a local window's few cameras share most points: the dense Schur path there
+        self.schur = "auto"
         self.last: dict | None = None  # summary of the latest solve
         self.unlocked = contextlib.nullcontext  # set by a MappingThread
 
@@ -99,7 +101,8 @@ class BundleAdjuster:
                             ci, pi, np.asarray(uv, np.float32), self.K,
                             weight=np.asarray(w, np.float32), fixed_cam=fixed_cam,
                             depth=np.asarray(depth, np.float32) if use_depth else None,
-                            bf=bf if use_depth else None, min_sizes=self.sizes)
+                            bf=bf if use_depth else None, min_sizes=self.sizes,
+                            schur=self.schur)
         self.sizes = {k: max(v, self.sizes.get(k, 0)) for k, v in problem_sizes(prob).items()}
         with self.unlocked():  # a mapping thread lets tracking run during the solve
             out, info = solve(prob, self.ba)
