@@ -104,6 +104,22 @@ class SlamConfig:
     init_min_parallax_deg: float = 5.0
     init_fallback_parallax_deg: float = 1.0  # ORB-SLAM's, taken after init_relax_frames frames
     init_relax_frames: int = 30
+    # a moving camera whose reference keeps fewer than this fraction of its features followed
+    # takes the current frame as the new reference (0: off; ORB-SLAM resets below 100
+    # matches only, init_min_matches here): the view left the reference while it waited for
+    # parallax. val/degenerate_static turns 40 deg from its static start: 1000 -> 106
+    # followed, and the map started from 100 points at frame 91 (ATE 0.067 m); at 0.15 it
+    # starts at frame 100 from frame 87 with 395 (0.016). On the 22-sequence panel
+    # (slam_diagnose.py --panel, experiments/results/slam_panel_s25/) the whole-run
+    # geometric-mean ATE went 0.0713 -> 0.0648 m, and 0.0688 -> 0.0591 with --dither 1
+    # (4 and 6 starts changed, one run worse in each: room_034 0.109 -> 0.124, room_044
+    # 0.274 -> 0.295). 0.25 gave 0.0684 / 0.0603, but with 10 starts changed: val/lowtex
+    # 0.035 -> 0.401 (not in its two dithered samples) and, dithered, room_017 furnished
+    # tracked 0.60 (a reference dropped just before its essential matrix would have passed,
+    # and the next ones waited on ambiguous homographies until frame 310); 0.5 started
+    # val/handheld at 1 deg of parallax from 2 frames (0.029 -> 0.281: the resets used up
+    # init_relax_frames)
+    init_reset_followed_ratio: float = 0.15
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
     # With init_e_fallback (below): H picked but its poses ambiguous (a near-planar view): E is
     # tried, and taken once two frames in a row give its direction of travel within this many

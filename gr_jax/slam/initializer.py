@@ -219,6 +219,10 @@ class Initializer:
             return min(self.cfg.init_fallback_parallax_deg, self.cfg.init_min_parallax_deg)
         return self.cfg.init_min_parallax_deg
 
+    def followed_ratio(self) -> float:
+        """The fraction of the reference's features still followed."""
+        return float(self.alive.mean()) if self.ref is not None and len(self.alive) else 0.0
+
     def reset(self, features: Features, index: int, timestamp: float) -> None:
         """Take `features` (a frame's detected keypoints) as the new reference, if enough."""
         if len(features) >= self.cfg.init_min_features:
@@ -307,10 +311,13 @@ class Initializer:
         else:
             self.frames += 1
         n = int((m >= 0).sum())
-        if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames:
+        leaving = not static and self.followed_ratio() < self.cfg.init_reset_followed_ratio
+        if n < self.cfg.init_min_matches or self.frames > self.cfg.init_max_frames or leaving:
             self.last_reason = (f"{n} features followed from the reference, "
                                 f"{self.cfg.init_min_matches} needed: a new reference"
                                 if n < self.cfg.init_min_matches else
+                                f"{n} of the reference's {len(self.ref)} features followed: "
+                                "a new reference" if leaving else
                                 f"{self.cfg.init_max_frames} frames without success: a new "
                                 "reference")
             self.reset(detected, index, timestamp)

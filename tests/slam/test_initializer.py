@@ -101,6 +101,39 @@ def test_parallax_requirement_relaxes_after_the_configured_frames_and_restarts()
     assert init.ref is None and init.min_parallax() == 3.0
 
 
+def test_a_reference_left_by_the_view_is_replaced():
+    """A camera turning on the spot while the reference's features leave the view (40 of 300
+    a frame): below init_reset_followed_ratio of them followed, the current frame becomes the
+    reference; at 0 (off) the reference stays until init_min_matches."""
+    import dataclasses
+
+    from gr_jax.slam.frontend import Features
+    from gr_jax.slam.initializer import Initializer
+    base = SlamConfig(init_min_matches=30, init_relax_frames=100)
+    rng = np.random.default_rng(1)
+    X = np.stack([rng.uniform(-2, 2, 300), rng.uniform(-1.5, 1.5, 300), rng.uniform(3, 6, 300)],
+                 1)
+    desc = rng.integers(0, 256, (300, 32), dtype=np.uint8)
+
+    def run(**kw):
+        init = Initializer(K, dataclasses.replace(base, **kw))
+        refs, parallax = [], []
+        for i in range(6):
+            uv = _views(X, _motion(np.radians(1.0 * i), (0.0, 0.0, 0.0)))[1].astype(np.float32)
+            keep = np.arange(300 - 40 * i)
+            f = Features(uv[keep], np.zeros(keep.size, np.int32), desc[keep].copy())
+            assert init.step(f, i, 0.1 * i, None) is None
+            refs.append(init.ref_index)
+            parallax.append(init.min_parallax())
+        return refs, parallax
+
+    # followed: 260 / 220 / 180 / 140 / 100 of 300 at frames 1-5; the new reference at
+    # frame 4 keeps 100 of its 140 at frame 5
+    assert run(init_reset_followed_ratio=0.0) == ([0] * 6, [5.0] * 6)
+    assert run(init_reset_followed_ratio=0.5) == ([0, 0, 0, 0, 4, 4], [5.0] * 6)
+    assert run(init_reset_followed_ratio=0.25)[0] == [0] * 6  # 100 / 300 is not below 0.25
+
+
 def test_a_static_camera_keeps_its_reference_a_moving_one_takes_a_new_one():
     """Past init_max_frames a reference is replaced only if its features moved (a pan without
     parallax); a camera that has not moved waits on, so its frames can be posed later."""
