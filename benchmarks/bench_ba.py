@@ -263,9 +263,9 @@ def main() -> None:
                     help="run only this BA case (and no motion-only cases)")
     args = ap.parse_args()
     cases = CASES[:1] if args.quick else CASES
-    for name in SCHUR_CASES:
+    for name in () if args.quick else SCHUR_CASES:
         if args.case in (None, name):
-            run_schur_case(name, repeats=2 if args.quick else 5)
+            run_schur_case(name, repeats=5)
     if args.case:
         cases = [(C, P) for C, P in CASES if f"{C}cam_{P // 1000}k" == args.case]
     for C, P in cases:

@@ -92,7 +92,9 @@ def observation_pairs(cam_idx: np.ndarray, pt_idx: np.ndarray, obs_mask: np.ndar
 
 
 SCHURS = ("auto", "pairs", "dense")
-# the dense Schur path's [C x P] cells at most (its two [6C, 3P] matrices: 144 bytes a cell)
+# the cells (cameras x points) up to which "auto" may take the dense Schur path: its two
+# [6C, 3P] matrices are 144 bytes a cell in float32 and the per-cell sums and their
+# transposed copies as much again or more (about 0.6-0.9 GB at this bound, not measured)
 DENSE_MAX_CELLS = 2 ** 21
 
 
@@ -143,7 +145,7 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
                  fixed_cam=None, fixed_point=None, depth=None, bf=None, pad: bool = True,
                  min_sizes: dict[str, int] | None = None, dtype=None, schur: str = "pairs"
                  ) -> BAProblem:
-    """Validate, enumerate observation pairs and pad to size buckets.
+    """Validate, enumerate observation pairs (the pair Schur path) and pad to size buckets.
 
     T_wc: [C, 4, 4] or a batched jaxlie.SE3; points: [P, 3]; cam_idx, pt_idx: [O]; uv: [O, 2];
     K: Intrinsics, [3, 3] or [C, 3, 3]; weight: [O] information (default 1); obs_mask: [O];
@@ -152,8 +154,9 @@ def make_problem(T_wc, points, cam_idx, pt_idx, uv, K, *, weight=None, obs_mask=
     each size grows to the bucket of max(size, min_sizes[key]) for the keys of
     `problem_sizes` (a caller with a fixed capacity gets a single compile). dtype defaults to
     the dtype of `points` (float64 only with jax_enable_x64). schur: "pairs" (enumerated
-    here), "dense" (no pairs: `schur.solve_schur_dense`) or "auto" (`dense_schur_cheaper` at
-    the padded sizes, the pairs' bucket counted from min_sizes too; dense needs pad).
+    here), "dense" (no pairs: `schur.solve_schur_dense`; its memory grows with cameras x
+    points, unbounded when asked for explicitly) or "auto" (`dense_schur_cheaper` at the
+    padded sizes, the pairs' bucket counted from min_sizes too; pairs without pad).
     """
     if schur not in SCHURS:
         raise ValueError(f"schur: expected one of {SCHURS}, got {schur!r}")

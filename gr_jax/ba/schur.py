@@ -166,8 +166,10 @@ def solve_schur_dense(system: BlockSystem, lam, cam_idx, pt_idx, config: BAConfi
     Wm = dense[..., :3].reshape(6 * C, 3 * P)
     Ym = dense[..., 3:].reshape(6 * C, 3 * P)
     eye = jnp.eye(C, dtype=Ud.dtype)
-    S = (eye[:, None, :, None] * Ud[:, :, None, :]).reshape(6 * C, 6 * C) - Ym @ Wm.T
-    rhs = -g_cam.reshape(-1) + Ym @ g_pt.reshape(-1)
+    # full precision: S = U - Y W^T cancels heavily (TF32, a GPU's default, would not do)
+    dot = lambda a, b: jnp.matmul(a, b, precision=jax.lax.Precision.HIGHEST)  # noqa: E731
+    S = (eye[:, None, :, None] * Ud[:, :, None, :]).reshape(6 * C, 6 * C) - dot(Ym, Wm.T)
+    rhs = -g_cam.reshape(-1) + dot(Ym, g_pt.reshape(-1))
     d_cam = _solve_reduced(S, rhs).reshape(C, 6)
-    back = (d_cam.reshape(-1) @ Wm).reshape(P, 3)
+    back = dot(d_cam.reshape(-1), Wm).reshape(P, 3)
     return _point_step(system, V_inv, g_cam, g_pt, d_cam, back, Dc, Dp, lam)

@@ -103,6 +103,9 @@ def observation_chi2(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG,
 def solve(problem: BAProblem, config: BAConfig = DEFAULT_CONFIG) -> tuple[BAProblem, SolveInfo]:
     """Levenberg-Marquardt over free cameras and points; fixed ones come back bit-identical.
     The reduced camera system is formed as `problem.schur` says (make_problem's choice)."""
+    if problem.schur not in ("pairs", "dense"):  # static: checked once per trace
+        raise ValueError(f"BAProblem.schur: expected 'pairs' or 'dense' (make_problem resolves "
+                         f"'auto'), got {problem.schur!r}")
     valid = valid_observations(problem, config)
     info = information(problem, valid, config)
     cost_fn, linearize = _residual_terms(problem, config, info, ~problem.fixed_cam,

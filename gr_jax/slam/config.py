@@ -428,6 +428,9 @@ class SlamConfig:
                              f">= 0 (0: off) and init_confirm_rotation_deg > 0 expected, got "
                              f"{self.init_h_confirm_deg}, {self.init_fallback_confirm_deg}, "
                              f"{self.init_confirm_rotation_deg}")
+        if not 0 <= self.init_reset_followed_ratio < 1:
+            raise ValueError(f"SlamConfig.init_reset_followed_ratio: expected in [0, 1) (0: off), "
+                             f"got {self.init_reset_followed_ratio}")
         if self.backfill_frames < 0:
             raise ValueError(f"SlamConfig.backfill_frames: expected >= 0 (0: off), got "
                              f"{self.backfill_frames}")

@@ -33,9 +33,12 @@ class BundleAdjuster:
         self.K = np.asarray(K, np.float32)
         self.cfg = cfg
         self.ba = BAConfig(max_iterations=cfg.local_ba_iterations)
-        # start at a bucket that holds a typical local window (two compiles at most on a clip)
+        # start at a bucket that holds a typical local window (few compiles on a clip: solve
+        # and observation_chi2 once per bucket and Schur path)
         self.sizes: dict[str, int] = dict(INITIAL_SIZES)
-        # a local window's few cameras share most points: the dense Schur path there
+        # a local window's few cameras share most points: the dense Schur path there. At the
+        # starting bucket "auto" takes it for every window (the padded pair count decides,
+        # not the window's own)
         self.schur = "auto"
         self.last: dict | None = None  # summary of the latest solve
         self.unlocked = contextlib.nullcontext  # set by a MappingThread

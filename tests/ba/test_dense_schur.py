@@ -66,8 +66,20 @@ def test_dense_solve_recovers_ground_truth_as_the_pair_solve_does(noiseless, noi
     b, ib = solve(to_problem(noisy, schur="dense"), CFG)
     np.testing.assert_allclose(float(ib.final_cost), float(ia.final_cost), rtol=1e-4)
     np.testing.assert_allclose(np.asarray(b.points), np.asarray(a.points), atol=1e-3)
-    fixed = np.flatnonzero(noisy.fixed_cam)
-    assert np.array_equal(np.asarray(b.T_wc)[fixed], np.asarray(to_problem(noisy).T_wc)[fixed])
+    # and their first steps agree through solve's dispatch: a dense problem run through the
+    # pair path (no pairs: every off-diagonal camera block lost) would step elsewhere
+    one = BAConfig(max_iterations=1)
+    p1, i1 = solve(to_problem(noisy), one)
+    d1, j1 = solve(to_problem(noisy, schur="dense"), one)
+    moved = np.abs(np.asarray(p1.T_wc) - np.asarray(to_problem(noisy).T_wc)).max()
+    assert moved > 1e-3 and int(i1.iterations) == int(j1.iterations) == 1
+    np.testing.assert_allclose(np.asarray(d1.T_wc), np.asarray(p1.T_wc), atol=1e-4 * moved + 1e-6)
+    np.testing.assert_allclose(float(j1.final_cost), float(i1.final_cost), rtol=1e-4)
+
+
+def test_solve_refuses_a_schur_it_does_not_know(noisy):
+    with pytest.raises(ValueError, match="schur"):
+        solve(to_problem(noisy).replace(schur="auto"), CFG)
 
 
 def test_auto_takes_the_dense_path_for_a_local_window_and_pairs_for_a_sparse_map():

@@ -1,6 +1,7 @@
 """Two-frame initialisation: model scores and selection, reconstruction, the Slam state."""
 
 import numpy as np
+import pytest
 
 from gr_jax.slam import Slam, SlamConfig, TrackingState
 from gr_jax.slam.initializer import reconstruct, score_fundamental, score_homography
@@ -104,7 +105,7 @@ def test_parallax_requirement_relaxes_after_the_configured_frames_and_restarts()
 def test_a_reference_left_by_the_view_is_replaced():
     """A camera turning on the spot while the reference's features leave the view (40 of 300
     a frame): below init_reset_followed_ratio of them followed, the current frame becomes the
-    reference; at 0 (off) the reference stays until init_min_matches."""
+    reference; at 0 (off) the reference stays (init_min_matches is 30 here)."""
     import dataclasses
 
     from gr_jax.slam.frontend import Features
@@ -117,21 +118,26 @@ def test_a_reference_left_by_the_view_is_replaced():
 
     def run(**kw):
         init = Initializer(K, dataclasses.replace(base, **kw))
-        refs, parallax = [], []
+        refs, reasons = [], []
         for i in range(6):
             uv = _views(X, _motion(np.radians(1.0 * i), (0.0, 0.0, 0.0)))[1].astype(np.float32)
             keep = np.arange(300 - 40 * i)
             f = Features(uv[keep], np.zeros(keep.size, np.int32), desc[keep].copy())
             assert init.step(f, i, 0.1 * i, None) is None
             refs.append(init.ref_index)
-            parallax.append(init.min_parallax())
-        return refs, parallax
+            reasons.append(init.last_reason)
+        return refs, reasons
 
     # followed: 260 / 220 / 180 / 140 / 100 of 300 at frames 1-5; the new reference at
     # frame 4 keeps 100 of its 140 at frame 5
-    assert run(init_reset_followed_ratio=0.0) == ([0] * 6, [5.0] * 6)
-    assert run(init_reset_followed_ratio=0.5) == ([0, 0, 0, 0, 4, 4], [5.0] * 6)
+    refs, reasons = run(init_reset_followed_ratio=0.0)
+    assert refs == [0] * 6 and "new reference" not in " ".join(reasons)
+    refs, reasons = run(init_reset_followed_ratio=0.5)
+    assert refs == [0, 0, 0, 0, 4, 4]
+    assert "140 of the reference's 300 features followed: a new reference" in reasons[4]
     assert run(init_reset_followed_ratio=0.25)[0] == [0] * 6  # 100 / 300 is not below 0.25
+    with pytest.raises(ValueError, match="init_reset_followed_ratio"):
+        SlamConfig(init_reset_followed_ratio=1.0)
 
 
 def test_a_static_camera_keeps_its_reference_a_moving_one_takes_a_new_one():
