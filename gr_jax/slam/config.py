@@ -118,7 +118,8 @@ class SlamConfig:
     # tracked 0.60 (a reference dropped just before its essential matrix would have passed,
     # and the next ones waited on ambiguous homographies until frame 310); 0.5 started
     # val/handheld at 1 deg of parallax from 2 frames (0.029 -> 0.281: the resets used up
-    # init_relax_frames)
+    # init_relax_frames). On the eight held-out --more rooms two starts changed: room_046
+    # 0.174 -> 0.282, room_027 tracked 0.767 -> 1.000 in one map (0.024 -> 0.060 m)
     init_reset_followed_ratio: float = 0.15
     init_homography_ratio: float = 0.4  # R_H = S_H / (S_H + S_F) above this picks H
     # With init_e_fallback (below): H picked but its poses ambiguous (a near-planar view): E is
