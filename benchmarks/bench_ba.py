@@ -54,11 +54,11 @@ DENSE_MAXITER = 50
 SCHUR_CASES = {"window_22cam_4k": (22, 4000, 10), "window_60cam_6k_sparse": (60, 6000, 3)}
 
 
-def _problem(C: int, P: int):
-    s = make_synthetic(C, P, obs_per_point=6, noise_px=1.0, seed=0)
+def _problem(C: int, P: int, obs_per_point: int = 6, schur: str = "pairs"):
+    s = make_synthetic(C, P, obs_per_point=obs_per_point, noise_px=1.0, seed=0)
     p = make_problem(s.T_wc_init.astype(np.float32), s.points_init.astype(np.float32),
                      s.cam_idx, s.pt_idx, s.uv.astype(np.float32), s.K.astype(np.float32),
-                     fixed_cam=s.fixed_cam)
+                     fixed_cam=s.fixed_cam, schur=schur)
     return s, p
 
 
@@ -210,13 +210,10 @@ def run_dense_peer(C: int, P: int, repeats: int) -> None:
 
 def run_schur_case(name: str, repeats: int) -> None:
     C, P, k = SCHUR_CASES[name]
-    s = make_synthetic(C, P, obs_per_point=k, noise_px=1.0, seed=0)
     config = BAConfig(max_iterations=10)
     times = {}
     for schur in ("pairs", "dense", "auto"):
-        p = make_problem(s.T_wc_init.astype(np.float32), s.points_init.astype(np.float32),
-                         s.cam_idx, s.pt_idx, s.uv.astype(np.float32),
-                         s.K.astype(np.float32), fixed_cam=s.fixed_cam, schur=schur)
+        s, p = _problem(C, P, k, schur)
         compile_s, solve_s, (out, info) = _solve_timed(p, config, repeats)
         times[schur] = solve_s
         extra = dict(baseline="pairs", baseline_value=times["pairs"]) if schur != "pairs" \
